@@ -1,0 +1,129 @@
+//! World and relative frames (notes section 1).
+//!
+//! World frame: a plane in metres, x east and y north (or, for the paper's vertical case, x along
+//! track and y up); angles in radians, counter-clockwise from +x. Relative frame (paper Fig. 2):
+//! origin at the UAV, x-axis along the carrier's velocity; `x, y` are the carrier's position minus
+//! the UAV's, rotated into that frame, and `theta` is the UAV heading minus the carrier course.
+
+use nalgebra::{Rotation2, Vector2, Vector3};
+use std::f64::consts::{PI, TAU};
+
+/// Wraps an angle into (-pi, pi]. Without the wrap the boundary-layer law takes the long turn.
+pub fn wrap_angle(a_rad: f64) -> f64 {
+    let w = a_rad - TAU * (a_rad / TAU).round();
+    if w <= -PI {
+        w + TAU
+    } else if w > PI {
+        w - TAU
+    } else {
+        w
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UavState {
+    pub position_m: Vector2<f64>,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CarrierState {
+    pub position_m: Vector2<f64>,
+    pub velocity_mps: Vector2<f64>,
+}
+
+impl CarrierState {
+    pub fn speed_mps(&self) -> f64 {
+        self.velocity_mps.norm()
+    }
+
+    /// Course of the carrier; with the carrier at rest the world x-axis is used.
+    pub fn course_rad(&self) -> f64 {
+        if self.speed_mps() > 0.0 {
+            self.velocity_mps.y.atan2(self.velocity_mps.x)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The relative state of eqs 8-10: carrier minus UAV in the carrier-course frame, and the UAV
+/// heading relative to the carrier course.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RelativeState {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+}
+
+impl RelativeState {
+    pub fn range_m(&self) -> f64 {
+        self.x_m.hypot(self.y_m)
+    }
+    pub fn as_vector(&self) -> Vector3<f64> {
+        Vector3::new(self.x_m, self.y_m, self.heading_rad)
+    }
+    pub fn from_vector(v: &Vector3<f64>) -> Self {
+        Self { x_m: v.x, y_m: v.y, heading_rad: v.z }
+    }
+}
+
+/// The rotation that takes world vectors into the relative frame of a carrier course.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelativeFrame {
+    pub course_rad: f64,
+}
+
+impl RelativeFrame {
+    pub fn of(carrier: &CarrierState) -> Self {
+        Self { course_rad: carrier.course_rad() }
+    }
+
+    pub fn to_relative(&self, uav: &UavState, carrier: &CarrierState) -> RelativeState {
+        let d = Rotation2::new(-self.course_rad) * (carrier.position_m - uav.position_m);
+        RelativeState {
+            x_m: d.x,
+            y_m: d.y,
+            heading_rad: wrap_angle(uav.heading_rad - self.course_rad),
+        }
+    }
+
+    /// Relative vector (carrier minus UAV, relative frame) back into the world frame.
+    pub fn vector_to_world(&self, v: Vector2<f64>) -> Vector2<f64> {
+        Rotation2::new(self.course_rad) * v
+    }
+
+    pub fn heading_to_world(&self, heading_rel_rad: f64) -> f64 {
+        wrap_angle(heading_rel_rad + self.course_rad)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_is_half_open() {
+        assert_eq!(wrap_angle(PI), PI);
+        assert_eq!(wrap_angle(-PI), PI);
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(0.5 - TAU) - 0.5).abs() < 1e-12);
+        assert_eq!(wrap_angle(0.0), 0.0);
+    }
+
+    #[test]
+    fn round_trip_world_relative() {
+        let uav = UavState { position_m: Vector2::new(10.0, -5.0), heading_rad: 2.0, speed_mps: 20.0 };
+        let carrier =
+            CarrierState { position_m: Vector2::new(-300.0, 400.0), velocity_mps: Vector2::new(0.0, 10.0) };
+        let f = RelativeFrame::of(&carrier);
+        let r = f.to_relative(&uav, &carrier);
+        // Carrier course is +y (pi/2): the world offset (-310, 405) becomes (405, 310).
+        assert!((r.x_m - 405.0).abs() < 1e-9 && (r.y_m - 310.0).abs() < 1e-9);
+        assert!((r.heading_rad - (2.0 - PI / 2.0)).abs() < 1e-12);
+        let back = f.vector_to_world(Vector2::new(r.x_m, r.y_m));
+        assert!((back - (carrier.position_m - uav.position_m)).norm() < 1e-9);
+        assert!((f.heading_to_world(r.heading_rad) - 2.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,287 @@
+//! The exact optimum of the paper's Bolza problem (`J = t_f + beta integral c^2`, free `t_f`,
+//! soft or soft plus hard bound): the semi-analytic fixed point where the layer ratio allows it,
+//! backward shooting everywhere else, both turn directions tried and the best kept. Every
+//! solution carries its Pontryagin residuals; a solve that does not converge says so.
+
+pub mod fixed_point;
+pub mod shooting;
+
+use crate::feasibility::NoIntercept;
+use crate::frames::{wrap_angle, RelativeState};
+use crate::problem::Params;
+use crate::spt::TurnDirection;
+use fixed_point::FixedPoint;
+use shooting::{Extremal, Unknowns};
+use std::f64::consts::TAU;
+
+/// The fixed point is taken as exact when the control it leaves at `t_f` is below this (the
+/// exact optimum has `c(t_f) = 0`); otherwise the shooting solver refines it. Its cost error is
+/// about the square of that control (measured: 2.6e-7 at 4.7e-4, 6.8e-11 at 9.8e-6), so 1e-7
+/// leaves about 1e-14.
+pub const FIXED_POINT_TERMINAL_CONTROL_TOL: f64 = 1e-7;
+/// Newton's tolerance on the initial-state residual (positions over `R0`, heading in rad).
+pub const SHOOTING_TOL: f64 = 1e-11;
+/// The long turn is refined only when its fixed-point cost is within this factor of the best
+/// short-turn cost (the fixed point is first-order accurate at worst).
+pub const LONG_TURN_MARGIN: f64 = 1.1;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum ExactMethod {
+    FixedPoint,
+    Shooting,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Residuals {
+    /// Initial-state mismatch, positions over `R0` and heading in rad (infinity norm).
+    pub boundary: f64,
+    /// `|H(0)|`; `H = 0` on the whole optimal path.
+    pub hamiltonian: f64,
+    /// `|c(t_f)|`, zero by the transversality condition `mu_theta(t_f) = 0`.
+    pub terminal_control: f64,
+}
+
+#[derive(Debug, Clone)]
+pub enum Path {
+    FixedPoint(FixedPoint),
+    Shooting(Box<Extremal>),
+}
+
+#[derive(Debug, Clone)]
+pub struct ExactSolution {
+    pub method: ExactMethod,
+    pub time_s: f64,
+    pub cost: f64,
+    /// `theta_c = atan2(mu_y, mu_x)`, the heading the optimal path ends on.
+    pub collision_heading_rad: f64,
+    pub mu_x: f64,
+    pub mu_y: f64,
+    pub initial_control: f64,
+    /// Unwrapped `theta0 - theta_c`; beyond pi in magnitude for the long turn.
+    pub heading_error0_rad: f64,
+    pub turn_direction: TurnDirection,
+    pub long_turn: bool,
+    pub hard_bound_active: bool,
+    pub iterations: usize,
+    pub residuals: Residuals,
+    pub path: Path,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub enum ExactFailure {
+    NoIntercept(NoIntercept),
+    NotConverged { boundary_residual: f64 },
+}
+
+impl std::fmt::Display for ExactFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoIntercept(n) => n.fmt(f),
+            Self::NotConverged { boundary_residual } => write!(
+                f,
+                "the exact solver did not converge (best boundary residual {boundary_residual:.2e})"
+            ),
+        }
+    }
+}
+
+/// A warm start for shooting: the unknowns and the scale of a previous solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    pub unknowns: Unknowns,
+    pub scale: f64,
+    pub heading0_rad: f64,
+}
+
+impl ExactSolution {
+    /// Warm start for the same extremal `elapsed_s` later.
+    pub fn warm_start_after(&self, elapsed_s: f64, scale: f64) -> Option<WarmStart> {
+        match &self.path {
+            Path::Shooting(e) => Some(WarmStart {
+                unknowns: Unknowns { time_s: e.unknowns.time_s - elapsed_s, ..e.unknowns },
+                scale,
+                heading0_rad: 0.0,
+            }),
+            Path::FixedPoint(_) => None,
+        }
+    }
+
+    /// The relative state and control at `t_s` along the optimal path.
+    pub fn state_at(&self, p: &Params, initial: &RelativeState, t_s: f64) -> (RelativeState, f64) {
+        match &self.path {
+            Path::Shooting(e) => {
+                let z = e.state_at(p, t_s);
+                let heading_rad = e.costate.heading_rad() + z[2];
+                (RelativeState { x_m: z[0], y_m: z[1], heading_rad }, shooting::control(p, z[3]))
+            }
+            Path::FixedPoint(fp) => {
+                let law = |t: f64, _s: &RelativeState| fp.layer.control_at(t);
+                let fl = crate::sim::kinematic::fly(p, initial, &law, 0.0, t_s.max(1e-12), false);
+                let s = if t_s > 0.0 { crate::sim::kinematic::relative(&fl.trajectory.last().1) } else { *initial };
+                // A closest-approach event can only stop the flight at the very end.
+                (s, fp.layer.control_at(t_s))
+            }
+        }
+    }
+}
+
+fn from_fixed_point(fp: FixedPoint, long_turn: bool) -> ExactSolution {
+    let c0 = fp.layer.control_at(0.0);
+    let e = fp.course.costate_scale_spm;
+    ExactSolution {
+        method: ExactMethod::FixedPoint,
+        time_s: fp.time_s,
+        cost: fp.cost,
+        collision_heading_rad: fp.heading_rad,
+        mu_x: e * fp.heading_rad.cos(),
+        mu_y: e * fp.heading_rad.sin(),
+        initial_control: c0,
+        heading_error0_rad: fp.heading_error0_rad,
+        turn_direction: TurnDirection::of_control(c0),
+        long_turn,
+        hard_bound_active: fp.layer.hard_bound_active(),
+        iterations: fp.iterations,
+        residuals: Residuals { boundary: 0.0, hamiltonian: 0.0, terminal_control: fp.terminal_control },
+        path: Path::FixedPoint(fp),
+    }
+}
+
+fn from_extremal(p: &Params, solved: shooting::Solved, long_turn: bool) -> ExactSolution {
+    let e = solved.extremal;
+    let z0 = e.initial;
+    let c0 = shooting::control(p, z0[3]);
+    let mu = e.costate;
+    let unsat = -z0[3] * p.uav_speed_mps / (2.0 * p.control_weight * p.turn_radius_m);
+    ExactSolution {
+        method: ExactMethod::Shooting,
+        time_s: e.time_s,
+        cost: e.cost,
+        collision_heading_rad: mu.mu_y.atan2(mu.mu_x),
+        mu_x: mu.mu_x,
+        mu_y: mu.mu_y,
+        initial_control: c0,
+        heading_error0_rad: z0[2],
+        turn_direction: TurnDirection::of_control(c0),
+        long_turn,
+        hard_bound_active: p.hard_bound && unsat.abs() > 1.0,
+        iterations: solved.iterations,
+        residuals: Residuals {
+            boundary: solved.boundary_residual,
+            hamiltonian: shooting::hamiltonian(p, &mu, &z0).abs(),
+            terminal_control: 0.0,
+        },
+        path: Path::Shooting(Box::new(e)),
+    }
+}
+
+/// The scale `S` and the warm `w` of a fixed point: `D_f ~ 8 tan(D_exit / 4) exp(-omega t)`
+/// (the separatrix matched to the turning point `c(t_f) = 0`).
+fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
+    let l = &fp.layer;
+    let scale = (-l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0)).exp();
+    let w = l.heading_error0_rad.signum() * 8.0 * (0.25 * l.exit_error_rad).tan();
+    (Unknowns { heading_rad: fp.heading_rad, w, time_s: fp.time_s }, scale)
+}
+
+fn solve_turn(p: &Params, s: &RelativeState, unwrap: f64, warm: Option<WarmStart>) -> Result<ExactSolution, ExactFailure> {
+    let long_turn = unwrap != 0.0;
+    if let Some(w) = warm {
+        return shooting::solve(p, s, w.heading0_rad, w.unknowns, w.scale, SHOOTING_TOL)
+            .map(|sol| from_extremal(p, sol, long_turn))
+            .map_err(|best| ExactFailure::NotConverged {
+                boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual),
+            });
+    }
+    let fp = fixed_point::solve(p, s, unwrap).map_err(ExactFailure::NoIntercept)?;
+    if fp.terminal_control <= FIXED_POINT_TERMINAL_CONTROL_TOL || p.control_weight == 0.0 {
+        return Ok(from_fixed_point(fp, long_turn));
+    }
+    let (unknowns, scale) = shooting_warm_start(&fp);
+    let heading0 = fp.heading_rad + fp.heading_error0_rad;
+    shooting::solve(p, s, heading0, unknowns, scale, SHOOTING_TOL)
+        .map(|sol| from_extremal(p, sol, long_turn))
+        .map_err(|best| ExactFailure::NotConverged { boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual) })
+}
+
+/// The exact optimum from a relative state: both turns, the best kept.
+pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
+    let short = solve_turn(p, s, 0.0, None);
+    let d0 = match &short {
+        Ok(sol) => wrap_angle(sol.heading_error0_rad),
+        Err(_) => match crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m) {
+            Ok(c) => wrap_angle(s.heading_rad - c.heading_rad),
+            Err(n) => return Err(ExactFailure::NoIntercept(n)),
+        },
+    };
+    if d0 == 0.0 || p.uav_speed_mps == 0.0 {
+        return short;
+    }
+    let unwrap = -TAU * d0.signum();
+    let long = match &short {
+        Ok(best) => match fixed_point::solve(p, s, unwrap) {
+            Ok(fp) if fp.cost <= LONG_TURN_MARGIN * best.cost => solve_turn(p, s, unwrap, None),
+            _ => return short,
+        },
+        Err(_) => solve_turn(p, s, unwrap, None),
+    };
+    match (short, long) {
+        (Ok(a), Ok(b)) => Ok(if b.cost < a.cost { b } else { a }),
+        (Ok(a), Err(_)) => Ok(a),
+        (Err(_), Ok(b)) => Ok(b),
+        (Err(a), Err(_)) => Err(a),
+    }
+}
+
+/// Re-solve from a warm start (the optimal-feedback law): Newton from the previous extremal.
+pub fn resolve(p: &Params, s: &RelativeState, warm: WarmStart) -> Result<ExactSolution, ExactFailure> {
+    solve_turn(p, s, 0.0, Some(warm))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spt::tests::paper;
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / b.abs()
+    }
+
+    #[test]
+    fn paper_exact_optimum_matches_notes() {
+        for &(delta, tf, j, method) in
+            &[(0.08, 1.0209949, 1.0291181, ExactMethod::Shooting), (0.02, 1.0157806, 1.0175966, ExactMethod::FixedPoint)]
+        {
+            let (p, s) = paper(delta);
+            let sol = solve(&p, &s).unwrap();
+            assert_eq!(sol.method, method, "delta {delta}");
+            assert!(rel(sol.time_s, tf) < 1e-6, "delta {delta}: t_f {} vs {tf}", sol.time_s);
+            assert!(rel(sol.cost, j) < 1e-6, "delta {delta}: J {} vs {j}", sol.cost);
+            assert!(!sol.long_turn);
+            assert!(sol.residuals.boundary < 1e-10 && sol.residuals.hamiltonian < 1e-9, "{:?}", sol.residuals);
+        }
+    }
+
+    #[test]
+    fn fixed_point_agrees_with_shooting_at_large_layer_ratio() {
+        let (p, s) = paper(0.03);
+        let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
+        let (u, scale) = shooting_warm_start(&fp);
+        let sol = shooting::solve(&p, &s, fp.heading_rad + fp.heading_error0_rad, u, scale, SHOOTING_TOL).unwrap();
+        assert!(rel(sol.extremal.cost, fp.cost) < 1e-10, "{} vs {}", sol.extremal.cost, fp.cost);
+    }
+
+    #[test]
+    fn fixed_point_error_is_second_order_in_its_terminal_control() {
+        // The shooting solver converges across layer ratios 6 to 40, and the fixed point's cost
+        // error is bounded by its own residual squared (plus the solver tolerance).
+        for &d in &[0.16, 0.1, 0.06, 0.04] {
+            let (p, s) = paper(d);
+            let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
+            let (u, scale) = shooting_warm_start(&fp);
+            let sol = shooting::solve(&p, &s, fp.heading_rad + fp.heading_error0_rad, u, scale, SHOOTING_TOL).unwrap();
+            assert!(sol.boundary_residual <= SHOOTING_TOL);
+            assert!(sol.extremal.cost <= fp.cost + 1e-12, "delta {d}");
+            assert!(fp.cost - sol.extremal.cost <= 2.0 * fp.terminal_control.powi(2) + 1e-11, "delta {d}");
+        }
+    }
+}

@@ -1,0 +1,217 @@
+//! The two-point boundary value problem of the exact optimum, by backward shooting.
+//!
+//! The state-costate system is a saddle: integrated forward, errors grow like
+//! `exp(layer ratio)`. Integrated backward from the end, where every condition but the initial
+//! state is known in closed form, it is stable. The end is parameterised by
+//! `(theta_c, w, t_f)`: `(mu_x, mu_y) = M (cos theta_c, sin theta_c)`, the final heading error
+//! `D_f = w S` with the scale `S = exp(-omega t_layer)` from the warm start (so that `w` is of the
+//! order of the heading error, whatever the layer ratio), `mu_theta(t_f) = 0`, `x = y = 0`, and
+//! `H(t_f) = 0` fixes `M = 1 / (v_u cos D_f - v_d cos theta_c)`. Newton's method on the three
+//! initial-state residuals, with a forward-difference Jacobian, solves it; `H` is constant on an
+//! extremal, so `H(0)` measures what the integration left.
+
+use crate::frames::RelativeState;
+use crate::problem::Params;
+use crate::sim::integrators::{dopri5, sample_at, State, StopReason, Tolerances, Trajectory};
+use nalgebra::{Matrix3, Vector3, Vector5};
+
+/// `[x, y, D, mu_theta, integral c^2]` with `D = theta - theta_c`: near the end `D` is far below
+/// the rounding of `theta`, so the heading is carried relative to `theta_c`.
+pub type ExtremalState = Vector5<f64>;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Costate {
+    pub mu_x: f64,
+    pub mu_y: f64,
+}
+
+/// The optimal control from `mu_theta` (saturated under the hard bound).
+pub fn control(p: &Params, mu_theta: f64) -> f64 {
+    let c = -mu_theta * p.uav_speed_mps / (2.0 * p.control_weight * p.turn_radius_m);
+    if p.hard_bound {
+        c.clamp(-1.0, 1.0)
+    } else {
+        c
+    }
+}
+
+impl Costate {
+    pub fn magnitude(&self) -> f64 {
+        self.mu_x.hypot(self.mu_y)
+    }
+    pub fn heading_rad(&self) -> f64 {
+        self.mu_y.atan2(self.mu_x)
+    }
+}
+
+pub fn derivative(p: &Params, mu: &Costate, z: &ExtremalState) -> ExtremalState {
+    let c = control(p, z[3]);
+    let (sin, cos) = (mu.heading_rad() + z[2]).sin_cos();
+    let vu = p.uav_speed_mps;
+    Vector5::new(
+        p.carrier_speed_mps - vu * cos,
+        -vu * sin,
+        p.turn_rate_gain_radps() * c,
+        // -dH/dtheta = -v_u (mu_x sin theta - mu_y cos theta) = -M v_u sin D
+        -vu * mu.magnitude() * z[2].sin(),
+        c * c,
+    )
+}
+
+pub fn hamiltonian(p: &Params, mu: &Costate, z: &ExtremalState) -> f64 {
+    let c = control(p, z[3]);
+    let (sin, cos) = (mu.heading_rad() + z[2]).sin_cos();
+    1.0 + p.control_weight * c * c
+        + mu.mu_x * (p.carrier_speed_mps - p.uav_speed_mps * cos)
+        - mu.mu_y * p.uav_speed_mps * sin
+        + z[3] * p.turn_rate_gain_radps() * c
+}
+
+/// The unknowns of the shooting problem.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unknowns {
+    pub heading_rad: f64,
+    pub w: f64,
+    pub time_s: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Extremal {
+    pub unknowns: Unknowns,
+    pub costate: Costate,
+    /// Backward from `t_f` to 0.
+    pub trajectory: Trajectory<5>,
+    pub time_s: f64,
+    pub cost: f64,
+    pub initial: ExtremalState,
+}
+
+impl Extremal {
+    pub fn state_at(&self, p: &Params, t_s: f64) -> ExtremalState {
+        let mu = self.costate;
+        sample_at(&|_t, z: &State<5>| derivative(p, &mu, z), &self.trajectory, t_s)
+    }
+}
+
+fn tolerances(range_m: f64, t_f: f64) -> Tolerances<5> {
+    let a = 1e-12 * range_m;
+    Tolerances {
+        rtol: 1e-12,
+        // The heading and costate start at tiny values near the end: relative control only.
+        atol: Vector5::new(a, a, 1e-300, 1e-300, 1e-14),
+        max_step: (t_f / 8.0).max(1e-9),
+        max_steps: 100_000,
+    }
+}
+
+/// Integrates one candidate extremal backward; `None` if it is not finite.
+pub fn integrate(p: &Params, u: &Unknowns, scale: f64, range_m: f64, keep: bool) -> Option<Extremal> {
+    if !(u.time_s > 0.0) {
+        return None;
+    }
+    let d_f = u.w * scale;
+    let m = 1.0 / (p.uav_speed_mps * d_f.cos() - p.carrier_speed_mps * u.heading_rad.cos());
+    if !(m.is_finite() && m > 0.0) {
+        return None;
+    }
+    let mu = Costate { mu_x: m * u.heading_rad.cos(), mu_y: m * u.heading_rad.sin() };
+    let end = Vector5::new(0.0, 0.0, d_f, 0.0, 0.0);
+    let tr = dopri5(&|_t, z: &State<5>| derivative(p, &mu, z), u.time_s, end, 0.0, &tolerances(range_m, u.time_s), &[], keep);
+    if tr.stop != StopReason::End {
+        return None;
+    }
+    let z0 = tr.last().1;
+    if !z0.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let integral = -z0[4];
+    Some(Extremal {
+        unknowns: *u,
+        costate: mu,
+        time_s: u.time_s,
+        cost: u.time_s + p.control_weight * integral,
+        initial: z0,
+        trajectory: tr,
+    })
+}
+
+fn residual(e: &Extremal, s: &RelativeState, heading0_rad: f64, range_m: f64) -> Vector3<f64> {
+    Vector3::new(
+        (e.initial[0] - s.x_m) / range_m,
+        (e.initial[1] - s.y_m) / range_m,
+        e.unknowns.heading_rad + e.initial[2] - heading0_rad,
+    )
+}
+
+#[derive(Debug, Clone)]
+pub struct Solved {
+    pub extremal: Extremal,
+    pub iterations: usize,
+    /// Scaled initial-state residual (positions over `R0`, heading in rad), infinity norm.
+    pub boundary_residual: f64,
+}
+
+/// Newton on the backward-shooting residual from a warm start. `heading0_rad` is the unwrapped
+/// initial heading that selects the turn. Returns the best iterate and whether it converged.
+pub fn solve(
+    p: &Params,
+    s: &RelativeState,
+    heading0_rad: f64,
+    warm: Unknowns,
+    scale: f64,
+    tolerance: f64,
+) -> Result<Solved, Option<Solved>> {
+    let r0 = s.range_m();
+    let mut u = warm;
+    let Some(mut e) = integrate(p, &u, scale, r0, false) else { return Err(None) };
+    let mut f = residual(&e, s, heading0_rad, r0);
+    for it in 0..30 {
+        let norm = f.amax();
+        if norm <= tolerance {
+            let extremal = integrate(p, &u, scale, r0, true).expect("the converged extremal integrates again");
+            return Ok(Solved { extremal, iterations: it, boundary_residual: norm });
+        }
+        // Forward differences: steps near the square root of the integration accuracy.
+        let steps = [1e-7, 1e-7 * u.w.abs().max(1e-3), 1e-7 * u.time_s];
+        let mut jac = Matrix3::zeros();
+        for k in 0..3 {
+            let mut v = u;
+            match k {
+                0 => v.heading_rad += steps[0],
+                1 => v.w += steps[1],
+                _ => v.time_s += steps[2],
+            }
+            let Some(ev) = integrate(p, &v, scale, r0, false) else { return Err(None) };
+            jac.set_column(k, &((residual(&ev, s, heading0_rad, r0) - f) / steps[k]));
+        }
+        let Some(step) = jac.lu().solve(&(-f)) else { break };
+        // Damped: halve the step until the residual falls.
+        let mut lambda = 1.0;
+        let mut accepted = false;
+        for _ in 0..12 {
+            let v = Unknowns {
+                heading_rad: u.heading_rad + lambda * step[0],
+                w: u.w + lambda * step[1],
+                time_s: u.time_s + lambda * step[2],
+            };
+            if let Some(ev) = integrate(p, &v, scale, r0, false) {
+                let fv = residual(&ev, s, heading0_rad, r0);
+                if fv.amax() < norm {
+                    u = v;
+                    e = ev;
+                    f = fv;
+                    accepted = true;
+                    break;
+                }
+            }
+            lambda *= 0.5;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    let _ = e;
+    let norm = f.amax();
+    let extremal = integrate(p, &u, scale, r0, true);
+    Err(extremal.map(|extremal| Solved { extremal, iterations: 30, boundary_residual: norm }))
+}

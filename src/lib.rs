@@ -9,3 +9,5 @@ pub mod problem;
 pub mod sim;
 pub mod spt;
 pub mod optimal;
+pub mod planner;
+pub mod guidance;

@@ -95,11 +95,11 @@ pub struct WarmStart {
 
 impl ExactSolution {
     /// Warm start for the same extremal `elapsed_s` later.
-    pub fn warm_start_after(&self, elapsed_s: f64, scale: f64) -> Option<WarmStart> {
+    pub fn warm_start_after(&self, elapsed_s: f64) -> Option<WarmStart> {
         match &self.path {
             Path::Shooting(e) => Some(WarmStart {
                 unknowns: Unknowns { time_s: e.unknowns.time_s - elapsed_s, ..e.unknowns },
-                scale,
+                scale: e.scale,
                 heading0_rad: 0.0,
             }),
             Path::FixedPoint(_) => None,

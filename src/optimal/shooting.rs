@@ -78,6 +78,8 @@ pub struct Unknowns {
 #[derive(Debug, Clone)]
 pub struct Extremal {
     pub unknowns: Unknowns,
+    /// `S` of `D_f = w S`.
+    pub scale: f64,
     pub costate: Costate,
     /// Backward from `t_f` to 0.
     pub trajectory: Trajectory<5>,
@@ -127,6 +129,7 @@ pub fn integrate(p: &Params, u: &Unknowns, scale: f64, range_m: f64, keep: bool)
     let integral = -z0[4];
     Some(Extremal {
         unknowns: *u,
+        scale,
         costate: mu,
         time_s: u.time_s,
         cost: u.time_s + p.control_weight * integral,

@@ -1,0 +1,87 @@
+//! Guidance laws behind one trait: each maps the current relative state to a command. Guidance
+//! depends only on the setup and the latest state (and, for the optimal law, a warm start that
+//! only speeds it up), so a session can move between servers without losing anything.
+
+mod laws;
+
+pub use laws::{OptimalFeedback, SptClosedLoop, SptOpenLoop};
+
+use crate::frames::RelativeState;
+use crate::problem::Params;
+
+/// Heading error below which the vehicle counts as on course (about 0.57 degrees).
+pub const ON_COURSE_HEADING_ERROR_RAD: f64 = 0.01;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Phase {
+    Aligning,
+    OnCourse,
+    Captured,
+    NoIntercept,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Command {
+    /// `c`, the control of eq 10.
+    pub control: f64,
+    pub turn_rate_radps: f64,
+    /// Relative frame; the edge maps it to the world.
+    pub commanded_heading_rad: f64,
+    /// `v_u * turn rate`: what the inner loop must generate.
+    pub normal_accel_mps2: f64,
+    pub time_to_go_s: f64,
+    pub range_m: f64,
+    pub phase: Phase,
+    pub detail: Option<String>,
+}
+
+impl Command {
+    pub fn new(p: &Params, s: &RelativeState, control: f64, heading_rad: f64, time_to_go_s: f64, phase: Phase) -> Self {
+        let turn_rate_radps = p.turn_rate_gain_radps() * control;
+        Self {
+            control,
+            turn_rate_radps,
+            commanded_heading_rad: heading_rad,
+            normal_accel_mps2: p.uav_speed_mps * turn_rate_radps,
+            time_to_go_s,
+            range_m: s.range_m(),
+            phase,
+            detail: None,
+        }
+    }
+
+    pub fn captured(p: &Params, s: &RelativeState) -> Self {
+        Self::new(p, s, 0.0, s.heading_rad, 0.0, Phase::Captured)
+    }
+}
+
+pub trait GuidanceLaw: Send {
+    /// The command at time `t_s` (seconds since the law started) from the state `s`.
+    fn command(&mut self, t_s: f64, s: &RelativeState) -> Command;
+}
+
+/// The phase from a heading error, once capture and feasibility are settled.
+pub fn phase_of(heading_error_rad: f64) -> Phase {
+    if heading_error_rad.abs() > ON_COURSE_HEADING_ERROR_RAD {
+        Phase::Aligning
+    } else {
+        Phase::OnCourse
+    }
+}
+
+/// Which law a session runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum LawKind {
+    SptOpenLoop,
+    SptClosedLoop,
+    OptimalFeedback,
+}
+
+/// Builds a law; the open loop is fixed by the state it starts from.
+pub fn make_law(kind: LawKind, p: Params, capture_radius_m: f64, s0: &RelativeState) -> Box<dyn GuidanceLaw> {
+    match kind {
+        LawKind::SptOpenLoop => Box::new(SptOpenLoop::new(p, capture_radius_m, s0)),
+        LawKind::SptClosedLoop => Box::new(SptClosedLoop { params: p, capture_radius_m }),
+        LawKind::OptimalFeedback => Box::new(OptimalFeedback::new(p, capture_radius_m)),
+    }
+}

@@ -1,0 +1,358 @@
+//! Planning: method selection (AUTO), the SPT flown in the simulator, the exact optimum, and
+//! the plan in the world frame with its diagnostics and a uniformly sampled trajectory.
+
+use crate::feasibility::{assess, Feasibility, NoIntercept};
+use crate::frames::RelativeState;
+use crate::optimal::{self, ExactFailure, ExactMethod, ExactSolution, Residuals};
+use crate::problem::{check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations};
+use crate::sim::kinematic::FlightEnd;
+use crate::spt::{self, Form, SptPrediction, TurnDirection};
+use nalgebra::Vector2;
+
+/// AUTO takes the closed-loop SPT at or above this layer ratio: there its cost is within about
+/// 1e-6 of the optimum (third order in delta, notes section 5) and it is a feedback law.
+pub const AUTO_MIN_LAYER_RATIO: f64 = 20.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    Auto,
+    SptOpenLoop,
+    SptClosedLoop,
+    Optimal,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanRequest {
+    pub scenario: Scenario,
+    pub method: Method,
+    pub trajectory_samples: u32,
+    /// Also solve the exact problem for an SPT method, to report the optimality gap.
+    pub compare_with_optimal: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Diagnostics {
+    pub delta: f64,
+    pub layer_ratio: f64,
+    pub hard_bound_active: bool,
+    pub turn_direction: TurnDirection,
+    pub turn_duration_s: f64,
+    /// Initial heading error from the collision course (wrapped).
+    pub heading_error_rad: f64,
+    pub predicted_time_s: f64,
+    pub predicted_cost: f64,
+    /// The slower UAV's double root: the intercept exists only on the exact collision line.
+    pub tangent: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct OptimalSummary {
+    pub time_s: f64,
+    pub cost: f64,
+    pub method: ExactMethod,
+    pub iterations: usize,
+    pub long_turn: bool,
+    pub residuals: Residuals,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Sample {
+    pub time_s: f64,
+    pub uav_position_m: Vector2<f64>,
+    pub uav_heading_rad: f64,
+    pub carrier_position_m: Vector2<f64>,
+    pub control: f64,
+    pub range_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Plan {
+    pub method_used: Method,
+    pub method_reason: String,
+    pub time_to_intercept_s: f64,
+    pub cost: f64,
+    /// World-frame heading of the final straight leg.
+    pub collision_heading_rad: f64,
+    /// Range at the end of the simulated flight (SPT methods).
+    pub miss_distance_m: Option<f64>,
+    pub captured: bool,
+    pub diagnostics: Diagnostics,
+    pub optimal: Option<OptimalSummary>,
+    /// `(cost - optimal cost) / optimal cost`.
+    pub optimality_gap: Option<f64>,
+    pub trajectory: Vec<Sample>,
+    pub warnings: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanError {
+    Invalid(InvalidInput),
+    NoIntercept(NoIntercept),
+    NotConverged { boundary_residual: f64 },
+}
+
+impl std::fmt::Display for PlanError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Invalid(e) => e.fmt(f),
+            Self::NoIntercept(n) => n.fmt(f),
+            Self::NotConverged { boundary_residual } => {
+                ExactFailure::NotConverged { boundary_residual: *boundary_residual }.fmt(f)
+            }
+        }
+    }
+}
+
+impl From<ExactFailure> for PlanError {
+    fn from(e: ExactFailure) -> Self {
+        match e {
+            ExactFailure::NoIntercept(n) => Self::NoIntercept(n),
+            ExactFailure::NotConverged { boundary_residual } => Self::NotConverged { boundary_residual },
+        }
+    }
+}
+
+/// Uniform sample times on `[0, t_end]`, both ends included.
+pub fn sample_times(n: u32, t_end: f64) -> impl Iterator<Item = f64> {
+    (0..n).map(move |i| if n == 1 { 0.0 } else { t_end * i as f64 / (n - 1) as f64 })
+}
+
+fn world_sample(problem: &Problem, scenario: &Scenario, t: f64, s: &RelativeState, control: f64) -> Sample {
+    let carrier = scenario.carrier.position_m + scenario.carrier.velocity_mps * t;
+    let uav = carrier - problem.frame.vector_to_world(Vector2::new(s.x_m, s.y_m));
+    Sample {
+        time_s: t,
+        uav_position_m: uav,
+        uav_heading_rad: problem.frame.heading_to_world(s.heading_rad),
+        carrier_position_m: carrier,
+        control,
+        range_m: s.range_m(),
+    }
+}
+
+fn diagnostics(pred: &SptPrediction) -> Diagnostics {
+    Diagnostics {
+        delta: pred.delta,
+        layer_ratio: pred.layer_ratio,
+        hard_bound_active: pred.layer.hard_bound_active(),
+        turn_direction: pred.turn_direction,
+        turn_duration_s: pred.turn_duration_s,
+        heading_error_rad: pred.layer.heading_error0_rad,
+        predicted_time_s: pred.predicted_time_s,
+        predicted_cost: pred.predicted_cost,
+        tangent: pred.outer.tangent,
+    }
+}
+
+fn summary(sol: &ExactSolution) -> OptimalSummary {
+    OptimalSummary {
+        time_s: sol.time_s,
+        cost: sol.cost,
+        method: sol.method,
+        iterations: sol.iterations,
+        long_turn: sol.long_turn,
+        residuals: sol.residuals,
+    }
+}
+
+pub fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
+    let mut v = Violations::default();
+    check_trajectory_samples(&mut v, req.trajectory_samples);
+    match (req.scenario.validate(), v.into_result(())) {
+        (Ok(p), Ok(())) => Ok(p),
+        (Err(mut a), Err(b)) => {
+            a.violations.extend(b.violations);
+            Err(a)
+        }
+        (Err(a), Ok(())) | (Ok(_), Err(a)) => Err(a),
+    }
+}
+
+/// Plans an intercept. An impossible intercept is an `Err(PlanError::NoIntercept)`, a normal
+/// answer with its reason.
+pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
+    let problem = validate(req).map_err(PlanError::Invalid)?;
+    let p: Params = problem.params;
+    let s0 = problem.initial;
+    let scenario = &req.scenario;
+    let mut warnings = problem.warnings.clone();
+    let feas = assess(p.uav_speed_mps, p.carrier_speed_mps, s0.x_m, s0.y_m, problem.capture_radius_m);
+    let course = match feas {
+        Feasibility::NoIntercept(n) => return Err(PlanError::NoIntercept(n)),
+        Feasibility::AlreadyCaptured { range_m } => {
+            warnings.push(format!("already captured: range {range_m:.3} m is within the capture radius"));
+            let sample = world_sample(&problem, scenario, 0.0, &s0, 0.0);
+            return Ok(Plan {
+                method_used: req.method,
+                method_reason: "already within the capture radius".into(),
+                time_to_intercept_s: 0.0,
+                cost: 0.0,
+                collision_heading_rad: scenario.uav.heading_rad,
+                miss_distance_m: Some(range_m),
+                captured: true,
+                diagnostics: Diagnostics {
+                    delta: p.turn_radius_m / range_m,
+                    layer_ratio: 0.0,
+                    hard_bound_active: false,
+                    turn_direction: TurnDirection::Straight,
+                    turn_duration_s: 0.0,
+                    heading_error_rad: 0.0,
+                    predicted_time_s: 0.0,
+                    predicted_cost: 0.0,
+                    tangent: false,
+                },
+                optimal: None,
+                optimality_gap: None,
+                trajectory: sample_times(req.trajectory_samples.min(1), 0.0).map(|_| sample).collect(),
+                warnings,
+            });
+        }
+        Feasibility::Intercept(c) => c,
+    };
+    if p.uav_speed_mps == 0.0 {
+        return Ok(stationary_plan(req, &problem, course.time_s, warnings));
+    }
+    let pred = spt::predict(&p, &s0).map_err(PlanError::NoIntercept)?;
+    if pred.outer.tangent {
+        warnings.push("tangent case: the intercept exists only on the exact collision course; any error misses".into());
+    }
+    let (method, reason) = match req.method {
+        Method::Auto if pred.layer_ratio >= AUTO_MIN_LAYER_RATIO && !pred.outer.tangent => (
+            Method::SptClosedLoop,
+            format!(
+                "AUTO chose the closed-loop SPT: layer ratio {:.1} >= {AUTO_MIN_LAYER_RATIO}, where its cost is within about 1e-6 of the optimum",
+                pred.layer_ratio
+            ),
+        ),
+        Method::Auto => (
+            Method::Optimal,
+            format!(
+                "AUTO chose the exact optimum: layer ratio {:.1} < {AUTO_MIN_LAYER_RATIO}, where the SPT is not accurate",
+                pred.layer_ratio
+            ),
+        ),
+        m => (m, "requested".into()),
+    };
+    let exact = if method == Method::Optimal || req.compare_with_optimal {
+        Some(optimal::solve(&p, &s0))
+    } else {
+        None
+    };
+    let diagnostics = diagnostics(&pred);
+    let n = req.trajectory_samples;
+    if method == Method::Optimal {
+        let sol = exact.expect("solved above")?;
+        if sol.long_turn {
+            warnings.push("the optimum turns the long way round".into());
+        }
+        let trajectory = sample_times(n, sol.time_s)
+            .map(|t| {
+                let (s, c) = sol.state_at(&p, &s0, t);
+                world_sample(&problem, scenario, t, &s, c)
+            })
+            .collect();
+        return Ok(Plan {
+            method_used: method,
+            method_reason: reason,
+            time_to_intercept_s: sol.time_s,
+            cost: sol.cost,
+            collision_heading_rad: problem.frame.heading_to_world(sol.collision_heading_rad),
+            miss_distance_m: None,
+            captured: true,
+            diagnostics,
+            optimal: Some(summary(&sol)),
+            optimality_gap: Some(0.0),
+            trajectory,
+            warnings,
+        });
+    }
+    let form = if method == Method::SptOpenLoop { Form::OpenLoop } else { Form::ClosedLoop };
+    let flight = spt::fly_spt(&p, &s0, &pred, form, problem.capture_radius_m, n > 0);
+    let captured = flight.end == FlightEnd::Captured;
+    match flight.end {
+        FlightEnd::Captured => {}
+        FlightEnd::ClosestApproach => warnings.push(format!(
+            "the flown law misses: closest approach {:.3} m is outside the capture radius {:.3} m",
+            flight.range_m, problem.capture_radius_m
+        )),
+        FlightEnd::TimeLimit | FlightEnd::Failed => warnings.push(format!(
+            "the flown law had not reached a closest approach after {:.3} s (range {:.3} m)",
+            flight.time_s, flight.range_m
+        )),
+    }
+    let (optimal, gap) = match exact {
+        Some(Ok(sol)) => (Some(summary(&sol)), Some((flight.cost - sol.cost) / sol.cost)),
+        Some(Err(e)) => {
+            warnings.push(format!("no exact comparison: {e}"));
+            (None, None)
+        }
+        None => (None, None),
+    };
+    let law_pred = pred;
+    let trajectory = sample_times(n, flight.time_s)
+        .map(|t| {
+            let st = match form {
+                Form::OpenLoop => flight.state_at(&p, &spt::open_loop_law(&law_pred), t),
+                Form::ClosedLoop => flight.state_at(&p, &spt::closed_loop_law(&p), t),
+            };
+            let s = crate::sim::kinematic::relative(&st);
+            let c = match form {
+                Form::OpenLoop => law_pred.layer.control_at(t),
+                Form::ClosedLoop => spt::feedback(&p, &s).control,
+            };
+            world_sample(&problem, scenario, t, &s, c)
+        })
+        .collect();
+    Ok(Plan {
+        method_used: method,
+        method_reason: reason,
+        time_to_intercept_s: flight.time_s,
+        cost: flight.cost,
+        collision_heading_rad: problem.frame.heading_to_world(pred.outer.heading_rad),
+        miss_distance_m: Some(flight.range_m),
+        captured,
+        diagnostics,
+        optimal,
+        optimality_gap: gap,
+        trajectory,
+        warnings,
+    })
+}
+
+/// A UAV that cannot move waits for the carrier to run through the capture radius.
+fn stationary_plan(req: &PlanRequest, problem: &Problem, time_s: f64, mut warnings: Vec<String>) -> Plan {
+    warnings.push("the UAV has zero speed: it waits while the carrier's track passes through it".into());
+    let s0 = problem.initial;
+    let vd = problem.params.carrier_speed_mps;
+    let trajectory = sample_times(req.trajectory_samples, time_s)
+        .map(|t| {
+            let s = RelativeState { x_m: s0.x_m + vd * t, ..s0 };
+            world_sample(problem, &req.scenario, t, &s, 0.0)
+        })
+        .collect();
+    let end = RelativeState { x_m: s0.x_m + vd * time_s, ..s0 };
+    Plan {
+        method_used: req.method,
+        method_reason: "a stationary UAV cannot turn: every method waits".into(),
+        time_to_intercept_s: time_s,
+        cost: time_s,
+        collision_heading_rad: req.scenario.uav.heading_rad,
+        miss_distance_m: Some(end.range_m()),
+        captured: true,
+        diagnostics: Diagnostics {
+            delta: problem.params.turn_radius_m / s0.range_m(),
+            layer_ratio: 0.0,
+            hard_bound_active: false,
+            turn_direction: TurnDirection::Straight,
+            turn_duration_s: 0.0,
+            heading_error_rad: 0.0,
+            predicted_time_s: time_s,
+            predicted_cost: time_s,
+            tangent: false,
+        },
+        optimal: None,
+        optimality_gap: None,
+        trajectory,
+        warnings,
+    }
+}

@@ -21,8 +21,8 @@ use std::f64::consts::TAU;
 pub const FIXED_POINT_TERMINAL_CONTROL_TOL: f64 = 1e-7;
 /// Newton's tolerance on the initial-state residual (positions over `R0`, heading in rad).
 pub const SHOOTING_TOL: f64 = 1e-11;
-/// The long turn is refined only when its fixed-point cost is within this factor of the best
-/// short-turn cost (the fixed point is first-order accurate at worst).
+/// The long turn is skipped when its (accurate) fixed-point cost exceeds the best short-turn cost
+/// by this factor.
 pub const LONG_TURN_MARGIN: f64 = 1.1;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -183,24 +183,71 @@ fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
     (Unknowns { heading_rad: fp.heading_rad, w, time_s: fp.time_s }, scale)
 }
 
+/// Below this layer ratio the fixed point is too rough a warm start (its turn can land Newton on
+/// another extremal): the branch is continued from a smaller turn radius instead.
+pub const CONTINUATION_LAYER_RATIO: f64 = 30.0;
+/// Steps of the continuation in the turn radius.
+const CONTINUATION_STEPS: usize = 8;
+
+fn not_converged(best: Option<shooting::Solved>) -> ExactFailure {
+    ExactFailure::NotConverged { boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual) }
+}
+
+/// Shooting from a fixed point at the problem's own turn radius.
+fn shoot_from_fixed_point(p: &Params, s: &RelativeState, fp: &FixedPoint) -> Result<shooting::Solved, ExactFailure> {
+    let (unknowns, scale) = shooting_warm_start(fp);
+    shooting::solve(p, s, fp.heading_rad + fp.heading_error0_rad, unknowns, scale, SHOOTING_TOL).map_err(not_converged)
+}
+
+/// The branch of a turn followed from a turn radius small enough for the fixed point to be
+/// exact (layer ratio `CONTINUATION_LAYER_RATIO`) up to the problem's, in geometric steps, each
+/// Newton solve warm-started from the last with `D_f` carried over.
+fn shoot_by_continuation(p: &Params, s: &RelativeState, unwrap: f64, layer_ratio: f64) -> Result<shooting::Solved, ExactFailure> {
+    let f0 = (layer_ratio / CONTINUATION_LAYER_RATIO).clamp(1e-3, 1.0);
+    let scaled = |k: usize| Params {
+        turn_radius_m: p.turn_radius_m * f0.powf(1.0 - k as f64 / CONTINUATION_STEPS as f64),
+        ..*p
+    };
+    let q = scaled(0);
+    let fp = fixed_point::solve(&q, s, unwrap).map_err(ExactFailure::NoIntercept)?;
+    let heading0 = fp.heading_rad + fp.heading_error0_rad;
+    let mut sol = shoot_from_fixed_point(&q, s, &fp)?;
+    for k in 1..=CONTINUATION_STEPS {
+        let q = scaled(k);
+        let e = &sol.extremal;
+        let d_f = e.unknowns.w * e.scale;
+        let gain = crate::spt::layer_gain(e.costate.magnitude(), q.uav_speed_mps, q.control_weight);
+        let scale = (-0.5 * q.turn_rate_gain_radps() * gain * e.time_s).exp();
+        let warm = Unknowns { w: d_f / scale, ..e.unknowns };
+        sol = shooting::solve(&q, s, heading0, warm, scale, SHOOTING_TOL).map_err(not_converged)?;
+    }
+    Ok(sol)
+}
+
 fn solve_turn(p: &Params, s: &RelativeState, unwrap: f64, warm: Option<WarmStart>) -> Result<ExactSolution, ExactFailure> {
     let long_turn = unwrap != 0.0;
     if let Some(w) = warm {
         return shooting::solve(p, s, w.heading0_rad, w.unknowns, w.scale, SHOOTING_TOL)
             .map(|sol| from_extremal(p, sol, long_turn))
-            .map_err(|best| ExactFailure::NotConverged {
-                boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual),
-            });
+            .map_err(not_converged);
     }
     let fp = fixed_point::solve(p, s, unwrap).map_err(ExactFailure::NoIntercept)?;
     if fp.terminal_control <= FIXED_POINT_TERMINAL_CONTROL_TOL || p.control_weight == 0.0 {
         return Ok(from_fixed_point(fp, long_turn));
     }
-    let (unknowns, scale) = shooting_warm_start(&fp);
-    let heading0 = fp.heading_rad + fp.heading_error0_rad;
-    shooting::solve(p, s, heading0, unknowns, scale, SHOOTING_TOL)
-        .map(|sol| from_extremal(p, sol, long_turn))
-        .map_err(|best| ExactFailure::NotConverged { boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual) })
+    let layer_ratio = fp.layer.layer_rate_radps * (fp.time_s - fp.layer.saturated_s);
+    let direct = shoot_from_fixed_point(p, s, &fp);
+    if layer_ratio >= CONTINUATION_LAYER_RATIO {
+        return direct.map(|sol| from_extremal(p, sol, long_turn));
+    }
+    // At low layer ratios extremals of one turn can be several: keep the cheaper of the branch
+    // continued from a small radius and the one Newton reaches from the fixed point.
+    match (shoot_by_continuation(p, s, unwrap, layer_ratio), direct) {
+        (Ok(a), Ok(b)) => Ok(if b.extremal.cost < a.extremal.cost { b } else { a }),
+        (Ok(a), Err(_)) | (Err(_), Ok(a)) => Ok(a),
+        (Err(e), Err(_)) => Err(e),
+    }
+    .map(|sol| from_extremal(p, sol, long_turn))
 }
 
 /// The exact optimum from a relative state: both turns, the best kept.
@@ -219,8 +266,10 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
     let unwrap = -TAU * d0.signum();
     let long = match &short {
         Ok(best) => match fixed_point::solve(p, s, unwrap) {
-            Ok(fp) if fp.cost <= LONG_TURN_MARGIN * best.cost => solve_turn(p, s, unwrap, None),
-            _ => return short,
+            // The fixed point ranks the turns reliably only when it is accurate itself.
+            Ok(fp) if fp.terminal_control < 1e-3 && fp.cost > LONG_TURN_MARGIN * best.cost => return short,
+            Ok(_) => solve_turn(p, s, unwrap, None),
+            Err(_) => return short,
         },
         Err(_) => solve_turn(p, s, unwrap, None),
     };

@@ -3,6 +3,7 @@
 //! only speeds it up), so a session can move between servers without losing anything.
 
 mod laws;
+pub mod session;
 
 pub use laws::{OptimalFeedback, SptClosedLoop, SptOpenLoop};
 

@@ -186,6 +186,8 @@ fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
 /// Below this layer ratio the fixed point is too rough a warm start (its turn can land Newton on
 /// another extremal): the branch is continued from a smaller turn radius instead.
 pub const CONTINUATION_LAYER_RATIO: f64 = 30.0;
+/// ... or with an initial heading error above this (where turns have several extremals).
+pub const CONTINUATION_HEADING_ERROR_RAD: f64 = 2.0;
 /// Steps of the continuation in the turn radius.
 const CONTINUATION_STEPS: usize = 8;
 
@@ -237,7 +239,8 @@ fn solve_turn(p: &Params, s: &RelativeState, unwrap: f64, warm: Option<WarmStart
     }
     let layer_ratio = fp.layer.layer_rate_radps * (fp.time_s - fp.layer.saturated_s);
     let direct = shoot_from_fixed_point(p, s, &fp);
-    if layer_ratio >= CONTINUATION_LAYER_RATIO {
+    // Several extremals of one turn appear at low layer ratios with large heading errors.
+    if layer_ratio >= CONTINUATION_LAYER_RATIO || (direct.is_ok() && fp.heading_error0_rad.abs() < CONTINUATION_HEADING_ERROR_RAD) {
         return direct.map(|sol| from_extremal(p, sol, long_turn));
     }
     // At low layer ratios extremals of one turn can be several: keep the cheaper of the branch

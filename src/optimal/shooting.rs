@@ -98,7 +98,7 @@ impl Extremal {
 fn tolerances(range_m: f64, t_f: f64) -> Tolerances<5> {
     let a = 1e-12 * range_m;
     Tolerances {
-        rtol: 1e-12,
+        rtol: 1e-11,
         // The heading and costate start at tiny values near the end: relative control only.
         atol: Vector5::new(a, a, 1e-300, 1e-300, 1e-14),
         max_step: (t_f / 8.0).max(1e-9),
@@ -154,8 +154,10 @@ pub struct Solved {
     pub boundary_residual: f64,
 }
 
-/// Newton on the backward-shooting residual from a warm start. `heading0_rad` is the unwrapped
-/// initial heading that selects the turn. Returns the best iterate and whether it converged.
+/// Newton on the backward-shooting residual from a warm start, with one forward-difference
+/// Jacobian and Broyden's rank-one updates after it (each integration is the whole cost).
+/// `heading0_rad` is the unwrapped initial heading that selects the turn. Returns the solution,
+/// or the best iterate when it does not converge.
 pub fn solve(
     p: &Params,
     s: &RelativeState,
@@ -164,57 +166,64 @@ pub fn solve(
     scale: f64,
     tolerance: f64,
 ) -> Result<Solved, Option<Solved>> {
+    const MAX_ITERATIONS: usize = 30;
     let r0 = s.range_m();
+    let to_vec = |u: &Unknowns| Vector3::new(u.heading_rad, u.w, u.time_s);
+    let from_vec = |v: &Vector3<f64>| Unknowns { heading_rad: v[0], w: v[1], time_s: v[2] };
     let mut u = warm;
-    let Some(mut e) = integrate(p, &u, scale, r0, false) else { return Err(None) };
+    let Some(mut e) = integrate(p, &u, scale, r0, true) else { return Err(None) };
     let mut f = residual(&e, s, heading0_rad, r0);
-    for it in 0..30 {
+    let mut jac: Option<Matrix3<f64>> = None;
+    for it in 0..MAX_ITERATIONS {
         let norm = f.amax();
         if norm <= tolerance {
-            let extremal = integrate(p, &u, scale, r0, true).expect("the converged extremal integrates again");
-            return Ok(Solved { extremal, iterations: it, boundary_residual: norm });
+            return Ok(Solved { extremal: e, iterations: it, boundary_residual: norm });
         }
-        // Forward differences: steps near the square root of the integration accuracy.
-        let steps = [1e-7, 1e-7 * u.w.abs().max(1e-3), 1e-7 * u.time_s];
-        let mut jac = Matrix3::zeros();
-        for k in 0..3 {
-            let mut v = u;
-            match k {
-                0 => v.heading_rad += steps[0],
-                1 => v.w += steps[1],
-                _ => v.time_s += steps[2],
+        let j = match jac {
+            Some(j) => j,
+            None => {
+                // Forward differences: steps near the square root of the integration accuracy.
+                let steps = Vector3::new(1e-7, 1e-7 * u.w.abs().max(1e-3), 1e-7 * u.time_s);
+                let mut j = Matrix3::zeros();
+                for k in 0..3 {
+                    let mut v = to_vec(&u);
+                    v[k] += steps[k];
+                    let Some(ev) = integrate(p, &from_vec(&v), scale, r0, false) else { return Err(None) };
+                    j.set_column(k, &((residual(&ev, s, heading0_rad, r0) - f) / steps[k]));
+                }
+                j
             }
-            let Some(ev) = integrate(p, &v, scale, r0, false) else { return Err(None) };
-            jac.set_column(k, &((residual(&ev, s, heading0_rad, r0) - f) / steps[k]));
-        }
-        let Some(step) = jac.lu().solve(&(-f)) else { break };
+        };
+        let Some(step) = j.lu().solve(&(-f)) else { break };
         // Damped: halve the step until the residual falls.
         let mut lambda = 1.0;
-        let mut accepted = false;
+        let mut accepted = None;
         for _ in 0..12 {
-            let v = Unknowns {
-                heading_rad: u.heading_rad + lambda * step[0],
-                w: u.w + lambda * step[1],
-                time_s: u.time_s + lambda * step[2],
-            };
-            if let Some(ev) = integrate(p, &v, scale, r0, false) {
+            let v = from_vec(&(to_vec(&u) + step * lambda));
+            if let Some(ev) = integrate(p, &v, scale, r0, true) {
                 let fv = residual(&ev, s, heading0_rad, r0);
                 if fv.amax() < norm {
-                    u = v;
-                    e = ev;
-                    f = fv;
-                    accepted = true;
+                    accepted = Some((v, ev, fv));
                     break;
                 }
             }
             lambda *= 0.5;
         }
-        if !accepted {
+        let Some((v, ev, fv)) = accepted else {
+            if jac.is_some() {
+                // A stale Broyden Jacobian: take a fresh one and try again.
+                jac = None;
+                continue;
+            }
             break;
-        }
+        };
+        let dx = to_vec(&v) - to_vec(&u);
+        let df = fv - f;
+        jac = Some(j + (df - j * dx) * dx.transpose() / dx.norm_squared());
+        u = v;
+        e = ev;
+        f = fv;
     }
-    let _ = e;
     let norm = f.amax();
-    let extremal = integrate(p, &u, scale, r0, true);
-    Err(extremal.map(|extremal| Solved { extremal, iterations: 30, boundary_residual: norm }))
+    Err(Some(Solved { extremal: e, iterations: MAX_ITERATIONS, boundary_residual: norm }))
 }

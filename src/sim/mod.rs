@@ -5,3 +5,4 @@ pub mod closed_loop;
 pub mod integrators;
 pub mod kinematic;
 pub mod point_mass;
+pub mod scenario;

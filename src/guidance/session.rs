@@ -1,0 +1,125 @@
+//! A guidance session: a validated setup, then one command per telemetry message. Bad telemetry
+//! is rejected with a reason and never ends the session.
+
+use super::{make_law, Command, GuidanceLaw, LawKind};
+use crate::frames::{CarrierState, RelativeFrame, UavState};
+use crate::problem::{check_carrier, check_uav, settings_params, InvalidInput, Params, Violations};
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SessionSetup {
+    pub min_turn_radius_m: f64,
+    pub control_weight: f64,
+    pub hard_control_bound: bool,
+    pub law: LawKind,
+    pub capture_radius_m: f64,
+}
+
+impl SessionSetup {
+    pub fn validate(&self) -> Result<Vec<String>, InvalidInput> {
+        let mut v = Violations::default();
+        v.positive("setup.limits.min_turn_radius_m", self.min_turn_radius_m);
+        v.non_negative("setup.control_weight", self.control_weight);
+        v.positive("setup.capture_radius_m", self.capture_radius_m);
+        let mut warnings = Vec::new();
+        if v.is_empty() {
+            settings_params(1.0, 0.0, self.min_turn_radius_m, self.control_weight, self.hard_control_bound, &mut warnings);
+        }
+        v.into_result(warnings)
+    }
+}
+
+/// A command in the world frame, with the telemetry time echoed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct WorldCommand {
+    pub time_s: f64,
+    pub command: Command,
+}
+
+pub struct Session {
+    setup: SessionSetup,
+    law: Option<(Params, Box<dyn GuidanceLaw>)>,
+    start_time_s: f64,
+    last_time_s: Option<f64>,
+}
+
+impl Session {
+    pub fn new(setup: SessionSetup) -> Result<(Self, Vec<String>), InvalidInput> {
+        let warnings = setup.validate()?;
+        Ok((Self { setup, law: None, start_time_s: 0.0, last_time_s: None }, warnings))
+    }
+
+    pub fn setup(&self) -> &SessionSetup {
+        &self.setup
+    }
+
+    /// One telemetry message. `Err` is a rejection: the message was not used; why.
+    pub fn step(&mut self, time_s: f64, uav: &UavState, carrier: &CarrierState) -> Result<WorldCommand, String> {
+        let mut v = Violations::default();
+        v.finite("telemetry.time_s", time_s);
+        check_uav(&mut v, "telemetry.uav", uav);
+        check_carrier(&mut v, "telemetry.carrier", carrier);
+        v.into_result(()).map_err(|e| e.to_string())?;
+        if let Some(last) = self.last_time_s {
+            if time_s < last {
+                return Err(format!("telemetry.time_s: goes backwards ({time_s} s after {last} s)"));
+            }
+        }
+        let mut ignored = Vec::new();
+        let s = &self.setup;
+        let params = settings_params(
+            uav.speed_mps,
+            carrier.speed_mps(),
+            s.min_turn_radius_m,
+            s.control_weight,
+            s.hard_control_bound,
+            &mut ignored,
+        );
+        let frame = RelativeFrame::of(carrier);
+        let rel = frame.to_relative(uav, carrier);
+        // A law depends on the vehicles' speeds: a change of speed starts it afresh.
+        let rebuild = !matches!(&self.law, Some((p, _)) if *p == params);
+        if rebuild {
+            self.law = Some((params, make_law(s.law, params, s.capture_radius_m, &rel)));
+            self.start_time_s = time_s;
+        }
+        self.last_time_s = Some(time_s);
+        let (_, law) = self.law.as_mut().expect("built above");
+        let mut command = law.command(time_s - self.start_time_s, &rel);
+        command.commanded_heading_rad = frame.heading_to_world(command.commanded_heading_rad);
+        Ok(WorldCommand { time_s, command })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guidance::Phase;
+    use nalgebra::Vector2;
+
+    fn setup(law: LawKind) -> SessionSetup {
+        SessionSetup { min_turn_radius_m: 50.0, control_weight: 1.0, hard_control_bound: true, law, capture_radius_m: 5.0 }
+    }
+
+    #[test]
+    fn rejects_bad_telemetry_and_goes_on() {
+        let (mut s, _) = Session::new(setup(LawKind::SptClosedLoop)).unwrap();
+        let uav = UavState { position_m: Vector2::zeros(), heading_rad: 0.0, speed_mps: 20.0 };
+        let carrier = CarrierState { position_m: Vector2::new(1000.0, 0.0), velocity_mps: Vector2::new(10.0, 0.0) };
+        let c = s.step(1.0, &uav, &carrier).unwrap();
+        assert_eq!(c.command.phase, Phase::OnCourse);
+        assert!((c.command.time_to_go_s - 100.0).abs() < 1e-9);
+        let bad = UavState { speed_mps: f64::NAN, ..uav };
+        assert!(s.step(2.0, &bad, &carrier).unwrap_err().contains("telemetry.uav.speed_mps"));
+        assert!(s.step(0.5, &uav, &carrier).unwrap_err().contains("backwards"));
+        assert!(s.step(2.0, &uav, &carrier).is_ok());
+    }
+
+    #[test]
+    fn bad_setup_names_fields() {
+        let mut bad = setup(LawKind::OptimalFeedback);
+        bad.capture_radius_m = 0.0;
+        bad.min_turn_radius_m = f64::NAN;
+        let e = Session::new(bad).err().unwrap();
+        assert_eq!(e.violations.len(), 2);
+    }
+}

@@ -1,0 +1,259 @@
+//! A closed-loop flight in the world frame: a guidance session flies the UAV (kinematic or
+//! point-mass model) against a constant-velocity carrier, one sample per guidance period.
+
+use super::closed_loop::segment_min_range;
+use super::point_mass::{Actuation, PointMassState, Vehicle};
+use crate::feasibility::collision_course;
+use crate::frames::{CarrierState, UavState};
+use crate::guidance::session::{Session, SessionSetup};
+use crate::guidance::{Command, LawKind, Phase};
+use crate::problem::{check_carrier, check_uav, InvalidInput, Violations};
+use nalgebra::{Vector2, Vector4};
+
+/// Most samples one simulation may produce.
+pub const MAX_SIMULATION_SAMPLES: f64 = 100_000.0;
+/// RK4 sub-steps per sample period.
+const SUBSTEPS: usize = 10;
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Model {
+    Kinematic,
+    PointMass(Vehicle),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationRequest {
+    pub uav: UavState,
+    pub carrier: CarrierState,
+    pub setup: SessionSetup,
+    pub model: Model,
+    pub sample_period_s: f64,
+    /// 0: three times the collision-course time plus two full turns.
+    pub max_duration_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum SimulationEnd {
+    Captured,
+    ClosestApproach,
+    TimeLimit,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SimulationSample {
+    pub time_s: f64,
+    pub uav: UavState,
+    pub carrier: CarrierState,
+    pub command: Command,
+    pub range_m: f64,
+    pub end: Option<SimulationEnd>,
+    pub actuation: Option<Actuation>,
+}
+
+/// Yields samples until the flight ends; the last one carries the end.
+pub struct Simulation {
+    session: Session,
+    model: Model,
+    period_s: f64,
+    max_duration_s: f64,
+    t_s: f64,
+    uav: UavState,
+    speed_ref_mps: f64,
+    carrier: CarrierState,
+    carrier0: Vector2<f64>,
+    min_range_m: f64,
+    initial_range_m: f64,
+    done: bool,
+    pending: Option<SimulationSample>,
+}
+
+impl SimulationRequest {
+    pub fn validate(&self) -> Result<(), InvalidInput> {
+        let mut v = Violations::default();
+        check_uav(&mut v, "uav", &self.uav);
+        check_carrier(&mut v, "carrier", &self.carrier);
+        if let Err(e) = self.setup.validate() {
+            for f in e.violations {
+                v.add(f.field.trim_start_matches("setup."), f.rule);
+            }
+        }
+        v.positive("sample_period_s", self.sample_period_s);
+        v.non_negative("max_duration_s", self.max_duration_s);
+        if v.is_empty() && self.max_duration_s / self.sample_period_s > MAX_SIMULATION_SAMPLES {
+            v.add("max_duration_s", format!("must be at most {MAX_SIMULATION_SAMPLES} sample periods"));
+        }
+        v.into_result(())
+    }
+}
+
+impl Simulation {
+    pub fn new(req: &SimulationRequest) -> Result<Self, InvalidInput> {
+        req.validate()?;
+        let (session, _) = Session::new(req.setup)?;
+        let rel = req.carrier.position_m - req.uav.position_m;
+        let r0 = rel.norm();
+        let max_duration_s = if req.max_duration_s > 0.0 {
+            req.max_duration_s
+        } else {
+            let vu = req.uav.speed_mps.max(1e-9);
+            let course = collision_course(vu, req.carrier.speed_mps(), r0, 0.0).map(|c| c.time_s).unwrap_or(r0 / vu);
+            (3.0 * course + 4.0 * std::f64::consts::TAU * req.setup.min_turn_radius_m / vu + 1.0)
+                .min(MAX_SIMULATION_SAMPLES * req.sample_period_s)
+        };
+        Ok(Self {
+            session,
+            model: req.model,
+            period_s: req.sample_period_s,
+            max_duration_s,
+            t_s: 0.0,
+            uav: req.uav,
+            speed_ref_mps: req.uav.speed_mps,
+            carrier: req.carrier,
+            carrier0: req.carrier.position_m,
+            min_range_m: r0,
+            initial_range_m: r0,
+            done: false,
+            pending: None,
+        })
+    }
+
+    fn sample(&self, command: Command, end: Option<SimulationEnd>, actuation: Option<Actuation>) -> SimulationSample {
+        SimulationSample {
+            time_s: self.t_s,
+            uav: self.uav,
+            carrier: self.carrier,
+            range_m: (self.carrier.position_m - self.uav.position_m).norm(),
+            command,
+            end,
+            actuation,
+        }
+    }
+
+    /// Advances one period under `command`; returns whether capture happened on the way.
+    fn advance(&mut self, turn_rate_radps: f64, capture_radius_m: f64) -> (bool, Option<Actuation>) {
+        let h = self.period_s / SUBSTEPS as f64;
+        let mut last_act = None;
+        for _ in 0..SUBSTEPS {
+            let before = self.carrier.position_m - self.uav.position_m;
+            match self.model {
+                Model::Kinematic => {
+                    let v = self.uav.speed_mps;
+                    let f = |_t: f64, y: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(v * y.z.cos(), v * y.z.sin(), turn_rate_radps);
+                    let y0 = nalgebra::Vector3::new(self.uav.position_m.x, self.uav.position_m.y, self.uav.heading_rad);
+                    let y1 = super::integrators::rk4_step(&f, 0.0, &y0, h);
+                    self.uav.position_m = Vector2::new(y1.x, y1.y);
+                    self.uav.heading_rad = y1.z;
+                }
+                Model::PointMass(vehicle) => {
+                    let s: PointMassState = Vector4::new(self.uav.position_m.x, self.uav.position_m.y, self.uav.heading_rad, self.uav.speed_mps);
+                    let act = vehicle.autopilot(&s, turn_rate_radps, self.speed_ref_mps);
+                    let s1 = vehicle.step(&s, &act, h);
+                    self.uav = UavState { position_m: Vector2::new(s1.x, s1.y), heading_rad: s1.z, speed_mps: s1.w };
+                    last_act = Some(match last_act {
+                        Some(Actuation { thrust_limited, angle_limited, .. }) => Actuation {
+                            thrust_limited: thrust_limited || act.thrust_limited,
+                            angle_limited: angle_limited || act.angle_limited,
+                            ..act
+                        },
+                        None => act,
+                    });
+                }
+            }
+            self.t_s += h;
+            self.carrier.position_m = self.carrier0 + self.carrier.velocity_mps * self.t_s;
+            let after = self.carrier.position_m - self.uav.position_m;
+            let (r, _) = segment_min_range(before, after);
+            self.min_range_m = self.min_range_m.min(r);
+            if r <= capture_radius_m {
+                return (true, last_act);
+            }
+        }
+        (false, last_act)
+    }
+}
+
+impl Iterator for Simulation {
+    type Item = SimulationSample;
+
+    fn next(&mut self) -> Option<SimulationSample> {
+        if let Some(p) = self.pending.take() {
+            return Some(p);
+        }
+        if self.done {
+            return None;
+        }
+        let cmd = match self.session.step(self.t_s, &self.uav, &self.carrier) {
+            Ok(c) => c.command,
+            // The simulator only sends finite, ordered telemetry; a rejection means the model
+            // itself went wrong (for instance the point-mass speed fell to zero).
+            Err(_) => {
+                self.done = true;
+                let c = Command::captured(&crate::problem::Params { uav_speed_mps: 1.0, carrier_speed_mps: 0.0, turn_radius_m: 1.0, control_weight: 1.0, hard_bound: true }, &crate::frames::RelativeState { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 });
+                return Some(self.sample(Command { phase: Phase::NoIntercept, detail: Some("the model left its valid range".into()), ..c }, Some(SimulationEnd::TimeLimit), None));
+            }
+        };
+        let range = (self.carrier.position_m - self.uav.position_m).norm();
+        if cmd.phase == Phase::Captured {
+            self.done = true;
+            return Some(self.sample(cmd, Some(SimulationEnd::Captured), None));
+        }
+        // Closest approach: the range has grown well past its minimum.
+        if range > self.min_range_m + 0.05 * self.initial_range_m && cmd.phase != Phase::Aligning {
+            self.done = true;
+            return Some(self.sample(cmd, Some(SimulationEnd::ClosestApproach), None));
+        }
+        if self.t_s >= self.max_duration_s {
+            self.done = true;
+            return Some(self.sample(cmd, Some(SimulationEnd::TimeLimit), None));
+        }
+        let capture = self.session.setup().capture_radius_m;
+        let here = self.sample(cmd.clone(), None, None);
+        let (captured, act) = self.advance(cmd.turn_rate_radps, capture);
+        let here = SimulationSample { actuation: act, ..here };
+        if captured {
+            self.done = true;
+            let mut c = cmd;
+            c.phase = Phase::Captured;
+            self.pending = Some(self.sample(c, Some(SimulationEnd::Captured), None));
+        }
+        Some(here)
+    }
+}
+
+impl Simulation {
+    pub fn law(&self) -> LawKind {
+        self.session.setup().law
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(model: Model, law: LawKind) -> SimulationRequest {
+        SimulationRequest {
+            uav: UavState { position_m: Vector2::zeros(), heading_rad: 1.0, speed_mps: 15.0 },
+            carrier: CarrierState { position_m: Vector2::new(400.0, 50.0), velocity_mps: Vector2::new(6.0, 0.0) },
+            setup: SessionSetup { min_turn_radius_m: 40.0, control_weight: 2.0, hard_control_bound: true, law, capture_radius_m: 2.0 },
+            model,
+            sample_period_s: 0.1,
+            max_duration_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn kinematic_and_point_mass_flights_capture() {
+        for model in [Model::Kinematic, Model::PointMass(Vehicle::default())] {
+            for law in [LawKind::SptClosedLoop, LawKind::OptimalFeedback] {
+                let samples: Vec<_> = Simulation::new(&req(model, law)).unwrap().collect();
+                let last = samples.last().unwrap();
+                assert_eq!(last.end, Some(SimulationEnd::Captured), "{model:?} {law:?}: range {}", last.range_m);
+                assert!(samples[..samples.len() - 1].iter().all(|s| s.end.is_none()));
+                if let Model::PointMass(_) = model {
+                    // The autopilot held the speed.
+                    assert!(samples.iter().all(|s| (s.uav.speed_mps - 15.0).abs() < 0.5));
+                }
+            }
+        }
+    }
+}

@@ -37,7 +37,9 @@ pub enum NoIntercept {
     CarrierFasterOutOfReach,
     EqualSpeedNotClosing,
     UavStationaryOffTrack,
-    BeyondHorizon { time_s: f64 },
+    BeyondHorizon {
+        time_s: f64,
+    },
     /// The collision course exists but the turn onto it takes so long that the (faster) carrier
     /// has left the UAV's reach by then: the exact problem has no solution.
     EscapesDuringTurn,
@@ -107,7 +109,12 @@ pub fn collision_course(
     let r = x_m.hypot(y_m);
     if r == 0.0 {
         let e = if vu > 0.0 { 1.0 / vu } else { 0.0 };
-        return Ok(CollisionCourse { time_s: 0.0, heading_rad: 0.0, costate_scale_spm: e, tangent: false });
+        return Ok(CollisionCourse {
+            time_s: 0.0,
+            heading_rad: 0.0,
+            costate_scale_spm: e,
+            tangent: false,
+        });
     }
     let equal = (vu - vd).abs() <= SPEED_EQUALITY_REL_TOL * vu.max(vd);
     let a = if equal { 0.0 } else { (vu - vd) * (vu + vd) };
@@ -134,16 +141,25 @@ pub fn collision_course(
     if vu == 0.0 {
         // Only the carrier moves: it must run through the UAV (s = 0 here means y = 0).
         return if y_m == 0.0 {
-            Ok(CollisionCourse { time_s, heading_rad: 0.0, costate_scale_spm: 0.0, tangent: false })
+            Ok(CollisionCourse {
+                time_s,
+                heading_rad: 0.0,
+                costate_scale_spm: 0.0,
+                tangent: false,
+            })
         } else {
             Err(NoIntercept::UavStationaryOffTrack)
         };
     }
-    if !(time_s <= MAX_INTERCEPT_TIME_S) {
+    if time_s.is_nan() || time_s > MAX_INTERCEPT_TIME_S {
         return Err(NoIntercept::BeyondHorizon { time_s });
     }
     let tangent = a < 0.0 && s <= TANGENT_REL_TOL * vu * r;
-    let costate_scale_spm = if s > 0.0 { vu * time_s / s } else { f64::INFINITY };
+    let costate_scale_spm = if s > 0.0 {
+        vu * time_s / s
+    } else {
+        f64::INFINITY
+    };
     Ok(CollisionCourse {
         time_s,
         heading_rad: y_m.atan2(x_m + vd * time_s),
@@ -154,7 +170,13 @@ pub fn collision_course(
 
 /// Feasibility of intercepting from `(x_m, y_m)` with a capture radius. A UAV with zero speed
 /// intercepts only when the carrier's track passes within the capture radius.
-pub fn assess(uav_speed_mps: f64, carrier_speed_mps: f64, x_m: f64, y_m: f64, capture_radius_m: f64) -> Feasibility {
+pub fn assess(
+    uav_speed_mps: f64,
+    carrier_speed_mps: f64,
+    x_m: f64,
+    y_m: f64,
+    capture_radius_m: f64,
+) -> Feasibility {
     let range_m = x_m.hypot(y_m);
     if range_m <= capture_radius_m {
         return Feasibility::AlreadyCaptured { range_m };
@@ -210,7 +232,9 @@ mod tests {
             let ex = x + 45.0 * c.time_s - 80.0 * c.heading_rad.cos() * c.time_s;
             let ey = y - 80.0 * c.heading_rad.sin() * c.time_s;
             assert!(ex.hypot(ey) < 1e-9);
-            assert!((c.costate_scale_spm - 1.0 / (80.0 - 45.0 * c.heading_rad.cos())).abs() < 1e-15);
+            assert!(
+                (c.costate_scale_spm - 1.0 / (80.0 - 45.0 * c.heading_rad.cos())).abs() < 1e-15
+            );
         }
     }
 
@@ -234,17 +258,32 @@ mod tests {
         // Astern: t = R0^2 / (-2 x0 v_d).
         let c = collision_course(10.0, 10.0, -100.0, 50.0).unwrap();
         assert!((c.time_s - 12500.0 / 2000.0).abs() < 1e-12);
-        assert_eq!(collision_course(10.0, 10.0, 100.0, 50.0), Err(NoIntercept::EqualSpeedNotClosing));
-        assert_eq!(collision_course(10.0, 10.0, 0.0, 50.0), Err(NoIntercept::EqualSpeedNotClosing));
+        assert_eq!(
+            collision_course(10.0, 10.0, 100.0, 50.0),
+            Err(NoIntercept::EqualSpeedNotClosing)
+        );
+        assert_eq!(
+            collision_course(10.0, 10.0, 0.0, 50.0),
+            Err(NoIntercept::EqualSpeedNotClosing)
+        );
         // Equal to within rounding is equal.
         let vd = 10.0 * (1.0 - 1e-15);
-        assert_eq!(collision_course(10.0, vd, 100.0, 50.0), Err(NoIntercept::EqualSpeedNotClosing));
+        assert_eq!(
+            collision_course(10.0, vd, 100.0, 50.0),
+            Err(NoIntercept::EqualSpeedNotClosing)
+        );
     }
 
     #[test]
     fn slower_uav() {
-        assert_eq!(collision_course(10.0, 20.0, 100.0, 0.0), Err(NoIntercept::CarrierFasterMovingAway));
-        assert_eq!(collision_course(10.0, 20.0, -100.0, 80.0), Err(NoIntercept::CarrierFasterOutOfReach));
+        assert_eq!(
+            collision_course(10.0, 20.0, 100.0, 0.0),
+            Err(NoIntercept::CarrierFasterMovingAway)
+        );
+        assert_eq!(
+            collision_course(10.0, 20.0, -100.0, 80.0),
+            Err(NoIntercept::CarrierFasterOutOfReach)
+        );
         // Carrier coming head on: t = 100 / 30.
         let c = collision_course(10.0, 20.0, -100.0, 0.0).unwrap();
         assert!((c.time_s - 100.0 / 30.0).abs() < 1e-12);
@@ -259,10 +298,21 @@ mod tests {
     fn stationary_cases() {
         let c = collision_course(20.0, 0.0, 30.0, 40.0).unwrap();
         assert!((c.time_s - 2.5).abs() < 1e-12);
-        assert!(matches!(assess(0.0, 10.0, -100.0, 0.5, 1.0), Feasibility::Intercept(c) if (c.time_s - (100.0 - 0.75f64.sqrt()) / 10.0).abs() < 1e-12));
-        assert!(matches!(assess(0.0, 10.0, -100.0, 2.0, 1.0), Feasibility::NoIntercept(NoIntercept::UavStationaryOffTrack)));
-        assert!(matches!(assess(0.0, 0.0, 10.0, 0.0, 1.0), Feasibility::NoIntercept(_)));
-        assert!(matches!(assess(5.0, 5.0, 0.3, 0.4, 1.0), Feasibility::AlreadyCaptured { .. }));
+        assert!(
+            matches!(assess(0.0, 10.0, -100.0, 0.5, 1.0), Feasibility::Intercept(c) if (c.time_s - (100.0 - 0.75f64.sqrt()) / 10.0).abs() < 1e-12)
+        );
+        assert!(matches!(
+            assess(0.0, 10.0, -100.0, 2.0, 1.0),
+            Feasibility::NoIntercept(NoIntercept::UavStationaryOffTrack)
+        ));
+        assert!(matches!(
+            assess(0.0, 0.0, 10.0, 0.0, 1.0),
+            Feasibility::NoIntercept(_)
+        ));
+        assert!(matches!(
+            assess(5.0, 5.0, 0.3, 0.4, 1.0),
+            Feasibility::AlreadyCaptured { .. }
+        ));
     }
 
     #[test]

@@ -65,7 +65,11 @@ impl RelativeState {
         Vector3::new(self.x_m, self.y_m, self.heading_rad)
     }
     pub fn from_vector(v: &Vector3<f64>) -> Self {
-        Self { x_m: v.x, y_m: v.y, heading_rad: v.z }
+        Self {
+            x_m: v.x,
+            y_m: v.y,
+            heading_rad: v.z,
+        }
     }
 }
 
@@ -77,7 +81,9 @@ pub struct RelativeFrame {
 
 impl RelativeFrame {
     pub fn of(carrier: &CarrierState) -> Self {
-        Self { course_rad: carrier.course_rad() }
+        Self {
+            course_rad: carrier.course_rad(),
+        }
     }
 
     pub fn to_relative(&self, uav: &UavState, carrier: &CarrierState) -> RelativeState {
@@ -114,9 +120,15 @@ mod tests {
 
     #[test]
     fn round_trip_world_relative() {
-        let uav = UavState { position_m: Vector2::new(10.0, -5.0), heading_rad: 2.0, speed_mps: 20.0 };
-        let carrier =
-            CarrierState { position_m: Vector2::new(-300.0, 400.0), velocity_mps: Vector2::new(0.0, 10.0) };
+        let uav = UavState {
+            position_m: Vector2::new(10.0, -5.0),
+            heading_rad: 2.0,
+            speed_mps: 20.0,
+        };
+        let carrier = CarrierState {
+            position_m: Vector2::new(-300.0, 400.0),
+            velocity_mps: Vector2::new(0.0, 10.0),
+        };
         let f = RelativeFrame::of(&carrier);
         let r = f.to_relative(&uav, &carrier);
         // Carrier course is +y (pi/2): the world offset (-310, 405) becomes (405, 310).

@@ -3,11 +3,13 @@
 //! The domain core (frames, validation, feasibility, the SPT and exact planners, the simulator
 //! and the guidance laws) knows nothing of gRPC; `service`, `client` and `cli` are its edges.
 
+pub mod client;
 pub mod feasibility;
 pub mod frames;
-pub mod problem;
-pub mod sim;
-pub mod spt;
+pub mod guidance;
 pub mod optimal;
 pub mod planner;
-pub mod guidance;
+pub mod problem;
+pub mod service;
+pub mod sim;
+pub mod spt;

@@ -4,7 +4,9 @@
 use crate::feasibility::{assess, Feasibility, NoIntercept};
 use crate::frames::RelativeState;
 use crate::optimal::{self, ExactFailure, ExactMethod, ExactSolution, Residuals};
-use crate::problem::{check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations};
+use crate::problem::{
+    check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations,
+};
 use crate::sim::kinematic::FlightEnd;
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
@@ -96,9 +98,10 @@ impl std::fmt::Display for PlanError {
         match self {
             Self::Invalid(e) => e.fmt(f),
             Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { boundary_residual } => {
-                ExactFailure::NotConverged { boundary_residual: *boundary_residual }.fmt(f)
+            Self::NotConverged { boundary_residual } => ExactFailure::NotConverged {
+                boundary_residual: *boundary_residual,
             }
+            .fmt(f),
         }
     }
 }
@@ -107,17 +110,31 @@ impl From<ExactFailure> for PlanError {
     fn from(e: ExactFailure) -> Self {
         match e {
             ExactFailure::NoIntercept(n) => Self::NoIntercept(n),
-            ExactFailure::NotConverged { boundary_residual } => Self::NotConverged { boundary_residual },
+            ExactFailure::NotConverged { boundary_residual } => {
+                Self::NotConverged { boundary_residual }
+            }
         }
     }
 }
 
 /// Uniform sample times on `[0, t_end]`, both ends included.
 pub fn sample_times(n: u32, t_end: f64) -> impl Iterator<Item = f64> {
-    (0..n).map(move |i| if n == 1 { 0.0 } else { t_end * i as f64 / (n - 1) as f64 })
+    (0..n).map(move |i| {
+        if n == 1 {
+            0.0
+        } else {
+            t_end * i as f64 / (n - 1) as f64
+        }
+    })
 }
 
-fn world_sample(problem: &Problem, scenario: &Scenario, t: f64, s: &RelativeState, control: f64) -> Sample {
+fn world_sample(
+    problem: &Problem,
+    scenario: &Scenario,
+    t: f64,
+    s: &RelativeState,
+    control: f64,
+) -> Sample {
     let carrier = scenario.carrier.position_m + scenario.carrier.velocity_mps * t;
     let uav = carrier - problem.frame.vector_to_world(Vector2::new(s.x_m, s.y_m));
     Sample {
@@ -176,11 +193,19 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
     let s0 = problem.initial;
     let scenario = &req.scenario;
     let mut warnings = problem.warnings.clone();
-    let feas = assess(p.uav_speed_mps, p.carrier_speed_mps, s0.x_m, s0.y_m, problem.capture_radius_m);
+    let feas = assess(
+        p.uav_speed_mps,
+        p.carrier_speed_mps,
+        s0.x_m,
+        s0.y_m,
+        problem.capture_radius_m,
+    );
     let course = match feas {
         Feasibility::NoIntercept(n) => return Err(PlanError::NoIntercept(n)),
         Feasibility::AlreadyCaptured { range_m } => {
-            warnings.push(format!("already captured: range {range_m:.3} m is within the capture radius"));
+            warnings.push(format!(
+                "already captured: range {range_m:.3} m is within the capture radius"
+            ));
             let sample = world_sample(&problem, scenario, 0.0, &s0, 0.0);
             return Ok(Plan {
                 method_used: req.method,
@@ -203,7 +228,9 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 },
                 optimal: None,
                 optimality_gap: None,
-                trajectory: sample_times(req.trajectory_samples.min(1), 0.0).map(|_| sample).collect(),
+                trajectory: sample_times(req.trajectory_samples.min(1), 0.0)
+                    .map(|_| sample)
+                    .collect(),
                 warnings,
             });
         }
@@ -266,7 +293,11 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
             warnings,
         });
     }
-    let form = if method == Method::SptOpenLoop { Form::OpenLoop } else { Form::ClosedLoop };
+    let form = if method == Method::SptOpenLoop {
+        Form::OpenLoop
+    } else {
+        Form::ClosedLoop
+    };
     let flight = spt::fly_spt(&p, &s0, &pred, form, problem.capture_radius_m, n > 0);
     let captured = flight.end == FlightEnd::Captured;
     match flight.end {
@@ -281,7 +312,10 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         )),
     }
     let (optimal, gap) = match exact {
-        Some(Ok(sol)) => (Some(summary(&sol)), Some((flight.cost - sol.cost) / sol.cost)),
+        Some(Ok(sol)) => (
+            Some(summary(&sol)),
+            Some((flight.cost - sol.cost) / sol.cost),
+        ),
         Some(Err(e)) => {
             warnings.push(format!("no exact comparison: {e}"));
             (None, None)
@@ -320,17 +354,30 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
 }
 
 /// A UAV that cannot move waits for the carrier to run through the capture radius.
-fn stationary_plan(req: &PlanRequest, problem: &Problem, time_s: f64, mut warnings: Vec<String>) -> Plan {
-    warnings.push("the UAV has zero speed: it waits while the carrier's track passes through it".into());
+fn stationary_plan(
+    req: &PlanRequest,
+    problem: &Problem,
+    time_s: f64,
+    mut warnings: Vec<String>,
+) -> Plan {
+    warnings.push(
+        "the UAV has zero speed: it waits while the carrier's track passes through it".into(),
+    );
     let s0 = problem.initial;
     let vd = problem.params.carrier_speed_mps;
     let trajectory = sample_times(req.trajectory_samples, time_s)
         .map(|t| {
-            let s = RelativeState { x_m: s0.x_m + vd * t, ..s0 };
+            let s = RelativeState {
+                x_m: s0.x_m + vd * t,
+                ..s0
+            };
             world_sample(problem, &req.scenario, t, &s, 0.0)
         })
         .collect();
-    let end = RelativeState { x_m: s0.x_m + vd * time_s, ..s0 };
+    let end = RelativeState {
+        x_m: s0.x_m + vd * time_s,
+        ..s0
+    };
     Plan {
         method_used: req.method,
         method_reason: "a stationary UAV cannot turn: every method waits".into(),

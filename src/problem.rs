@@ -82,7 +82,10 @@ pub struct Violations(Vec<FieldViolation>);
 
 impl Violations {
     pub fn add(&mut self, field: impl Into<String>, rule: impl Into<String>) {
-        self.0.push(FieldViolation { field: field.into(), rule: rule.into() });
+        self.0.push(FieldViolation {
+            field: field.into(),
+            rule: rule.into(),
+        });
     }
 
     /// Adds a violation unless `x` is finite; returns whether it was.
@@ -122,12 +125,20 @@ impl Violations {
 
 pub fn check_trajectory_samples(v: &mut Violations, samples: u32) {
     if samples > MAX_TRAJECTORY_SAMPLES {
-        v.add("trajectory_samples", format!("must be <= {MAX_TRAJECTORY_SAMPLES}"));
+        v.add(
+            "trajectory_samples",
+            format!("must be <= {MAX_TRAJECTORY_SAMPLES}"),
+        );
     }
 }
 
 /// Checks the parts of a scenario that do not depend on the vehicles' states.
-pub fn check_settings(v: &mut Violations, min_turn_radius_m: f64, control_weight: f64, capture_radius_m: f64) {
+pub fn check_settings(
+    v: &mut Violations,
+    min_turn_radius_m: f64,
+    control_weight: f64,
+    capture_radius_m: f64,
+) {
     v.positive("limits.min_turn_radius_m", min_turn_radius_m);
     v.non_negative("control_weight", control_weight);
     v.non_negative("capture_radius_m", capture_radius_m);
@@ -159,7 +170,10 @@ pub fn settings_params(
     // beta = 0 without the hard bound leaves the control unbounded (an impulsive turn): the
     // minimum-time problem is only posed with |c| <= 1, so the bound is applied and said so.
     let hard_bound = if control_weight == 0.0 && !hard_control_bound {
-        warnings.push("control_weight 0 poses the minimum-time problem: the hard bound |c| <= 1 was applied".into());
+        warnings.push(
+            "control_weight 0 poses the minimum-time problem: the hard bound |c| <= 1 was applied"
+                .into(),
+        );
         true
     } else {
         hard_control_bound
@@ -178,7 +192,12 @@ impl Scenario {
         let mut v = Violations::default();
         check_uav(&mut v, "uav", &self.uav);
         check_carrier(&mut v, "carrier", &self.carrier);
-        check_settings(&mut v, self.min_turn_radius_m, self.control_weight, self.capture_radius_m);
+        check_settings(
+            &mut v,
+            self.min_turn_radius_m,
+            self.control_weight,
+            self.capture_radius_m,
+        );
         v.into_result(())?;
         let mut warnings = Vec::new();
         let params = settings_params(
@@ -207,8 +226,15 @@ mod tests {
 
     fn scenario() -> Scenario {
         Scenario {
-            uav: UavState { position_m: Vector2::zeros(), heading_rad: 0.0, speed_mps: 20.0 },
-            carrier: CarrierState { position_m: Vector2::new(1000.0, 0.0), velocity_mps: Vector2::new(10.0, 0.0) },
+            uav: UavState {
+                position_m: Vector2::zeros(),
+                heading_rad: 0.0,
+                speed_mps: 20.0,
+            },
+            carrier: CarrierState {
+                position_m: Vector2::new(1000.0, 0.0),
+                velocity_mps: Vector2::new(10.0, 0.0),
+            },
             min_turn_radius_m: 50.0,
             control_weight: 1.0,
             hard_control_bound: false,

@@ -23,8 +23,15 @@ struct Case {
 }
 
 fn case() -> impl Strategy<Value = Case> {
-    (0.0..1.5f64, -PI..PI, -PI..PI, 0.5..10.0f64, 0.005..0.3f64, any::<bool>()).prop_map(
-        |(ratio, bearing, heading, beta, delta, hard)| Case {
+    (
+        0.0..1.5f64,
+        -PI..PI,
+        -PI..PI,
+        0.5..10.0f64,
+        0.005..0.3f64,
+        any::<bool>(),
+    )
+        .prop_map(|(ratio, bearing, heading, beta, delta, hard)| Case {
             p: Params {
                 uav_speed_mps: V_U,
                 carrier_speed_mps: ratio * V_U,
@@ -32,14 +39,18 @@ fn case() -> impl Strategy<Value = Case> {
                 control_weight: beta,
                 hard_bound: hard,
             },
-            s: RelativeState { x_m: R0 * bearing.cos(), y_m: R0 * bearing.sin(), heading_rad: heading },
-        },
-    )
+            s: RelativeState {
+                x_m: R0 * bearing.cos(),
+                y_m: R0 * bearing.sin(),
+                heading_rad: heading,
+            },
+        })
 }
 
 /// A feasible case whose exact problem is solved (prop_assume rejects the rest).
 fn solved(c: &Case) -> Option<ExactSolution> {
-    let course = collision_course(c.p.uav_speed_mps, c.p.carrier_speed_mps, c.s.x_m, c.s.y_m).ok()?;
+    let course =
+        collision_course(c.p.uav_speed_mps, c.p.carrier_speed_mps, c.s.x_m, c.s.y_m).ok()?;
     if course.tangent {
         return None;
     }
@@ -71,8 +82,15 @@ fn scenario(c: &Case, rotate: f64, shift: Vector2<f64>, mirror: bool) -> Scenari
     let rot = Rotation2::new(rotate);
     let pos = rot * Vector2::new(c.s.x_m, m * c.s.y_m) + shift;
     Scenario {
-        uav: UavState { position_m: shift, heading_rad: m * c.s.heading_rad + rotate, speed_mps: c.p.uav_speed_mps },
-        carrier: CarrierState { position_m: pos, velocity_mps: rot * Vector2::new(c.p.carrier_speed_mps, 0.0) },
+        uav: UavState {
+            position_m: shift,
+            heading_rad: m * c.s.heading_rad + rotate,
+            speed_mps: c.p.uav_speed_mps,
+        },
+        carrier: CarrierState {
+            position_m: pos,
+            velocity_mps: rot * Vector2::new(c.p.carrier_speed_mps, 0.0),
+        },
         min_turn_radius_m: c.p.turn_radius_m,
         control_weight: c.p.control_weight,
         hard_control_bound: c.p.hard_bound,

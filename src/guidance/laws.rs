@@ -17,7 +17,11 @@ pub struct SptOpenLoop {
 
 impl SptOpenLoop {
     pub fn new(params: Params, capture_radius_m: f64, s0: &RelativeState) -> Self {
-        Self { params, capture_radius_m, prediction: spt::predict(&params, s0).ok() }
+        Self {
+            params,
+            capture_radius_m,
+            prediction: spt::predict(&params, s0).ok(),
+        }
     }
 }
 
@@ -32,7 +36,14 @@ impl GuidanceLaw for SptOpenLoop {
             Some(pr) => {
                 let d = pr.layer.heading_error_at(t_s);
                 let ttg = (pr.predicted_time_s - t_s).max(0.0);
-                Command::new(p, s, pr.layer.control_at(t_s), pr.outer.heading_rad, ttg, phase_of(d))
+                Command::new(
+                    p,
+                    s,
+                    pr.layer.control_at(t_s),
+                    pr.outer.heading_rad,
+                    ttg,
+                    phase_of(d),
+                )
             }
         }
     }
@@ -51,8 +62,19 @@ impl GuidanceLaw for SptClosedLoop {
             return Command::captured(p, s);
         }
         let fb = spt::feedback(p, s);
-        let phase = if fb.no_intercept.is_some() { Phase::NoIntercept } else { phase_of(fb.heading_error_rad) };
-        let mut cmd = Command::new(p, s, fb.control, fb.collision_heading_rad, fb.time_to_go_s, phase);
+        let phase = if fb.no_intercept.is_some() {
+            Phase::NoIntercept
+        } else {
+            phase_of(fb.heading_error_rad)
+        };
+        let mut cmd = Command::new(
+            p,
+            s,
+            fb.control,
+            fb.collision_heading_rad,
+            fb.time_to_go_s,
+            phase,
+        );
         cmd.detail = fb.no_intercept.map(|n| n.to_string());
         cmd
     }
@@ -73,12 +95,18 @@ struct Last {
 
 impl OptimalFeedback {
     pub fn new(params: Params, capture_radius_m: f64) -> Self {
-        Self { params, capture_radius_m, last: None }
+        Self {
+            params,
+            capture_radius_m,
+            last: None,
+        }
     }
 
     fn warm_solve(&self, t_s: f64, s: &RelativeState) -> Option<ExactSolution> {
         let last = self.last.as_ref()?;
-        let Path::Shooting(e) = &last.solution.path else { return None };
+        let Path::Shooting(e) = &last.solution.path else {
+            return None;
+        };
         let elapsed = t_s - last.t_s;
         if !(elapsed >= 0.0 && elapsed < e.time_s) {
             return None;
@@ -106,20 +134,35 @@ impl GuidanceLaw for OptimalFeedback {
         match solved {
             Ok(sol) => {
                 let d = wrap_angle(sol.heading_error0_rad);
-                let cmd = Command::new(&p, s, sol.initial_control, sol.collision_heading_rad, sol.time_s, phase_of(d));
+                let cmd = Command::new(
+                    &p,
+                    s,
+                    sol.initial_control,
+                    sol.collision_heading_rad,
+                    sol.time_s,
+                    phase_of(d),
+                );
                 self.last = Some(Last { solution: sol, t_s });
                 cmd
             }
             Err(optimal::ExactFailure::NoIntercept(n)) => {
                 self.last = None;
-                let mut cmd = SptClosedLoop { params: p, capture_radius_m: self.capture_radius_m }.command(t_s, s);
+                let mut cmd = SptClosedLoop {
+                    params: p,
+                    capture_radius_m: self.capture_radius_m,
+                }
+                .command(t_s, s);
                 cmd.phase = Phase::NoIntercept;
                 cmd.detail = Some(n.to_string());
                 cmd
             }
             Err(e) => {
                 self.last = None;
-                let mut cmd = SptClosedLoop { params: p, capture_radius_m: self.capture_radius_m }.command(t_s, s);
+                let mut cmd = SptClosedLoop {
+                    params: p,
+                    capture_radius_m: self.capture_radius_m,
+                }
+                .command(t_s, s);
                 cmd.detail = Some(format!("{e}; sent the closed-loop SPT command"));
                 cmd
             }

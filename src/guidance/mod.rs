@@ -37,7 +37,14 @@ pub struct Command {
 }
 
 impl Command {
-    pub fn new(p: &Params, s: &RelativeState, control: f64, heading_rad: f64, time_to_go_s: f64, phase: Phase) -> Self {
+    pub fn new(
+        p: &Params,
+        s: &RelativeState,
+        control: f64,
+        heading_rad: f64,
+        time_to_go_s: f64,
+        phase: Phase,
+    ) -> Self {
         let turn_rate_radps = p.turn_rate_gain_radps() * control;
         Self {
             control,
@@ -79,10 +86,18 @@ pub enum LawKind {
 }
 
 /// Builds a law; the open loop is fixed by the state it starts from.
-pub fn make_law(kind: LawKind, p: Params, capture_radius_m: f64, s0: &RelativeState) -> Box<dyn GuidanceLaw> {
+pub fn make_law(
+    kind: LawKind,
+    p: Params,
+    capture_radius_m: f64,
+    s0: &RelativeState,
+) -> Box<dyn GuidanceLaw> {
     match kind {
         LawKind::SptOpenLoop => Box::new(SptOpenLoop::new(p, capture_radius_m, s0)),
-        LawKind::SptClosedLoop => Box::new(SptClosedLoop { params: p, capture_radius_m }),
+        LawKind::SptClosedLoop => Box::new(SptClosedLoop {
+            params: p,
+            capture_radius_m,
+        }),
         LawKind::OptimalFeedback => Box::new(OptimalFeedback::new(p, capture_radius_m)),
     }
 }

@@ -22,7 +22,14 @@ impl SessionSetup {
         v.positive("setup.capture_radius_m", self.capture_radius_m);
         let mut warnings = Vec::new();
         if v.is_empty() {
-            settings_params(1.0, 0.0, self.min_turn_radius_m, self.control_weight, self.hard_control_bound, &mut warnings);
+            settings_params(
+                1.0,
+                0.0,
+                self.min_turn_radius_m,
+                self.control_weight,
+                self.hard_control_bound,
+                &mut warnings,
+            );
         }
         v.into_result(warnings)
     }
@@ -45,7 +52,15 @@ pub struct Session {
 impl Session {
     pub fn new(setup: SessionSetup) -> Result<(Self, Vec<String>), InvalidInput> {
         let warnings = setup.validate()?;
-        Ok((Self { setup, law: None, start_time_s: 0.0, last_time_s: None }, warnings))
+        Ok((
+            Self {
+                setup,
+                law: None,
+                start_time_s: 0.0,
+                last_time_s: None,
+            },
+            warnings,
+        ))
     }
 
     pub fn setup(&self) -> &SessionSetup {
@@ -53,7 +68,12 @@ impl Session {
     }
 
     /// One telemetry message. `Err` is a rejection: the message was not used; why.
-    pub fn step(&mut self, time_s: f64, uav: &UavState, carrier: &CarrierState) -> Result<WorldCommand, String> {
+    pub fn step(
+        &mut self,
+        time_s: f64,
+        uav: &UavState,
+        carrier: &CarrierState,
+    ) -> Result<WorldCommand, String> {
         let mut v = Violations::default();
         v.finite("telemetry.time_s", time_s);
         check_uav(&mut v, "telemetry.uav", uav);
@@ -61,7 +81,9 @@ impl Session {
         v.into_result(()).map_err(|e| e.to_string())?;
         if let Some(last) = self.last_time_s {
             if time_s < last {
-                return Err(format!("telemetry.time_s: goes backwards ({time_s} s after {last} s)"));
+                return Err(format!(
+                    "telemetry.time_s: goes backwards ({time_s} s after {last} s)"
+                ));
             }
         }
         let mut ignored = Vec::new();
@@ -97,20 +119,42 @@ mod tests {
     use nalgebra::Vector2;
 
     fn setup(law: LawKind) -> SessionSetup {
-        SessionSetup { min_turn_radius_m: 50.0, control_weight: 1.0, hard_control_bound: true, law, capture_radius_m: 5.0 }
+        SessionSetup {
+            min_turn_radius_m: 50.0,
+            control_weight: 1.0,
+            hard_control_bound: true,
+            law,
+            capture_radius_m: 5.0,
+        }
     }
 
     #[test]
     fn rejects_bad_telemetry_and_goes_on() {
         let (mut s, _) = Session::new(setup(LawKind::SptClosedLoop)).unwrap();
-        let uav = UavState { position_m: Vector2::zeros(), heading_rad: 0.0, speed_mps: 20.0 };
-        let carrier = CarrierState { position_m: Vector2::new(1000.0, 0.0), velocity_mps: Vector2::new(10.0, 0.0) };
+        let uav = UavState {
+            position_m: Vector2::zeros(),
+            heading_rad: 0.0,
+            speed_mps: 20.0,
+        };
+        let carrier = CarrierState {
+            position_m: Vector2::new(1000.0, 0.0),
+            velocity_mps: Vector2::new(10.0, 0.0),
+        };
         let c = s.step(1.0, &uav, &carrier).unwrap();
         assert_eq!(c.command.phase, Phase::OnCourse);
         assert!((c.command.time_to_go_s - 100.0).abs() < 1e-9);
-        let bad = UavState { speed_mps: f64::NAN, ..uav };
-        assert!(s.step(2.0, &bad, &carrier).unwrap_err().contains("telemetry.uav.speed_mps"));
-        assert!(s.step(0.5, &uav, &carrier).unwrap_err().contains("backwards"));
+        let bad = UavState {
+            speed_mps: f64::NAN,
+            ..uav
+        };
+        assert!(s
+            .step(2.0, &bad, &carrier)
+            .unwrap_err()
+            .contains("telemetry.uav.speed_mps"));
+        assert!(s
+            .step(0.5, &uav, &carrier)
+            .unwrap_err()
+            .contains("backwards"));
         assert!(s.step(2.0, &uav, &carrier).is_ok());
     }
 

@@ -40,7 +40,8 @@ fn turn_displacement(layer: &OpenLoopLayer, turn_radius_m: f64) -> Vector2<f64> 
         Vector2::zeros()
     };
     let tail = if layer.gain.is_finite() && layer.gain > 0.0 {
-        (4.0 * turn_radius_m / layer.gain) * Vector2::new((0.5 * ds).cos() - 1.0, s * (0.5 * ds).sin())
+        (4.0 * turn_radius_m / layer.gain)
+            * Vector2::new((0.5 * ds).cos() - 1.0, s * (0.5 * ds).sin())
     } else {
         Vector2::zeros()
     };
@@ -82,7 +83,11 @@ pub fn solve(p: &Params, s: &RelativeState, unwrap: f64) -> Result<FixedPoint, N
                 p.hard_bound,
             );
             let time_s = course.time_s;
-            let terminal_control = if time_s > layer.saturated_s { layer.control_at(time_s).abs() } else { 1.0 };
+            let terminal_control = if time_s > layer.saturated_s {
+                layer.control_at(time_s).abs()
+            } else {
+                1.0
+            };
             return Ok(FixedPoint {
                 course,
                 heading_rad: heading,

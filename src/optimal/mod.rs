@@ -98,7 +98,10 @@ impl ExactSolution {
     pub fn warm_start_after(&self, elapsed_s: f64) -> Option<WarmStart> {
         match &self.path {
             Path::Shooting(e) => Some(WarmStart {
-                unknowns: Unknowns { time_s: e.unknowns.time_s - elapsed_s, ..e.unknowns },
+                unknowns: Unknowns {
+                    time_s: e.unknowns.time_s - elapsed_s,
+                    ..e.unknowns
+                },
                 scale: e.scale,
                 heading0_rad: 0.0,
             }),
@@ -112,12 +115,23 @@ impl ExactSolution {
             Path::Shooting(e) => {
                 let z = e.state_at(p, t_s);
                 let heading_rad = e.costate.heading_rad() + z[2];
-                (RelativeState { x_m: z[0], y_m: z[1], heading_rad }, shooting::control(p, z[3]))
+                (
+                    RelativeState {
+                        x_m: z[0],
+                        y_m: z[1],
+                        heading_rad,
+                    },
+                    shooting::control(p, z[3]),
+                )
             }
             Path::FixedPoint(fp) => {
                 let law = |t: f64, _s: &RelativeState| fp.layer.control_at(t);
                 let fl = crate::sim::kinematic::fly(p, initial, &law, 0.0, t_s.max(1e-12), false);
-                let s = if t_s > 0.0 { crate::sim::kinematic::relative(&fl.trajectory.last().1) } else { *initial };
+                let s = if t_s > 0.0 {
+                    crate::sim::kinematic::relative(&fl.trajectory.last().1)
+                } else {
+                    *initial
+                };
                 // A closest-approach event can only stop the flight at the very end.
                 (s, fp.layer.control_at(t_s))
             }
@@ -141,7 +155,11 @@ fn from_fixed_point(fp: FixedPoint, long_turn: bool) -> ExactSolution {
         long_turn,
         hard_bound_active: fp.layer.hard_bound_active(),
         iterations: fp.iterations,
-        residuals: Residuals { boundary: 0.0, hamiltonian: 0.0, terminal_control: fp.terminal_control },
+        residuals: Residuals {
+            boundary: 0.0,
+            hamiltonian: 0.0,
+            terminal_control: fp.terminal_control,
+        },
         path: Path::FixedPoint(fp),
     }
 }
@@ -180,7 +198,14 @@ fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
     let l = &fp.layer;
     let scale = (-l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0)).exp();
     let w = l.heading_error0_rad.signum() * 8.0 * (0.25 * l.exit_error_rad).tan();
-    (Unknowns { heading_rad: fp.heading_rad, w, time_s: fp.time_s }, scale)
+    (
+        Unknowns {
+            heading_rad: fp.heading_rad,
+            w,
+            time_s: fp.time_s,
+        },
+        scale,
+    )
 }
 
 /// Below this layer ratio the fixed point is too rough a warm start (its turn can land Newton on
@@ -191,20 +216,37 @@ pub const CONTINUATION_HEADING_ERROR_RAD: f64 = 2.0;
 /// Steps of the continuation in the turn radius.
 const CONTINUATION_STEPS: usize = 8;
 
-fn not_converged(best: Option<shooting::Solved>) -> ExactFailure {
-    ExactFailure::NotConverged { boundary_residual: best.map_or(f64::INFINITY, |b| b.boundary_residual) }
+fn not_converged(boundary_residual: f64) -> ExactFailure {
+    ExactFailure::NotConverged { boundary_residual }
 }
 
 /// Shooting from a fixed point at the problem's own turn radius.
-fn shoot_from_fixed_point(p: &Params, s: &RelativeState, fp: &FixedPoint) -> Result<shooting::Solved, ExactFailure> {
+fn shoot_from_fixed_point(
+    p: &Params,
+    s: &RelativeState,
+    fp: &FixedPoint,
+) -> Result<shooting::Solved, ExactFailure> {
     let (unknowns, scale) = shooting_warm_start(fp);
-    shooting::solve(p, s, fp.heading_rad + fp.heading_error0_rad, unknowns, scale, SHOOTING_TOL).map_err(not_converged)
+    shooting::solve(
+        p,
+        s,
+        fp.heading_rad + fp.heading_error0_rad,
+        unknowns,
+        scale,
+        SHOOTING_TOL,
+    )
+    .map_err(not_converged)
 }
 
 /// The branch of a turn followed from a turn radius small enough for the fixed point to be
 /// exact (layer ratio `CONTINUATION_LAYER_RATIO`) up to the problem's, in geometric steps, each
 /// Newton solve warm-started from the last with `D_f` carried over.
-fn shoot_by_continuation(p: &Params, s: &RelativeState, unwrap: f64, layer_ratio: f64) -> Result<shooting::Solved, ExactFailure> {
+fn shoot_by_continuation(
+    p: &Params,
+    s: &RelativeState,
+    unwrap: f64,
+    layer_ratio: f64,
+) -> Result<shooting::Solved, ExactFailure> {
     let f0 = (layer_ratio / CONTINUATION_LAYER_RATIO).clamp(1e-3, 1.0);
     let scaled = |k: usize| Params {
         turn_radius_m: p.turn_radius_m * f0.powf(1.0 - k as f64 / CONTINUATION_STEPS as f64),
@@ -220,13 +262,21 @@ fn shoot_by_continuation(p: &Params, s: &RelativeState, unwrap: f64, layer_ratio
         let d_f = e.unknowns.w * e.scale;
         let gain = crate::spt::layer_gain(e.costate.magnitude(), q.uav_speed_mps, q.control_weight);
         let scale = (-0.5 * q.turn_rate_gain_radps() * gain * e.time_s).exp();
-        let warm = Unknowns { w: d_f / scale, ..e.unknowns };
+        let warm = Unknowns {
+            w: d_f / scale,
+            ..e.unknowns
+        };
         sol = shooting::solve(&q, s, heading0, warm, scale, SHOOTING_TOL).map_err(not_converged)?;
     }
     Ok(sol)
 }
 
-fn solve_turn(p: &Params, s: &RelativeState, unwrap: f64, warm: Option<WarmStart>) -> Result<ExactSolution, ExactFailure> {
+fn solve_turn(
+    p: &Params,
+    s: &RelativeState,
+    unwrap: f64,
+    warm: Option<WarmStart>,
+) -> Result<ExactSolution, ExactFailure> {
     let long_turn = unwrap != 0.0;
     if let Some(w) = warm {
         return shooting::solve(p, s, w.heading0_rad, w.unknowns, w.scale, SHOOTING_TOL)
@@ -240,13 +290,19 @@ fn solve_turn(p: &Params, s: &RelativeState, unwrap: f64, warm: Option<WarmStart
     let layer_ratio = fp.layer.layer_rate_radps * (fp.time_s - fp.layer.saturated_s);
     let direct = shoot_from_fixed_point(p, s, &fp);
     // Several extremals of one turn appear at low layer ratios with large heading errors.
-    if layer_ratio >= CONTINUATION_LAYER_RATIO || (direct.is_ok() && fp.heading_error0_rad.abs() < CONTINUATION_HEADING_ERROR_RAD) {
+    if layer_ratio >= CONTINUATION_LAYER_RATIO
+        || (direct.is_ok() && fp.heading_error0_rad.abs() < CONTINUATION_HEADING_ERROR_RAD)
+    {
         return direct.map(|sol| from_extremal(p, sol, long_turn));
     }
     // At low layer ratios extremals of one turn can be several: keep the cheaper of the branch
     // continued from a small radius and the one Newton reaches from the fixed point.
     match (shoot_by_continuation(p, s, unwrap, layer_ratio), direct) {
-        (Ok(a), Ok(b)) => Ok(if b.extremal.cost < a.extremal.cost { b } else { a }),
+        (Ok(a), Ok(b)) => Ok(if b.extremal.cost < a.extremal.cost {
+            b
+        } else {
+            a
+        }),
         (Ok(a), Err(_)) | (Err(_), Ok(a)) => Ok(a),
         (Err(e), Err(_)) => Err(e),
     }
@@ -258,7 +314,12 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
     let short = solve_turn(p, s, 0.0, None);
     let d0 = match &short {
         Ok(sol) => wrap_angle(sol.heading_error0_rad),
-        Err(_) => match crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m) {
+        Err(_) => match crate::feasibility::collision_course(
+            p.uav_speed_mps,
+            p.carrier_speed_mps,
+            s.x_m,
+            s.y_m,
+        ) {
             Ok(c) => wrap_angle(s.heading_rad - c.heading_rad),
             Err(n) => return Err(ExactFailure::NoIntercept(n)),
         },
@@ -270,7 +331,9 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
     let long = match &short {
         Ok(best) => match fixed_point::solve(p, s, unwrap) {
             // The fixed point ranks the turns reliably only when it is accurate itself.
-            Ok(fp) if fp.terminal_control < 1e-3 && fp.cost > LONG_TURN_MARGIN * best.cost => return short,
+            Ok(fp) if fp.terminal_control < 1e-3 && fp.cost > LONG_TURN_MARGIN * best.cost => {
+                return short
+            }
             Ok(_) => solve_turn(p, s, unwrap, None),
             Err(_) => return short,
         },
@@ -285,7 +348,11 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
 }
 
 /// Re-solve from a warm start (the optimal-feedback law): Newton from the previous extremal.
-pub fn resolve(p: &Params, s: &RelativeState, warm: WarmStart) -> Result<ExactSolution, ExactFailure> {
+pub fn resolve(
+    p: &Params,
+    s: &RelativeState,
+    warm: WarmStart,
+) -> Result<ExactSolution, ExactFailure> {
     solve_turn(p, s, 0.0, Some(warm))
 }
 
@@ -300,16 +367,29 @@ mod tests {
 
     #[test]
     fn paper_exact_optimum_matches_notes() {
-        for &(delta, tf, j, method) in
-            &[(0.08, 1.0209949, 1.0291181, ExactMethod::Shooting), (0.02, 1.0157806, 1.0175966, ExactMethod::FixedPoint)]
-        {
+        for &(delta, tf, j, method) in &[
+            (0.08, 1.0209949, 1.0291181, ExactMethod::Shooting),
+            (0.02, 1.0157806, 1.0175966, ExactMethod::FixedPoint),
+        ] {
             let (p, s) = paper(delta);
             let sol = solve(&p, &s).unwrap();
             assert_eq!(sol.method, method, "delta {delta}");
-            assert!(rel(sol.time_s, tf) < 1e-6, "delta {delta}: t_f {} vs {tf}", sol.time_s);
-            assert!(rel(sol.cost, j) < 1e-6, "delta {delta}: J {} vs {j}", sol.cost);
+            assert!(
+                rel(sol.time_s, tf) < 1e-6,
+                "delta {delta}: t_f {} vs {tf}",
+                sol.time_s
+            );
+            assert!(
+                rel(sol.cost, j) < 1e-6,
+                "delta {delta}: J {} vs {j}",
+                sol.cost
+            );
             assert!(!sol.long_turn);
-            assert!(sol.residuals.boundary < 1e-10 && sol.residuals.hamiltonian < 1e-9, "{:?}", sol.residuals);
+            assert!(
+                sol.residuals.boundary < 1e-10 && sol.residuals.hamiltonian < 1e-9,
+                "{:?}",
+                sol.residuals
+            );
         }
     }
 
@@ -318,8 +398,21 @@ mod tests {
         let (p, s) = paper(0.03);
         let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
         let (u, scale) = shooting_warm_start(&fp);
-        let sol = shooting::solve(&p, &s, fp.heading_rad + fp.heading_error0_rad, u, scale, SHOOTING_TOL).unwrap();
-        assert!(rel(sol.extremal.cost, fp.cost) < 1e-10, "{} vs {}", sol.extremal.cost, fp.cost);
+        let sol = shooting::solve(
+            &p,
+            &s,
+            fp.heading_rad + fp.heading_error0_rad,
+            u,
+            scale,
+            SHOOTING_TOL,
+        )
+        .unwrap();
+        assert!(
+            rel(sol.extremal.cost, fp.cost) < 1e-10,
+            "{} vs {}",
+            sol.extremal.cost,
+            fp.cost
+        );
     }
 
     #[test]
@@ -330,10 +423,21 @@ mod tests {
             let (p, s) = paper(d);
             let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
             let (u, scale) = shooting_warm_start(&fp);
-            let sol = shooting::solve(&p, &s, fp.heading_rad + fp.heading_error0_rad, u, scale, SHOOTING_TOL).unwrap();
+            let sol = shooting::solve(
+                &p,
+                &s,
+                fp.heading_rad + fp.heading_error0_rad,
+                u,
+                scale,
+                SHOOTING_TOL,
+            )
+            .unwrap();
             assert!(sol.boundary_residual <= SHOOTING_TOL);
             assert!(sol.extremal.cost <= fp.cost + 1e-12, "delta {d}");
-            assert!(fp.cost - sol.extremal.cost <= 2.0 * fp.terminal_control.powi(2) + 1e-11, "delta {d}");
+            assert!(
+                fp.cost - sol.extremal.cost <= 2.0 * fp.terminal_control.powi(2) + 1e-11,
+                "delta {d}"
+            );
         }
     }
 }

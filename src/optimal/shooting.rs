@@ -61,8 +61,7 @@ pub fn derivative(p: &Params, mu: &Costate, z: &ExtremalState) -> ExtremalState 
 pub fn hamiltonian(p: &Params, mu: &Costate, z: &ExtremalState) -> f64 {
     let c = control(p, z[3]);
     let (sin, cos) = (mu.heading_rad() + z[2]).sin_cos();
-    1.0 + p.control_weight * c * c
-        + mu.mu_x * (p.carrier_speed_mps - p.uav_speed_mps * cos)
+    1.0 + p.control_weight * c * c + mu.mu_x * (p.carrier_speed_mps - p.uav_speed_mps * cos)
         - mu.mu_y * p.uav_speed_mps * sin
         + z[3] * p.turn_rate_gain_radps() * c
 }
@@ -91,7 +90,11 @@ pub struct Extremal {
 impl Extremal {
     pub fn state_at(&self, p: &Params, t_s: f64) -> ExtremalState {
         let mu = self.costate;
-        sample_at(&|_t, z: &State<5>| derivative(p, &mu, z), &self.trajectory, t_s)
+        sample_at(
+            &|_t, z: &State<5>| derivative(p, &mu, z),
+            &self.trajectory,
+            t_s,
+        )
     }
 }
 
@@ -107,8 +110,14 @@ fn tolerances(range_m: f64, t_f: f64) -> Tolerances<5> {
 }
 
 /// Integrates one candidate extremal backward; `None` if it is not finite.
-pub fn integrate(p: &Params, u: &Unknowns, scale: f64, range_m: f64, keep: bool) -> Option<Extremal> {
-    if !(u.time_s > 0.0) {
+pub fn integrate(
+    p: &Params,
+    u: &Unknowns,
+    scale: f64,
+    range_m: f64,
+    keep: bool,
+) -> Option<Extremal> {
+    if u.time_s.is_nan() || u.time_s <= 0.0 {
         return None;
     }
     let d_f = u.w * scale;
@@ -116,9 +125,20 @@ pub fn integrate(p: &Params, u: &Unknowns, scale: f64, range_m: f64, keep: bool)
     if !(m.is_finite() && m > 0.0) {
         return None;
     }
-    let mu = Costate { mu_x: m * u.heading_rad.cos(), mu_y: m * u.heading_rad.sin() };
+    let mu = Costate {
+        mu_x: m * u.heading_rad.cos(),
+        mu_y: m * u.heading_rad.sin(),
+    };
     let end = Vector5::new(0.0, 0.0, d_f, 0.0, 0.0);
-    let tr = dopri5(&|_t, z: &State<5>| derivative(p, &mu, z), u.time_s, end, 0.0, &tolerances(range_m, u.time_s), &[], keep);
+    let tr = dopri5(
+        &|_t, z: &State<5>| derivative(p, &mu, z),
+        u.time_s,
+        end,
+        0.0,
+        &tolerances(range_m, u.time_s),
+        &[],
+        keep,
+    );
     if tr.stop != StopReason::End {
         return None;
     }
@@ -157,7 +177,7 @@ pub struct Solved {
 /// Newton on the backward-shooting residual from a warm start, with one forward-difference
 /// Jacobian and Broyden's rank-one updates after it (each integration is the whole cost).
 /// `heading0_rad` is the unwrapped initial heading that selects the turn. Returns the solution,
-/// or the best iterate when it does not converge.
+/// or the best boundary residual reached (infinite when nothing integrated).
 pub fn solve(
     p: &Params,
     s: &RelativeState,
@@ -165,19 +185,29 @@ pub fn solve(
     warm: Unknowns,
     scale: f64,
     tolerance: f64,
-) -> Result<Solved, Option<Solved>> {
+) -> Result<Solved, f64> {
     const MAX_ITERATIONS: usize = 30;
     let r0 = s.range_m();
     let to_vec = |u: &Unknowns| Vector3::new(u.heading_rad, u.w, u.time_s);
-    let from_vec = |v: &Vector3<f64>| Unknowns { heading_rad: v[0], w: v[1], time_s: v[2] };
+    let from_vec = |v: &Vector3<f64>| Unknowns {
+        heading_rad: v[0],
+        w: v[1],
+        time_s: v[2],
+    };
     let mut u = warm;
-    let Some(mut e) = integrate(p, &u, scale, r0, true) else { return Err(None) };
+    let Some(mut e) = integrate(p, &u, scale, r0, true) else {
+        return Err(f64::INFINITY);
+    };
     let mut f = residual(&e, s, heading0_rad, r0);
     let mut jac: Option<Matrix3<f64>> = None;
     for it in 0..MAX_ITERATIONS {
         let norm = f.amax();
         if norm <= tolerance {
-            return Ok(Solved { extremal: e, iterations: it, boundary_residual: norm });
+            return Ok(Solved {
+                extremal: e,
+                iterations: it,
+                boundary_residual: norm,
+            });
         }
         let j = match jac {
             Some(j) => j,
@@ -188,13 +218,17 @@ pub fn solve(
                 for k in 0..3 {
                     let mut v = to_vec(&u);
                     v[k] += steps[k];
-                    let Some(ev) = integrate(p, &from_vec(&v), scale, r0, false) else { return Err(None) };
+                    let Some(ev) = integrate(p, &from_vec(&v), scale, r0, false) else {
+                        return Err(f64::INFINITY);
+                    };
                     j.set_column(k, &((residual(&ev, s, heading0_rad, r0) - f) / steps[k]));
                 }
                 j
             }
         };
-        let Some(step) = j.lu().solve(&(-f)) else { break };
+        let Some(step) = j.lu().solve(&(-f)) else {
+            break;
+        };
         // Damped: halve the step until the residual falls.
         let mut lambda = 1.0;
         let mut accepted = None;
@@ -224,6 +258,5 @@ pub fn solve(
         e = ev;
         f = fv;
     }
-    let norm = f.amax();
-    Err(Some(Solved { extremal: e, iterations: MAX_ITERATIONS, boundary_residual: norm }))
+    Err(f.amax())
 }

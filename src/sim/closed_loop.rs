@@ -40,7 +40,11 @@ pub struct Run {
 pub fn segment_min_range(a: Vector2<f64>, b: Vector2<f64>) -> (f64, f64) {
     let d = b - a;
     let len2 = d.norm_squared();
-    let u = if len2 > 0.0 { (-a.dot(&d) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let u = if len2 > 0.0 {
+        (-a.dot(&d) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     ((a + d * u).norm(), u)
 }
 
@@ -65,13 +69,29 @@ pub fn run(
         let phase = cmd.phase;
         let c = cmd.control;
         if keep_steps {
-            steps.push(Step { time_s: t, state: s, command: cmd });
+            steps.push(Step {
+                time_s: t,
+                state: s,
+                command: cmd,
+            });
         }
         if phase == Phase::Captured {
-            return Run { end: RunEnd::Captured, time_s: t, min_range_m: min_range, cost: t + p.control_weight * y.w, steps };
+            return Run {
+                end: RunEnd::Captured,
+                time_s: t,
+                min_range_m: min_range,
+                cost: t + p.control_weight * y.w,
+                steps,
+            };
         }
         if t >= t_max_s || s.range_m() > 2.0 * r0 + 10.0 * p.turn_radius_m {
-            return Run { end: RunEnd::Missed, time_s: t, min_range_m: min_range, cost: t + p.control_weight * y.w, steps };
+            return Run {
+                end: RunEnd::Missed,
+                time_s: t,
+                min_range_m: min_range,
+                cost: t + p.control_weight * y.w,
+                steps,
+            };
         }
         let f = |_t: f64, z: &nalgebra::Vector4<f64>| derivative(p, z, c);
         for _ in 0..SUBSTEPS {
@@ -84,9 +104,19 @@ pub fn run(
                 let yc = y + (next - y) * u;
                 if keep_steps {
                     let sc = relative(&yc);
-                    steps.push(Step { time_s: tc, state: sc, command: Command::captured(p, &sc) });
+                    steps.push(Step {
+                        time_s: tc,
+                        state: sc,
+                        command: Command::captured(p, &sc),
+                    });
                 }
-                return Run { end: RunEnd::Captured, time_s: tc, min_range_m: r, cost: tc + p.control_weight * yc.w, steps };
+                return Run {
+                    end: RunEnd::Captured,
+                    time_s: tc,
+                    min_range_m: r,
+                    cost: tc + p.control_weight * yc.w,
+                    steps,
+                };
             }
             y = next;
             t += h;

@@ -68,8 +68,14 @@ pub fn dopri5_step<const N: usize>(
     let k2 = f(t + C2 * h, &(y + k1 * (A21 * h)));
     let k3 = f(t + C3 * h, &(y + (k1 * A31 + k2 * A32) * h));
     let k4 = f(t + C4 * h, &(y + (k1 * A41 + k2 * A42 + k3 * A43) * h));
-    let k5 = f(t + C5 * h, &(y + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h));
-    let k6 = f(t + h, &(y + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h));
+    let k5 = f(
+        t + C5 * h,
+        &(y + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h),
+    );
+    let k6 = f(
+        t + h,
+        &(y + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h),
+    );
     let y_new = y + (k1 * B1 + k3 * B3 + k4 * B4 + k5 * B5 + k6 * B6) * h;
     let k7 = f(t + h, &y_new);
     let err = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h;
@@ -88,7 +94,12 @@ pub struct Tolerances<const N: usize> {
 
 impl<const N: usize> Tolerances<N> {
     pub fn uniform(rtol: f64, atol: f64, max_step: f64) -> Self {
-        Self { rtol, atol: State::<N>::repeat(atol), max_step, max_steps: 200_000 }
+        Self {
+            rtol,
+            atol: State::<N>::repeat(atol),
+            max_step,
+            max_steps: 200_000,
+        }
     }
 }
 
@@ -119,11 +130,19 @@ pub struct Trajectory<const N: usize> {
 
 impl<const N: usize> Trajectory<N> {
     pub fn last(&self) -> (f64, State<N>) {
-        *self.nodes.last().expect("a trajectory has its initial node")
+        *self
+            .nodes
+            .last()
+            .expect("a trajectory has its initial node")
     }
 }
 
-fn error_norm<const N: usize>(err: &State<N>, y0: &State<N>, y1: &State<N>, tol: &Tolerances<N>) -> f64 {
+fn error_norm<const N: usize>(
+    err: &State<N>,
+    y0: &State<N>,
+    y1: &State<N>,
+    tol: &Tolerances<N>,
+) -> f64 {
     let mut sum = 0.0;
     for i in 0..N {
         let scale = tol.atol[i] + tol.rtol * y0[i].abs().max(y1[i].abs());
@@ -181,7 +200,11 @@ pub fn dopri5<const N: usize>(
         let mut fired: Option<(usize, f64)> = None;
         for (i, e) in events.iter().enumerate() {
             let g_new = (e.g)(t + h, &y_new, &k_new);
-            let crossed = if e.direction > 0.0 { g_prev[i] < 0.0 && g_new >= 0.0 } else { g_prev[i] > 0.0 && g_new <= 0.0 };
+            let crossed = if e.direction > 0.0 {
+                g_prev[i] < 0.0 && g_new >= 0.0
+            } else {
+                g_prev[i] > 0.0 && g_new <= 0.0
+            };
             if crossed {
                 let tau = locate(f, e, t, &y, &k1, h, g_prev[i], g_new);
                 if fired.is_none_or(|(_, best)| tau.abs() < best.abs()) {
@@ -266,7 +289,11 @@ fn locate<const N: usize>(
 
 /// The state at time `t` from nodes of a trajectory: one exact step from the last node at or
 /// before `t` (in the direction of integration).
-pub fn sample_at<const N: usize>(f: &impl Fn(f64, &State<N>) -> State<N>, traj: &Trajectory<N>, t: f64) -> State<N> {
+pub fn sample_at<const N: usize>(
+    f: &impl Fn(f64, &State<N>) -> State<N>,
+    traj: &Trajectory<N>,
+    t: f64,
+) -> State<N> {
     let nodes = &traj.nodes;
     let forward = nodes.len() < 2 || nodes[nodes.len() - 1].0 >= nodes[0].0;
     let idx = if forward {
@@ -308,7 +335,15 @@ mod tests {
     #[test]
     fn dopri5_meets_tolerance_both_directions() {
         let tol = Tolerances::uniform(1e-11, 1e-13, 1.0);
-        let tr = dopri5(&oscillator, 0.0, Vector2::new(1.0, 0.0), 10.0, &tol, &[], true);
+        let tr = dopri5(
+            &oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            10.0,
+            &tol,
+            &[],
+            true,
+        );
         let (t, y) = tr.last();
         assert_eq!(tr.stop, StopReason::End);
         assert_eq!(t, 10.0);
@@ -325,8 +360,19 @@ mod tests {
         let tol = Tolerances::uniform(1e-10, 1e-12, 0.7);
         // x = cos t crosses 0.5 downwards at t = pi/3.
         let g = |_t: f64, y: &Vector2<f64>, _d: &Vector2<f64>| y.x - 0.5;
-        let ev = [Event { g: &g, direction: -1.0 }];
-        let tr = dopri5(&oscillator, 0.0, Vector2::new(1.0, 0.0), 10.0, &tol, &ev, false);
+        let ev = [Event {
+            g: &g,
+            direction: -1.0,
+        }];
+        let tr = dopri5(
+            &oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            10.0,
+            &tol,
+            &ev,
+            false,
+        );
         assert_eq!(tr.stop, StopReason::Event(0));
         assert!((tr.last().0 - std::f64::consts::FRAC_PI_3).abs() < 1e-10);
     }

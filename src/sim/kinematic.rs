@@ -25,7 +25,11 @@ pub fn flight_state(s: &RelativeState) -> FlightState {
 }
 
 pub fn relative(s: &FlightState) -> RelativeState {
-    RelativeState { x_m: s.x, y_m: s.y, heading_rad: s.z }
+    RelativeState {
+        x_m: s.x,
+        y_m: s.y,
+        heading_rad: s.z,
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -73,13 +77,27 @@ pub fn fly(
     let capture = |_t: f64, s: &State<4>, _d: &State<4>| s.x.hypot(s.y) - capture_radius_m;
     // d(range^2)/dt / 2: crosses zero upwards at the closest approach.
     let closing = |_t: f64, s: &State<4>, d: &State<4>| s.x * d.x + s.y * d.y;
-    let mut events = vec![Event { g: &closing, direction: 1.0 }];
+    let mut events = vec![Event {
+        g: &closing,
+        direction: 1.0,
+    }];
     if capture_radius_m > 0.0 {
-        events.push(Event { g: &capture, direction: -1.0 });
+        events.push(Event {
+            g: &capture,
+            direction: -1.0,
+        });
     }
     let r0 = initial.range_m();
     let max_step = (t_max_s / 50.0).max(1e-6);
-    let tr = dopri5(&f, 0.0, flight_state(initial), t_max_s, &tolerances(r0, max_step), &events, keep_nodes);
+    let tr = dopri5(
+        &f,
+        0.0,
+        flight_state(initial),
+        t_max_s,
+        &tolerances(r0, max_step),
+        &events,
+        keep_nodes,
+    );
     let (t, s) = tr.last();
     let end = match tr.stop {
         StopReason::Event(0) => FlightEnd::ClosestApproach,
@@ -90,13 +108,29 @@ pub fn fly(
     let range_m = s.x.hypot(s.y);
     // A closest approach inside the capture radius is a capture (possible when the capture
     // radius is zero and the range reaches it within rounding).
-    let end = if end == FlightEnd::ClosestApproach && range_m <= capture_radius_m { FlightEnd::Captured } else { end };
-    Flight { end, time_s: t, final_state: s, cost: t + p.control_weight * s.w, range_m, trajectory: tr }
+    let end = if end == FlightEnd::ClosestApproach && range_m <= capture_radius_m {
+        FlightEnd::Captured
+    } else {
+        end
+    };
+    Flight {
+        end,
+        time_s: t,
+        final_state: s,
+        cost: t + p.control_weight * s.w,
+        range_m,
+        trajectory: tr,
+    }
 }
 
 impl Flight {
     /// The state at `t_s` within the flight (requires `keep_nodes`).
-    pub fn state_at(&self, p: &Params, law: &impl Fn(f64, &RelativeState) -> f64, t_s: f64) -> FlightState {
+    pub fn state_at(
+        &self,
+        p: &Params,
+        law: &impl Fn(f64, &RelativeState) -> f64,
+        t_s: f64,
+    ) -> FlightState {
         let f = |t: f64, s: &State<4>| derivative(p, s, law(t, &relative(s)));
         sample_at(&f, &self.trajectory, t_s)
     }

@@ -73,7 +73,10 @@ impl Vehicle {
     pub fn aero(&self, v: f64, a: f64) -> (f64, f64) {
         let q = self.dynamic_pressure_area(v);
         let cl = self.lift_slope_per_rad * a;
-        (q * cl, q * (self.zero_lift_drag + self.induced_drag_factor * cl * cl))
+        (
+            q * cl,
+            q * (self.zero_lift_drag + self.induced_drag_factor * cl * cl),
+        )
     }
 
     /// Eqs 1-4 with thrust `t` and angle of attack `a`.
@@ -92,13 +95,19 @@ impl Vehicle {
     /// Normal acceleration the vehicle generates (eq 5).
     pub fn normal_accel_mps2(&self, s: &PointMassState, act: &Actuation) -> f64 {
         let (lift, _) = self.aero(s.w, act.angle_of_attack_rad);
-        (act.thrust_n * act.angle_of_attack_rad.sin() + lift) / self.mass_kg - GRAVITY_MPS2 * s.z.cos()
+        (act.thrust_n * act.angle_of_attack_rad.sin() + lift) / self.mass_kg
+            - GRAVITY_MPS2 * s.z.cos()
     }
 
     /// The inner loop: thrust and angle of attack for a turn rate while holding `speed_ref_mps`.
     /// The force needed along and across the velocity fixes thrust and its angle; lift and drag
     /// depend on the angle, so a few fixed-point passes settle it (the body's lift is weak).
-    pub fn autopilot(&self, s: &PointMassState, turn_rate_radps: f64, speed_ref_mps: f64) -> Actuation {
+    pub fn autopilot(
+        &self,
+        s: &PointMassState,
+        turn_rate_radps: f64,
+        speed_ref_mps: f64,
+    ) -> Actuation {
         let (theta, v) = (s.z, s.w);
         let m = self.mass_kg;
         let normal = m * (v * turn_rate_radps + GRAVITY_MPS2 * theta.cos());
@@ -120,7 +129,8 @@ impl Vehicle {
         let thrust_limited = t > self.max_thrust_n;
         Actuation {
             thrust_n: t.min(self.max_thrust_n),
-            angle_of_attack_rad: a.clamp(-self.max_angle_of_attack_rad, self.max_angle_of_attack_rad),
+            angle_of_attack_rad: a
+                .clamp(-self.max_angle_of_attack_rad, self.max_angle_of_attack_rad),
             thrust_limited,
             angle_limited,
         }

@@ -80,7 +80,10 @@ impl SimulationRequest {
         v.positive("sample_period_s", self.sample_period_s);
         v.non_negative("max_duration_s", self.max_duration_s);
         if v.is_empty() && self.max_duration_s / self.sample_period_s > MAX_SIMULATION_SAMPLES {
-            v.add("max_duration_s", format!("must be at most {MAX_SIMULATION_SAMPLES} sample periods"));
+            v.add(
+                "max_duration_s",
+                format!("must be at most {MAX_SIMULATION_SAMPLES} sample periods"),
+            );
         }
         v.into_result(())
     }
@@ -96,7 +99,9 @@ impl Simulation {
             req.max_duration_s
         } else {
             let vu = req.uav.speed_mps.max(1e-9);
-            let course = collision_course(vu, req.carrier.speed_mps(), r0, 0.0).map(|c| c.time_s).unwrap_or(r0 / vu);
+            let course = collision_course(vu, req.carrier.speed_mps(), r0, 0.0)
+                .map(|c| c.time_s)
+                .unwrap_or(r0 / vu);
             (3.0 * course + 4.0 * std::f64::consts::TAU * req.setup.min_turn_radius_m / vu + 1.0)
                 .min(MAX_SIMULATION_SAMPLES * req.sample_period_s)
         };
@@ -117,7 +122,12 @@ impl Simulation {
         })
     }
 
-    fn sample(&self, command: Command, end: Option<SimulationEnd>, actuation: Option<Actuation>) -> SimulationSample {
+    fn sample(
+        &self,
+        command: Command,
+        end: Option<SimulationEnd>,
+        actuation: Option<Actuation>,
+    ) -> SimulationSample {
         SimulationSample {
             time_s: self.t_s,
             uav: self.uav,
@@ -130,7 +140,11 @@ impl Simulation {
     }
 
     /// Advances one period under `command`; returns whether capture happened on the way.
-    fn advance(&mut self, turn_rate_radps: f64, capture_radius_m: f64) -> (bool, Option<Actuation>) {
+    fn advance(
+        &mut self,
+        turn_rate_radps: f64,
+        capture_radius_m: f64,
+    ) -> (bool, Option<Actuation>) {
         let h = self.period_s / SUBSTEPS as f64;
         let mut last_act = None;
         for _ in 0..SUBSTEPS {
@@ -138,19 +152,38 @@ impl Simulation {
             match self.model {
                 Model::Kinematic => {
                     let v = self.uav.speed_mps;
-                    let f = |_t: f64, y: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(v * y.z.cos(), v * y.z.sin(), turn_rate_radps);
-                    let y0 = nalgebra::Vector3::new(self.uav.position_m.x, self.uav.position_m.y, self.uav.heading_rad);
+                    let f = |_t: f64, y: &nalgebra::Vector3<f64>| {
+                        nalgebra::Vector3::new(v * y.z.cos(), v * y.z.sin(), turn_rate_radps)
+                    };
+                    let y0 = nalgebra::Vector3::new(
+                        self.uav.position_m.x,
+                        self.uav.position_m.y,
+                        self.uav.heading_rad,
+                    );
                     let y1 = super::integrators::rk4_step(&f, 0.0, &y0, h);
                     self.uav.position_m = Vector2::new(y1.x, y1.y);
                     self.uav.heading_rad = y1.z;
                 }
                 Model::PointMass(vehicle) => {
-                    let s: PointMassState = Vector4::new(self.uav.position_m.x, self.uav.position_m.y, self.uav.heading_rad, self.uav.speed_mps);
+                    let s: PointMassState = Vector4::new(
+                        self.uav.position_m.x,
+                        self.uav.position_m.y,
+                        self.uav.heading_rad,
+                        self.uav.speed_mps,
+                    );
                     let act = vehicle.autopilot(&s, turn_rate_radps, self.speed_ref_mps);
                     let s1 = vehicle.step(&s, &act, h);
-                    self.uav = UavState { position_m: Vector2::new(s1.x, s1.y), heading_rad: s1.z, speed_mps: s1.w };
+                    self.uav = UavState {
+                        position_m: Vector2::new(s1.x, s1.y),
+                        heading_rad: s1.z,
+                        speed_mps: s1.w,
+                    };
                     last_act = Some(match last_act {
-                        Some(Actuation { thrust_limited, angle_limited, .. }) => Actuation {
+                        Some(Actuation {
+                            thrust_limited,
+                            angle_limited,
+                            ..
+                        }) => Actuation {
                             thrust_limited: thrust_limited || act.thrust_limited,
                             angle_limited: angle_limited || act.angle_limited,
                             ..act
@@ -188,8 +221,29 @@ impl Iterator for Simulation {
             // itself went wrong (for instance the point-mass speed fell to zero).
             Err(_) => {
                 self.done = true;
-                let c = Command::captured(&crate::problem::Params { uav_speed_mps: 1.0, carrier_speed_mps: 0.0, turn_radius_m: 1.0, control_weight: 1.0, hard_bound: true }, &crate::frames::RelativeState { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 });
-                return Some(self.sample(Command { phase: Phase::NoIntercept, detail: Some("the model left its valid range".into()), ..c }, Some(SimulationEnd::TimeLimit), None));
+                let c = Command::captured(
+                    &crate::problem::Params {
+                        uav_speed_mps: 1.0,
+                        carrier_speed_mps: 0.0,
+                        turn_radius_m: 1.0,
+                        control_weight: 1.0,
+                        hard_bound: true,
+                    },
+                    &crate::frames::RelativeState {
+                        x_m: 0.0,
+                        y_m: 0.0,
+                        heading_rad: 0.0,
+                    },
+                );
+                return Some(self.sample(
+                    Command {
+                        phase: Phase::NoIntercept,
+                        detail: Some("the model left its valid range".into()),
+                        ..c
+                    },
+                    Some(SimulationEnd::TimeLimit),
+                    None,
+                ));
             }
         };
         let range = (self.carrier.position_m - self.uav.position_m).norm();
@@ -209,7 +263,10 @@ impl Iterator for Simulation {
         let capture = self.session.setup().capture_radius_m;
         let here = self.sample(cmd.clone(), None, None);
         let (captured, act) = self.advance(cmd.turn_rate_radps, capture);
-        let here = SimulationSample { actuation: act, ..here };
+        let here = SimulationSample {
+            actuation: act,
+            ..here
+        };
         if captured {
             self.done = true;
             let mut c = cmd;
@@ -232,9 +289,22 @@ mod tests {
 
     fn req(model: Model, law: LawKind) -> SimulationRequest {
         SimulationRequest {
-            uav: UavState { position_m: Vector2::zeros(), heading_rad: 1.0, speed_mps: 15.0 },
-            carrier: CarrierState { position_m: Vector2::new(400.0, 50.0), velocity_mps: Vector2::new(6.0, 0.0) },
-            setup: SessionSetup { min_turn_radius_m: 40.0, control_weight: 2.0, hard_control_bound: true, law, capture_radius_m: 2.0 },
+            uav: UavState {
+                position_m: Vector2::zeros(),
+                heading_rad: 1.0,
+                speed_mps: 15.0,
+            },
+            carrier: CarrierState {
+                position_m: Vector2::new(400.0, 50.0),
+                velocity_mps: Vector2::new(6.0, 0.0),
+            },
+            setup: SessionSetup {
+                min_turn_radius_m: 40.0,
+                control_weight: 2.0,
+                hard_control_bound: true,
+                law,
+                capture_radius_m: 2.0,
+            },
             model,
             sample_period_s: 0.1,
             max_duration_s: 0.0,
@@ -247,7 +317,12 @@ mod tests {
             for law in [LawKind::SptClosedLoop, LawKind::OptimalFeedback] {
                 let samples: Vec<_> = Simulation::new(&req(model, law)).unwrap().collect();
                 let last = samples.last().unwrap();
-                assert_eq!(last.end, Some(SimulationEnd::Captured), "{model:?} {law:?}: range {}", last.range_m);
+                assert_eq!(
+                    last.end,
+                    Some(SimulationEnd::Captured),
+                    "{model:?} {law:?}: range {}",
+                    last.range_m
+                );
                 assert!(samples[..samples.len() - 1].iter().all(|s| s.end.is_none()));
                 if let Model::PointMass(_) = model {
                     // The autopilot held the speed.

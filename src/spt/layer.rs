@@ -20,7 +20,11 @@ fn weight_times_gain(costate_scale_spm: f64, uav_speed_mps: f64, control_weight:
 /// or the tangent case where `E` is infinite) turns at the full rate: `|c| = 1` until aligned.
 pub fn layer_control(gain: f64, heading_error_rad: f64, hard_bound: bool) -> f64 {
     if !gain.is_finite() {
-        return if heading_error_rad == 0.0 { 0.0 } else { -heading_error_rad.signum() };
+        return if heading_error_rad == 0.0 {
+            0.0
+        } else {
+            -heading_error_rad.signum()
+        };
     }
     let c = -gain * (0.5 * heading_error_rad).sin();
     if hard_bound {
@@ -59,14 +63,23 @@ impl OpenLoopLayer {
         control_weight: f64,
         hard_bound: bool,
     ) -> Self {
-        let (e, vu, rc, beta) = (costate_scale_spm, uav_speed_mps, turn_radius_m, control_weight);
+        let (e, vu, rc, beta) = (
+            costate_scale_spm,
+            uav_speed_mps,
+            turn_radius_m,
+            control_weight,
+        );
         let gain = layer_gain(e, vu, beta);
         let bk = weight_times_gain(e, vu, beta);
         let rate_gain = vu / rc;
         let d0 = heading_error0_rad.abs();
         let hard_active = hard_bound && gain * (0.5 * d0).sin() > 1.0;
         let (saturated_s, exit, arc_time, arc_cost) = if hard_active {
-            let ds = if gain.is_finite() { 2.0 * (1.0 / gain).asin() } else { 0.0 };
+            let ds = if gain.is_finite() {
+                2.0 * (1.0 / gain).asin()
+            } else {
+                0.0
+            };
             let ts = (d0 - ds) / rate_gain;
             // integral E v_u (1 - cos D) dt over the arc, with dt = dD / rate_gain.
             let extra = e * rc * ((d0 - ds) - (d0.sin() - ds.sin()));
@@ -75,7 +88,11 @@ impl OpenLoopLayer {
             (0.0, d0, 0.0, 0.0)
         };
         // Closed-form layer integrals: both equal 2 beta K R_c (1 - cos(D/2)) / v_u.
-        let layer = if vu > 0.0 { 2.0 * bk * rc * (1.0 - (0.5 * exit).cos()) / vu } else { 0.0 };
+        let layer = if vu > 0.0 {
+            2.0 * bk * rc * (1.0 - (0.5 * exit).cos()) / vu
+        } else {
+            0.0
+        };
         Self {
             heading_error0_rad,
             gain,
@@ -130,7 +147,9 @@ impl OpenLoopLayer {
             // Reached on the saturated arc (always so for beta = 0).
             return (self.heading_error0_rad.abs() - d_end) / self.turn_rate_gain_radps;
         }
-        self.saturated_s + ((0.25 * self.exit_error_rad).tan() / (0.25 * d_end).tan()).ln() / self.layer_rate_radps
+        self.saturated_s
+            + ((0.25 * self.exit_error_rad).tan() / (0.25 * d_end).tan()).ln()
+                / self.layer_rate_radps
     }
 }
 

@@ -51,7 +51,12 @@ pub struct SptPrediction {
 }
 
 pub fn predict(p: &Params, initial: &RelativeState) -> Result<SptPrediction, NoIntercept> {
-    let outer = collision_course(p.uav_speed_mps, p.carrier_speed_mps, initial.x_m, initial.y_m)?;
+    let outer = collision_course(
+        p.uav_speed_mps,
+        p.carrier_speed_mps,
+        initial.x_m,
+        initial.y_m,
+    )?;
     let d0 = wrap_angle(initial.heading_rad - outer.heading_rad);
     let layer = OpenLoopLayer::new(
         d0,
@@ -90,17 +95,33 @@ pub struct FeedbackCommand {
 /// `c = sat(-K sin(D/2))`. Where no collision course exists any more the law turns towards the
 /// line of sight (with `E = 1 / v_u`) and says so.
 pub fn feedback(p: &Params, s: &RelativeState) -> FeedbackCommand {
-    let (heading, e, ttg, no) = match collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m) {
-        Ok(c) => (c.heading_rad, c.costate_scale_spm, c.time_s, None),
-        Err(n) => (s.y_m.atan2(s.x_m), 1.0 / p.uav_speed_mps, f64::INFINITY, Some(n)),
-    };
+    let (heading, e, ttg, no) =
+        match collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m) {
+            Ok(c) => (c.heading_rad, c.costate_scale_spm, c.time_s, None),
+            Err(n) => (
+                s.y_m.atan2(s.x_m),
+                1.0 / p.uav_speed_mps,
+                f64::INFINITY,
+                Some(n),
+            ),
+        };
     let d = wrap_angle(s.heading_rad - heading);
     let control = if p.uav_speed_mps > 0.0 {
-        layer_control(layer_gain(e, p.uav_speed_mps, p.control_weight), d, p.hard_bound)
+        layer_control(
+            layer_gain(e, p.uav_speed_mps, p.control_weight),
+            d,
+            p.hard_bound,
+        )
     } else {
         0.0
     };
-    FeedbackCommand { control, collision_heading_rad: heading, heading_error_rad: d, time_to_go_s: ttg, no_intercept: no }
+    FeedbackCommand {
+        control,
+        collision_heading_rad: heading,
+        heading_error_rad: d,
+        time_to_go_s: ttg,
+        no_intercept: no,
+    }
 }
 
 /// The open-loop control as a function of time, from a prediction.
@@ -114,7 +135,9 @@ pub fn closed_loop_law(p: &Params) -> impl Fn(f64, &RelativeState) -> f64 + '_ {
 
 /// A flight-time limit generous for any SPT flight: three predicted times plus two full turns.
 pub fn flight_time_limit_s(p: &Params, pred: &SptPrediction) -> f64 {
-    3.0 * pred.predicted_time_s + 4.0 * std::f64::consts::TAU * p.turn_radius_m / p.uav_speed_mps.max(1e-9) + 1.0
+    3.0 * pred.predicted_time_s
+        + 4.0 * std::f64::consts::TAU * p.turn_radius_m / p.uav_speed_mps.max(1e-9)
+        + 1.0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -125,11 +148,32 @@ pub enum Form {
 
 /// Flies the SPT law in the kinematic model (notes section 9: a plan's time, cost and miss are
 /// those of flying the law).
-pub fn fly_spt(p: &Params, initial: &RelativeState, pred: &SptPrediction, form: Form, capture_radius_m: f64, keep: bool) -> Flight {
+pub fn fly_spt(
+    p: &Params,
+    initial: &RelativeState,
+    pred: &SptPrediction,
+    form: Form,
+    capture_radius_m: f64,
+    keep: bool,
+) -> Flight {
     let t_max = flight_time_limit_s(p, pred);
     match form {
-        Form::OpenLoop => fly(p, initial, &open_loop_law(pred), capture_radius_m, t_max, keep),
-        Form::ClosedLoop => fly(p, initial, &closed_loop_law(p), capture_radius_m, t_max, keep),
+        Form::OpenLoop => fly(
+            p,
+            initial,
+            &open_loop_law(pred),
+            capture_radius_m,
+            t_max,
+            keep,
+        ),
+        Form::ClosedLoop => fly(
+            p,
+            initial,
+            &closed_loop_law(p),
+            capture_radius_m,
+            t_max,
+            keep,
+        ),
     }
 }
 
@@ -139,7 +183,11 @@ pub(crate) mod tests {
     use crate::sim::kinematic::FlightEnd;
 
     pub fn paper(delta: f64) -> (Params, RelativeState) {
-        let s = RelativeState { x_m: 28.666, y_m: 32.569, heading_rad: 0.0 };
+        let s = RelativeState {
+            x_m: 28.666,
+            y_m: 32.569,
+            heading_rad: 0.0,
+        };
         let p = Params {
             uav_speed_mps: 80.0,
             carrier_speed_mps: 45.0,
@@ -171,16 +219,31 @@ pub(crate) mod tests {
         // the notes print 1.017596, below their own exact optimum 1.0175966, which no feasible
         // path can be. 1.0175972 is the optimum plus the third-order error the notes state
         // (5.2e-5 (0.02 / 0.08)^3 = 8e-7); the optimal tests check the order independently.
-        for &(delta, miss, j_open, j_closed) in &[(0.08, 2.263, 1.052683, 1.029170), (0.02, 0.5657, 1.023692, 1.0175972)] {
+        for &(delta, miss, j_open, j_closed) in &[
+            (0.08, 2.263, 1.052683, 1.029170),
+            (0.02, 0.5657, 1.023692, 1.0175972),
+        ] {
             let (p, s) = paper(delta);
             let pr = predict(&p, &s).unwrap();
             let open = fly_spt(&p, &s, &pr, Form::OpenLoop, 0.0, false);
             assert_eq!(open.end, FlightEnd::ClosestApproach);
-            assert!((open.range_m - miss).abs() < 1e-3 * miss, "miss {} vs {miss}", open.range_m);
-            assert!(rel(open.cost, j_open) < 1e-6, "open J {} vs {j_open}", open.cost);
+            assert!(
+                (open.range_m - miss).abs() < 1e-3 * miss,
+                "miss {} vs {miss}",
+                open.range_m
+            );
+            assert!(
+                rel(open.cost, j_open) < 1e-6,
+                "open J {} vs {j_open}",
+                open.cost
+            );
             let closed = fly_spt(&p, &s, &pr, Form::ClosedLoop, 0.0, false);
             assert!(closed.range_m < 1e-3, "closed range {}", closed.range_m);
-            assert!(rel(closed.cost, j_closed) < 1e-6, "closed J {} vs {j_closed}", closed.cost);
+            assert!(
+                rel(closed.cost, j_closed) < 1e-6,
+                "closed J {} vs {j_closed}",
+                closed.cost
+            );
         }
     }
 }

@@ -1,0 +1,358 @@
+//! Protobuf <-> domain, at the edge. Missing messages and unknown enum values become field
+//! violations, merged with the domain's own so that one reply lists every bad field.
+
+use super::pb;
+use crate::frames::{CarrierState, UavState};
+use crate::guidance::session::{SessionSetup, WorldCommand};
+use crate::guidance::{Command, LawKind, Phase};
+use crate::optimal::ExactMethod;
+use crate::planner::{Method, Plan, PlanRequest, Sample};
+use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
+use crate::sim::point_mass::Vehicle;
+use crate::sim::scenario::{Model, SimulationEnd, SimulationRequest, SimulationSample};
+use crate::spt::TurnDirection;
+use nalgebra::Vector2;
+
+/// Violations found while reading a message.
+#[derive(Default)]
+pub struct Reader(Vec<FieldViolation>);
+
+impl Reader {
+    fn missing(&mut self, field: &str) {
+        self.0.push(FieldViolation {
+            field: field.into(),
+            rule: "is required".into(),
+        });
+    }
+
+    fn vec2(&mut self, field: &str, v: Option<pb::Vec2>) -> Vector2<f64> {
+        match v {
+            Some(v) => Vector2::new(v.x, v.y),
+            None => {
+                self.missing(field);
+                Vector2::zeros()
+            }
+        }
+    }
+
+    pub fn uav(&mut self, field: &str, u: Option<pb::UavState>) -> UavState {
+        match u {
+            Some(u) => UavState {
+                position_m: self.vec2(&format!("{field}.position_m"), u.position_m),
+                heading_rad: u.heading_rad,
+                speed_mps: u.speed_mps,
+            },
+            None => {
+                self.missing(field);
+                UavState {
+                    position_m: Vector2::zeros(),
+                    heading_rad: 0.0,
+                    speed_mps: 0.0,
+                }
+            }
+        }
+    }
+
+    pub fn carrier(&mut self, field: &str, c: Option<pb::CarrierState>) -> CarrierState {
+        match c {
+            Some(c) => CarrierState {
+                position_m: self.vec2(&format!("{field}.position_m"), c.position_m),
+                velocity_mps: self.vec2(&format!("{field}.velocity_mps"), c.velocity_mps),
+            },
+            None => {
+                self.missing(field);
+                CarrierState {
+                    position_m: Vector2::new(1.0, 0.0),
+                    velocity_mps: Vector2::zeros(),
+                }
+            }
+        }
+    }
+
+    fn turn_radius(&mut self, field: &str, l: Option<pb::UavLimits>) -> f64 {
+        match l {
+            Some(l) => l.min_turn_radius_m,
+            None => {
+                self.missing(field);
+                1.0
+            }
+        }
+    }
+
+    fn law(&mut self, field: &str, value: i32) -> LawKind {
+        match pb::Law::try_from(value) {
+            Ok(pb::Law::SptClosedLoop) => LawKind::SptClosedLoop,
+            Ok(pb::Law::OptimalFeedback) => LawKind::OptimalFeedback,
+            Ok(pb::Law::SptOpenLoop) => LawKind::SptOpenLoop,
+            Ok(pb::Law::Unspecified) => {
+                self.0.push(FieldViolation { field: field.into(), rule: "must be set (LAW_SPT_CLOSED_LOOP, LAW_OPTIMAL_FEEDBACK or LAW_SPT_OPEN_LOOP)".into() });
+                LawKind::SptClosedLoop
+            }
+            Err(_) => {
+                self.0.push(FieldViolation {
+                    field: field.into(),
+                    rule: format!("unknown value {value}"),
+                });
+                LawKind::SptClosedLoop
+            }
+        }
+    }
+
+    /// Merges with the domain's validation: missing messages first.
+    pub fn finish<T>(self, domain: Result<T, InvalidInput>) -> Result<T, InvalidInput> {
+        match (self.0.is_empty(), domain) {
+            (true, d) => d,
+            (false, Ok(_)) => Err(InvalidInput { violations: self.0 }),
+            (false, Err(mut e)) => {
+                let mut v = self.0;
+                v.append(&mut e.violations);
+                Err(InvalidInput { violations: v })
+            }
+        }
+    }
+}
+
+fn method_from_pb(r: &mut Reader, value: i32) -> Method {
+    match pb::Method::try_from(value) {
+        Ok(pb::Method::Auto) => Method::Auto,
+        Ok(pb::Method::SptOpenLoop) => Method::SptOpenLoop,
+        Ok(pb::Method::SptClosedLoop) => Method::SptClosedLoop,
+        Ok(pb::Method::Optimal) => Method::Optimal,
+        Err(_) => {
+            r.0.push(FieldViolation {
+                field: "method".into(),
+                rule: format!("unknown value {value}"),
+            });
+            Method::Auto
+        }
+    }
+}
+
+pub fn method_to_pb(m: Method) -> pb::Method {
+    match m {
+        Method::Auto => pb::Method::Auto,
+        Method::SptOpenLoop => pb::Method::SptOpenLoop,
+        Method::SptClosedLoop => pb::Method::SptClosedLoop,
+        Method::Optimal => pb::Method::Optimal,
+    }
+}
+
+pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<PlanRequest, InvalidInput> {
+    let mut r = Reader::default();
+    let scenario = Scenario {
+        uav: r.uav("uav", req.uav),
+        carrier: r.carrier("carrier", req.carrier),
+        min_turn_radius_m: r.turn_radius("limits", req.limits),
+        control_weight: req.control_weight,
+        hard_control_bound: req.hard_control_bound,
+        capture_radius_m: req.capture_radius_m,
+    };
+    let method = method_from_pb(&mut r, req.method);
+    let plan = PlanRequest {
+        scenario,
+        method,
+        trajectory_samples: req.trajectory_samples,
+        compare_with_optimal: req.compare_with_optimal,
+    };
+    let checked = crate::planner::validate(&plan).map(|_| plan);
+    r.finish(checked)
+}
+
+fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
+    Some(pb::Vec2 { x: v.x, y: v.y })
+}
+
+fn turn_direction(d: TurnDirection) -> pb::TurnDirection {
+    match d {
+        TurnDirection::Left => pb::TurnDirection::Left,
+        TurnDirection::Right => pb::TurnDirection::Right,
+        TurnDirection::Straight => pb::TurnDirection::Straight,
+    }
+}
+
+fn sample(s: &Sample) -> pb::TrajectorySample {
+    pb::TrajectorySample {
+        time_s: s.time_s,
+        uav_position_m: vec2(s.uav_position_m),
+        uav_heading_rad: s.uav_heading_rad,
+        carrier_position_m: vec2(s.carrier_position_m),
+        control: s.control,
+        range_m: s.range_m,
+    }
+}
+
+pub fn solver_name(m: ExactMethod) -> &'static str {
+    match m {
+        ExactMethod::FixedPoint => "fixed_point",
+        ExactMethod::Shooting => "shooting",
+    }
+}
+
+pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
+    let d = &p.diagnostics;
+    pb::PlanInterceptResponse {
+        time_to_intercept_s: p.time_to_intercept_s,
+        cost: p.cost,
+        collision_heading_rad: p.collision_heading_rad,
+        method_used: method_to_pb(p.method_used) as i32,
+        miss_distance_m: p.miss_distance_m,
+        diagnostics: Some(pb::Diagnostics {
+            delta: d.delta,
+            layer_ratio: d.layer_ratio,
+            hard_bound_active: d.hard_bound_active,
+            turn_direction: turn_direction(d.turn_direction) as i32,
+            turn_duration_s: d.turn_duration_s,
+            heading_error_rad: d.heading_error_rad,
+            predicted_time_s: d.predicted_time_s,
+            predicted_cost: d.predicted_cost,
+            tangent: d.tangent,
+        }),
+        optimal_cost: p.optimal.map(|o| o.cost),
+        optimality_gap: p.optimality_gap,
+        trajectory: p.trajectory.iter().map(sample).collect(),
+        warnings: p.warnings.clone(),
+        method_reason: p.method_reason.clone(),
+        captured: p.captured,
+        optimal: p.optimal.map(|o| pb::OptimalSolution {
+            time_s: o.time_s,
+            cost: o.cost,
+            solver: solver_name(o.method).into(),
+            iterations: o.iterations as u32,
+            long_turn: o.long_turn,
+            boundary_residual: o.residuals.boundary,
+            hamiltonian_residual: o.residuals.hamiltonian,
+            terminal_control_residual: o.residuals.terminal_control,
+        }),
+    }
+}
+
+pub fn session_setup(s: pb::GuidanceSetup) -> Result<SessionSetup, InvalidInput> {
+    let mut r = Reader::default();
+    let setup = SessionSetup {
+        min_turn_radius_m: r.turn_radius("setup.limits", s.limits),
+        control_weight: s.control_weight,
+        hard_control_bound: s.hard_control_bound,
+        law: r.law("setup.law", s.law),
+        capture_radius_m: s.capture_radius_m,
+    };
+    let checked = setup.validate().map(|_| setup);
+    r.finish(checked)
+}
+
+/// Telemetry, or the violations that make it unusable (as one line of text for the reply).
+pub fn telemetry(t: pb::Telemetry) -> Result<(f64, UavState, CarrierState), String> {
+    let mut r = Reader::default();
+    let mut v = Violations::default();
+    v.finite("telemetry.time_s", t.time_s);
+    let uav = r.uav("telemetry.uav", t.uav);
+    let carrier = r.carrier("telemetry.carrier", t.carrier);
+    r.finish(v.into_result(())).map_err(|e| e.to_string())?;
+    Ok((t.time_s, uav, carrier))
+}
+
+fn phase(p: Phase) -> pb::Phase {
+    match p {
+        Phase::Aligning => pb::Phase::Aligning,
+        Phase::OnCourse => pb::Phase::OnCourse,
+        Phase::Captured => pb::Phase::Captured,
+        Phase::NoIntercept => pb::Phase::NoIntercept,
+    }
+}
+
+/// Non-finite values (an infinite time to go when no intercept exists) are sent as they are:
+/// protobuf doubles carry them, and the phase says what they mean.
+pub fn command(time_s: f64, c: &Command) -> pb::GuidanceCommand {
+    pb::GuidanceCommand {
+        time_s,
+        control: c.control,
+        turn_rate_radps: c.turn_rate_radps,
+        commanded_heading_rad: c.commanded_heading_rad,
+        normal_accel_mps2: c.normal_accel_mps2,
+        time_to_go_s: c.time_to_go_s,
+        range_m: c.range_m,
+        phase: phase(c.phase) as i32,
+        detail: c.detail.clone().unwrap_or_default(),
+    }
+}
+
+pub fn world_command(c: &WorldCommand) -> pb::GuidanceCommand {
+    command(c.time_s, &c.command)
+}
+
+pub fn rejected(time_s: f64, detail: String) -> pb::GuidanceCommand {
+    pb::GuidanceCommand {
+        time_s,
+        phase: pb::Phase::Rejected as i32,
+        detail,
+        ..Default::default()
+    }
+}
+
+pub fn simulation_request(
+    req: pb::SimulateInterceptRequest,
+) -> Result<SimulationRequest, InvalidInput> {
+    let mut r = Reader::default();
+    let model = match pb::Model::try_from(req.model) {
+        Ok(pb::Model::Kinematic) => Model::Kinematic,
+        Ok(pb::Model::PointMass) => Model::PointMass(Vehicle::default()),
+        Err(_) => {
+            r.0.push(FieldViolation {
+                field: "model".into(),
+                rule: format!("unknown value {}", req.model),
+            });
+            Model::Kinematic
+        }
+    };
+    let sim = SimulationRequest {
+        uav: r.uav("uav", req.uav),
+        carrier: r.carrier("carrier", req.carrier),
+        setup: SessionSetup {
+            min_turn_radius_m: r.turn_radius("limits", req.limits),
+            control_weight: req.control_weight,
+            hard_control_bound: req.hard_control_bound,
+            law: r.law("law", req.law),
+            capture_radius_m: req.capture_radius_m,
+        },
+        model,
+        sample_period_s: req.sample_period_s,
+        max_duration_s: req.max_duration_s,
+    };
+    let checked = sim.validate().map(|_| sim);
+    r.finish(checked)
+}
+
+fn uav(u: &UavState) -> pb::UavState {
+    pb::UavState {
+        position_m: vec2(u.position_m),
+        heading_rad: u.heading_rad,
+        speed_mps: u.speed_mps,
+    }
+}
+
+fn carrier(c: &CarrierState) -> pb::CarrierState {
+    pb::CarrierState {
+        position_m: vec2(c.position_m),
+        velocity_mps: vec2(c.velocity_mps),
+    }
+}
+
+pub fn simulation_sample(s: &SimulationSample) -> pb::SimulationSample {
+    pb::SimulationSample {
+        time_s: s.time_s,
+        uav: Some(uav(&s.uav)),
+        carrier: Some(carrier(&s.carrier)),
+        command: Some(command(s.time_s, &s.command)),
+        range_m: s.range_m,
+        end: match s.end {
+            None => pb::SimulationEnd::Unspecified,
+            Some(SimulationEnd::Captured) => pb::SimulationEnd::Captured,
+            Some(SimulationEnd::ClosestApproach) => pb::SimulationEnd::ClosestApproach,
+            Some(SimulationEnd::TimeLimit) => pb::SimulationEnd::TimeLimit,
+        } as i32,
+        thrust_n: s.actuation.map_or(0.0, |a| a.thrust_n),
+        angle_of_attack_rad: s.actuation.map_or(0.0, |a| a.angle_of_attack_rad),
+        autopilot_limited: s
+            .actuation
+            .is_some_and(|a| a.thrust_limited || a.angle_limited),
+    }
+}

@@ -1,0 +1,141 @@
+//! The server: the planner service with health, reflection (v1 and v1alpha) and metrics, and a
+//! graceful drain on SIGTERM or SIGINT.
+
+use super::metrics::{self, Metrics};
+use super::pb::intercept_planner_server::InterceptPlannerServer;
+use super::{InterceptService, Limits};
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::Server;
+
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    pub limits: Limits,
+    pub max_message_bytes: usize,
+    /// How long the drain may take before the server stops anyway.
+    pub drain_timeout: Duration,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            limits: Limits::default(),
+            max_message_bytes: 16 << 20,
+            drain_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// A running server's handles.
+pub struct Running {
+    pub addr: SocketAddr,
+    pub metrics: Arc<Metrics>,
+}
+
+/// Serves on `listener` until `signal` resolves, then drains: health goes NOT_SERVING, streams
+/// end with UNAVAILABLE, in-flight unary calls finish, all within `drain_timeout`.
+pub async fn serve(
+    listener: TcpListener,
+    metrics_listener: Option<TcpListener>,
+    config: ServerConfig,
+    signal: impl Future<Output = ()> + Send + 'static,
+    ready: Option<tokio::sync::oneshot::Sender<Running>>,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let addr = listener.local_addr()?;
+    let metrics = Arc::new(Metrics::default());
+    if let Some(l) = metrics_listener {
+        tokio::spawn(metrics::serve(l, metrics.clone()));
+    }
+    let (shutdown_tx, shutdown_rx) = watch::channel(false);
+    let service = InterceptService::new(config.limits.clone(), metrics.clone(), shutdown_rx);
+    let planner = InterceptPlannerServer::new(service)
+        .max_decoding_message_size(config.max_message_bytes)
+        .max_encoding_message_size(config.max_message_bytes);
+
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<InterceptPlannerServer<InterceptService>>()
+        .await;
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(super::pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(super::pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+
+    let mut draining = shutdown_tx.subscribe();
+    let mut graceful = shutdown_tx.subscribe();
+    tokio::spawn(async move {
+        signal.await;
+        tracing::info!("shutdown requested: draining");
+        health
+            .set_not_serving::<InterceptPlannerServer<InterceptService>>()
+            .await;
+        health
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
+        let _ = shutdown_tx.send(true);
+    });
+
+    if let Some(r) = ready {
+        let _ = r.send(Running {
+            addr,
+            metrics: metrics.clone(),
+        });
+    }
+    tracing::info!(%addr, "serving intercept.v1");
+    // Thousands of small guidance messages share a connection: large windows keep h2's guard
+    // against piles of small DATA frames from closing it (see the notes on this machine).
+    let server = Server::builder()
+        .initial_connection_window_size(Some(16 << 20))
+        .initial_stream_window_size(Some(1 << 20))
+        .tcp_nodelay(true)
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(planner)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+            let _ = graceful.wait_for(|d| *d).await.is_ok();
+        });
+    tokio::pin!(server);
+    tokio::select! {
+        r = &mut server => return r.map_err(Into::into),
+        _ = async { draining.wait_for(|d| *d).await.is_ok() } => {}
+    }
+    match tokio::time::timeout(config.drain_timeout, server).await {
+        Ok(r) => r.map_err(Into::into),
+        Err(_) => {
+            tracing::warn!("drain timeout: stopping with connections still open");
+            Ok(())
+        }
+    }
+}
+
+/// Resolves on SIGTERM or SIGINT.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}

@@ -1,0 +1,92 @@
+//! The one mapping from domain errors to `tonic::Status`, with the rich error details of
+//! google.rpc (BadRequest, ErrorInfo) that clients can read field by field.
+
+use crate::feasibility::NoIntercept;
+use crate::planner::PlanError;
+use crate::problem::InvalidInput;
+use std::collections::HashMap;
+use tonic::{Code, Status};
+use tonic_types::{ErrorDetails, StatusExt};
+
+pub const DOMAIN: &str = "intercept.v1";
+pub const REASON_INFEASIBLE: &str = "INTERCEPT_INFEASIBLE";
+pub const REASON_NOT_CONVERGED: &str = "SOLVER_NOT_CONVERGED";
+
+#[derive(Debug)]
+pub enum ServiceError {
+    Plan(PlanError),
+    Invalid(InvalidInput),
+    /// The deadline the client set, or the server's per-request budget, ran out.
+    Deadline {
+        budget: bool,
+    },
+    Overloaded(&'static str),
+    ShuttingDown,
+}
+
+impl From<PlanError> for ServiceError {
+    fn from(e: PlanError) -> Self {
+        Self::Plan(e)
+    }
+}
+
+impl From<InvalidInput> for ServiceError {
+    fn from(e: InvalidInput) -> Self {
+        Self::Invalid(e)
+    }
+}
+
+fn invalid(e: &InvalidInput) -> Status {
+    let mut details = ErrorDetails::new();
+    for v in &e.violations {
+        details.add_bad_request_violation(v.field.clone(), v.rule.clone());
+    }
+    Status::with_error_details(Code::InvalidArgument, e.to_string(), details)
+}
+
+fn infeasible(n: &NoIntercept) -> Status {
+    let mut meta = HashMap::from([("cause".to_string(), n.code().to_string())]);
+    if let NoIntercept::BeyondHorizon { time_s } = n {
+        meta.insert("collision_course_time_s".into(), format!("{time_s}"));
+    }
+    Status::with_error_details(
+        Code::FailedPrecondition,
+        n.to_string(),
+        ErrorDetails::with_error_info(REASON_INFEASIBLE, DOMAIN, meta),
+    )
+}
+
+impl From<ServiceError> for Status {
+    fn from(e: ServiceError) -> Self {
+        match e {
+            ServiceError::Invalid(e) | ServiceError::Plan(PlanError::Invalid(e)) => invalid(&e),
+            ServiceError::Plan(PlanError::NoIntercept(n)) => infeasible(&n),
+            ServiceError::Plan(e @ PlanError::NotConverged { boundary_residual }) => {
+                Status::with_error_details(
+                    Code::Internal,
+                    e.to_string(),
+                    ErrorDetails::with_error_info(
+                        REASON_NOT_CONVERGED,
+                        DOMAIN,
+                        HashMap::from([(
+                            "boundary_residual".to_string(),
+                            format!("{boundary_residual:e}"),
+                        )]),
+                    ),
+                )
+            }
+            ServiceError::Deadline { budget: false } => {
+                Status::deadline_exceeded("the request's deadline passed before the solve finished")
+            }
+            ServiceError::Deadline { budget: true } => {
+                Status::deadline_exceeded("the solve ran past the server's per-request budget")
+            }
+            ServiceError::Overloaded(what) => {
+                Status::resource_exhausted(format!("server at capacity: {what}"))
+            }
+            ServiceError::ShuttingDown => {
+                Status::unavailable("the server is shutting down; reconnect to another replica")
+            }
+        }
+    }
+}

@@ -1,0 +1,150 @@
+"""Interop with a client we did not write: Python grpcio with stubs generated from proto/.
+
+Starts the server binary given as the first argument on a free loopback port, then plans the
+paper case, reads Table I's error details, runs a short guidance stream, and checks health and
+reflection (v1alpha, which grpcio-reflection speaks). Prints 'N passed, N failed'.
+"""
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+
+import grpc
+from grpc_tools import protoc
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def generate_stubs(out):
+    proto_dir = os.path.join(ROOT, "proto")
+    args = ["protoc", f"-I{proto_dir}", f"--python_out={out}", f"--grpc_python_out={out}",
+            os.path.join(proto_dir, "intercept", "v1", "intercept.proto")]
+    if protoc.main(args) != 0:
+        raise RuntimeError("grpc_tools.protoc failed")
+    sys.path.insert(0, out)
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def main():
+    binary = sys.argv[1]
+    out = tempfile.mkdtemp()
+    generate_stubs(out)
+    from intercept.v1 import intercept_pb2 as pb, intercept_pb2_grpc as rpc  # noqa: E402
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+    from grpc_status import rpc_status
+    from google.rpc import error_details_pb2
+    from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoReflectionDescriptorDatabase
+
+    port = free_port()
+    server = subprocess.Popen([binary, "serve", "--listen", f"127.0.0.1:{port}", "--metrics-listen", "off"])
+    channel = grpc.insecure_channel(f"127.0.0.1:{port}")
+    grpc.channel_ready_future(channel).result(timeout=30)
+    stub = rpc.InterceptPlannerStub(channel)
+    results = []
+
+    def check(name, fn):
+        try:
+            fn()
+            results.append((name, True))
+            print(f"ok   {name}")
+        except Exception:
+            results.append((name, False))
+            print(f"FAIL {name}")
+            traceback.print_exc()
+
+    def paper(delta, method):
+        r0 = math.hypot(28.666, 32.569)
+        return pb.PlanInterceptRequest(
+            uav=pb.UavState(position_m=pb.Vec2(x=0, y=0), heading_rad=0, speed_mps=80),
+            carrier=pb.CarrierState(position_m=pb.Vec2(x=28.666, y=32.569), velocity_mps=pb.Vec2(x=45, y=0)),
+            limits=pb.UavLimits(min_turn_radius_m=delta * r0),
+            control_weight=3.5, method=method, trajectory_samples=5)
+
+    def plan_paper_case():
+        r = stub.PlanIntercept(paper(0.08, pb.METHOD_OPTIMAL), timeout=10)
+        assert abs(r.cost - 1.0291181) < 1e-6, r.cost
+        assert abs(r.time_to_intercept_s - 1.0209949) < 1e-6
+        assert r.method_used == pb.METHOD_OPTIMAL and len(r.trajectory) == 5
+        r = stub.PlanIntercept(paper(0.08, pb.METHOD_SPT_OPEN_LOOP), timeout=10)
+        assert abs(r.cost - 1.052683) < 1e-6 and abs(r.miss_distance_m - 2.263) < 1e-3
+
+    def table_one_error_details():
+        req = paper(0.02, pb.METHOD_AUTO)
+        req.uav.speed_mps, req.carrier.velocity_mps.x = 45, 80
+        try:
+            stub.PlanIntercept(req, timeout=10)
+            raise AssertionError("expected FAILED_PRECONDITION")
+        except grpc.RpcError as e:
+            assert e.code() == grpc.StatusCode.FAILED_PRECONDITION, e.code()
+            status = rpc_status.from_call(e)
+            info = error_details_pb2.ErrorInfo()
+            assert status.details[0].Unpack(info)
+            assert info.reason == "INTERCEPT_INFEASIBLE" and info.metadata["cause"] == "CARRIER_FASTER_MOVING_AWAY"
+        try:
+            stub.PlanIntercept(pb.PlanInterceptRequest(), timeout=10)
+            raise AssertionError("expected INVALID_ARGUMENT")
+        except grpc.RpcError as e:
+            assert e.code() == grpc.StatusCode.INVALID_ARGUMENT
+            bad = error_details_pb2.BadRequest()
+            assert rpc_status.from_call(e).details[0].Unpack(bad)
+            assert [v.field for v in bad.field_violations] == ["uav", "carrier", "limits"]
+
+    def guidance_stream():
+        def requests():
+            yield pb.GuidanceRequest(setup=pb.GuidanceSetup(
+                limits=pb.UavLimits(min_turn_radius_m=40), control_weight=1, hard_control_bound=True,
+                law=pb.LAW_SPT_CLOSED_LOOP, capture_radius_m=1))
+            for k in range(5):
+                yield pb.GuidanceRequest(telemetry=pb.Telemetry(
+                    time_s=0.1 * k,
+                    uav=pb.UavState(position_m=pb.Vec2(x=0, y=0), heading_rad=1.0, speed_mps=15),
+                    carrier=pb.CarrierState(position_m=pb.Vec2(x=300, y=0), velocity_mps=pb.Vec2(x=5, y=0))))
+            yield pb.GuidanceRequest(telemetry=pb.Telemetry(time_s=float("nan")))
+        replies = list(stub.StreamGuidance(requests(), timeout=10))
+        assert len(replies) == 6, len(replies)
+        # Carrier dead ahead: theta* = 0, E = 1 / (15 - 5), K = sqrt(2 E v_u / beta) = sqrt(3).
+        expected = -math.sqrt(3.0) * math.sin(0.5)
+        assert all(r.phase == pb.PHASE_ALIGNING and abs(r.control - expected) < 1e-12 for r in replies[:5])
+        assert abs(replies[0].time_to_go_s - 30.0) < 1e-12
+        assert replies[5].phase == pb.PHASE_REJECTED and "time_s" in replies[5].detail
+
+    def health():
+        h = health_pb2_grpc.HealthStub(channel)
+        for service in ("", "intercept.v1.InterceptPlanner"):
+            r = h.Check(health_pb2.HealthCheckRequest(service=service), timeout=5)
+            assert r.status == health_pb2.HealthCheckResponse.SERVING
+
+    def reflection():
+        db = ProtoReflectionDescriptorDatabase(channel)
+        services = db.get_services()
+        assert "intercept.v1.InterceptPlanner" in services, services
+        fd = db.FindFileContainingSymbol("intercept.v1.InterceptPlanner")
+        assert fd.package == "intercept.v1"
+
+    for name, fn in [("plan_paper_case", plan_paper_case), ("table_one_error_details", table_one_error_details),
+                     ("guidance_stream", guidance_stream), ("health", health), ("reflection", reflection)]:
+        check(name, fn)
+    channel.close()
+    server.terminate()
+    try:
+        server.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        server.kill()
+    passed = sum(ok for _, ok in results)
+    failed = len(results) - passed
+    print(f"interop: {passed} passed, {failed} failed")
+    sys.exit(1 if failed or server.returncode not in (0, -15) else 0)
+
+
+if __name__ == "__main__":
+    main()

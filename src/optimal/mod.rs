@@ -16,9 +16,10 @@ use std::f64::consts::TAU;
 
 /// The fixed point is taken as exact when the control it leaves at `t_f` is below this (the
 /// exact optimum has `c(t_f) = 0`); otherwise the shooting solver refines it. Its cost error is
-/// about the square of that control (measured: 2.6e-7 at 4.7e-4, 6.8e-11 at 9.8e-6), so 1e-7
-/// leaves about 1e-14.
-pub const FIXED_POINT_TERMINAL_CONTROL_TOL: f64 = 1e-7;
+/// about the square of that control (measured against shooting: 2.6e-7 at 4.7e-4, 6.8e-11 at
+/// 9.8e-6, 4e-13 at 7.6e-7 on the paper case), so 1e-6 leaves about 1e-12; positions are off by
+/// about `R_c` times it.
+pub const FIXED_POINT_TERMINAL_CONTROL_TOL: f64 = 1e-6;
 /// Newton's tolerance on the initial-state residual (positions over `R0`, heading in rad).
 pub const SHOOTING_TOL: f64 = 1e-11;
 /// The long turn is skipped when its (accurate) fixed-point cost exceeds the best short-turn cost
@@ -194,7 +195,7 @@ fn from_extremal(p: &Params, solved: shooting::Solved, long_turn: bool) -> Exact
 
 /// The scale `S` and the warm `w` of a fixed point: `D_f ~ 8 tan(D_exit / 4) exp(-omega t)`
 /// (the separatrix matched to the turning point `c(t_f) = 0`).
-fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
+pub fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
     let l = &fp.layer;
     let scale = (-l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0)).exp();
     let w = l.heading_error0_rad.signum() * 8.0 * (0.25 * l.exit_error_rad).tan();
@@ -309,26 +310,39 @@ fn solve_turn(
     .map(|sol| from_extremal(p, sol, long_turn))
 }
 
+/// A lower bound on the cost of any path whose net turn is at least pi: the turn `Delta` takes
+/// `integral c dt = Delta R_c / v_u` over at most `t_f`, so `integral c^2 >= (Delta R_c / v_u)^2 / t_f`
+/// (Cauchy-Schwarz), and no intercept is earlier than the collision course `t_f*`. Hence
+/// `J >= min over t >= t_f* of t + beta A^2 / t` with `A = pi R_c / v_u`; the hard bound adds
+/// `t_f >= A`.
+fn long_turn_cost_bound(p: &Params, collision_time_s: f64) -> f64 {
+    let a = std::f64::consts::PI * p.turn_radius_m / p.uav_speed_mps;
+    let t_min = if p.hard_bound {
+        collision_time_s.max(a)
+    } else {
+        collision_time_s
+    };
+    let t = t_min.max(p.control_weight.sqrt() * a);
+    t + p.control_weight * a * a / t
+}
+
 /// The exact optimum from a relative state: both turns, the best kept.
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
+    let outer =
+        crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+            .map_err(ExactFailure::NoIntercept)?;
     let short = solve_turn(p, s, 0.0, None);
     let d0 = match &short {
         Ok(sol) => wrap_angle(sol.heading_error0_rad),
-        Err(_) => match crate::feasibility::collision_course(
-            p.uav_speed_mps,
-            p.carrier_speed_mps,
-            s.x_m,
-            s.y_m,
-        ) {
-            Ok(c) => wrap_angle(s.heading_rad - c.heading_rad),
-            Err(n) => return Err(ExactFailure::NoIntercept(n)),
-        },
+        Err(_) => wrap_angle(s.heading_rad - outer.heading_rad),
     };
     if d0 == 0.0 || p.uav_speed_mps == 0.0 {
         return short;
     }
     let unwrap = -TAU * d0.signum();
     let long = match &short {
+        // No path turning through pi or more can beat the short turn: skip it.
+        Ok(best) if long_turn_cost_bound(p, outer.time_s) > best.cost => return short,
         Ok(best) => match fixed_point::solve(p, s, unwrap) {
             // The fixed point ranks the turns reliably only when it is accurate itself.
             Ok(fp) if fp.terminal_control < 1e-3 && fp.cost > LONG_TURN_MARGIN * best.cost => {
@@ -368,7 +382,7 @@ mod tests {
     #[test]
     fn paper_exact_optimum_matches_notes() {
         for &(delta, tf, j, method) in &[
-            (0.08, 1.0209949, 1.0291181, ExactMethod::Shooting),
+            (0.08, 1.0209949, 1.0291181, ExactMethod::FixedPoint),
             (0.02, 1.0157806, 1.0175966, ExactMethod::FixedPoint),
         ] {
             let (p, s) = paper(delta);
@@ -419,7 +433,7 @@ mod tests {
     fn fixed_point_error_is_second_order_in_its_terminal_control() {
         // The shooting solver converges across layer ratios 6 to 40, and the fixed point's cost
         // error is bounded by its own residual squared (plus the solver tolerance).
-        for &d in &[0.16, 0.1, 0.06, 0.04] {
+        for &d in &[0.16, 0.1, 0.08, 0.06, 0.04] {
             let (p, s) = paper(d);
             let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
             let (u, scale) = shooting_warm_start(&fp);

@@ -19,10 +19,15 @@ use nalgebra::{Matrix3, Vector3, Vector5};
 /// the rounding of `theta`, so the heading is carried relative to `theta_c`.
 pub type ExtremalState = Vector5<f64>;
 
+/// The constant `(mu_x, mu_y) = M (cos theta_c, sin theta_c)`, kept in both forms so that the
+/// right-hand side needs one `sin_cos` per evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Costate {
     pub mu_x: f64,
     pub mu_y: f64,
+    magnitude: f64,
+    cos_c: f64,
+    sin_c: f64,
 }
 
 /// The optimal control from `mu_theta` (saturated under the hard bound).
@@ -36,31 +41,50 @@ pub fn control(p: &Params, mu_theta: f64) -> f64 {
 }
 
 impl Costate {
+    pub fn new(magnitude: f64, heading_rad: f64) -> Self {
+        let (sin_c, cos_c) = heading_rad.sin_cos();
+        Self {
+            mu_x: magnitude * cos_c,
+            mu_y: magnitude * sin_c,
+            magnitude,
+            cos_c,
+            sin_c,
+        }
+    }
     pub fn magnitude(&self) -> f64 {
-        self.mu_x.hypot(self.mu_y)
+        self.magnitude
     }
     pub fn heading_rad(&self) -> f64 {
-        self.mu_y.atan2(self.mu_x)
+        self.sin_c.atan2(self.cos_c)
+    }
+    /// `(sin theta, cos theta)` for `theta = theta_c + D`.
+    fn heading_sin_cos(&self, d: f64) -> (f64, f64, f64) {
+        let (sd, cd) = d.sin_cos();
+        (
+            self.sin_c * cd + self.cos_c * sd,
+            self.cos_c * cd - self.sin_c * sd,
+            sd,
+        )
     }
 }
 
 pub fn derivative(p: &Params, mu: &Costate, z: &ExtremalState) -> ExtremalState {
     let c = control(p, z[3]);
-    let (sin, cos) = (mu.heading_rad() + z[2]).sin_cos();
+    let (sin, cos, sin_d) = mu.heading_sin_cos(z[2]);
     let vu = p.uav_speed_mps;
     Vector5::new(
         p.carrier_speed_mps - vu * cos,
         -vu * sin,
         p.turn_rate_gain_radps() * c,
         // -dH/dtheta = -v_u (mu_x sin theta - mu_y cos theta) = -M v_u sin D
-        -vu * mu.magnitude() * z[2].sin(),
+        -vu * mu.magnitude * sin_d,
         c * c,
     )
 }
 
 pub fn hamiltonian(p: &Params, mu: &Costate, z: &ExtremalState) -> f64 {
     let c = control(p, z[3]);
-    let (sin, cos) = (mu.heading_rad() + z[2]).sin_cos();
+    let (sin, cos, _) = mu.heading_sin_cos(z[2]);
     1.0 + p.control_weight * c * c + mu.mu_x * (p.carrier_speed_mps - p.uav_speed_mps * cos)
         - mu.mu_y * p.uav_speed_mps * sin
         + z[3] * p.turn_rate_gain_radps() * c
@@ -125,10 +149,7 @@ pub fn integrate(
     if !(m.is_finite() && m > 0.0) {
         return None;
     }
-    let mu = Costate {
-        mu_x: m * u.heading_rad.cos(),
-        mu_y: m * u.heading_rad.sin(),
-    };
+    let mu = Costate::new(m, u.heading_rad);
     let end = Vector5::new(0.0, 0.0, d_f, 0.0, 0.0);
     let tr = dopri5(
         &|_t, z: &State<5>| derivative(p, &mu, z),

@@ -52,11 +52,12 @@ pub struct Flight {
     pub trajectory: Trajectory<4>,
 }
 
-/// Integration accuracy of a simulated plan: relative 1e-11, absolute 1e-11 of the initial range.
+/// Integration accuracy of a simulated plan: relative 1e-10, absolute 1e-10 of the initial range
+/// (the flown cost to about 1e-10, far below the SPT's own errors).
 pub fn tolerances(initial_range_m: f64, max_step_s: f64) -> Tolerances<4> {
-    let a = 1e-11 * initial_range_m.max(1e-9);
+    let a = 1e-10 * initial_range_m.max(1e-9);
     Tolerances {
-        rtol: 1e-11,
+        rtol: 1e-10,
         atol: Vector4::new(a, a, 1e-12, 1e-12),
         max_step: max_step_s,
         max_steps: 500_000,

@@ -1,7 +1,17 @@
-//! A small client library over intercept.v1, used by the CLI and the tests.
+//! A small client library over intercept.v1, used by the CLI and the tests: plans spread over
+//! several replicas (a call that finds its replica gone is retried on the next), and a guidance
+//! session that moves to another replica when the one it uses goes away. Guidance depends only
+//! on the setup and the latest telemetry, so the new replica resumes from the next message.
 
-use crate::service::pb::intercept_planner_client::InterceptPlannerClient;
+use crate::service::pb::{
+    self, guidance_request::Kind, intercept_planner_client::InterceptPlannerClient, GuidanceRequest,
+};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Status, Streaming};
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::health_client::HealthClient;
 use tonic_health::pb::HealthCheckRequest;
@@ -13,7 +23,8 @@ pub fn endpoint(url: &str) -> Result<Endpoint, Error> {
     Ok(Endpoint::from_shared(url.to_string())?
         .initial_connection_window_size(Some(16 << 20))
         .initial_stream_window_size(Some(1 << 20))
-        .tcp_nodelay(true))
+        .tcp_nodelay(true)
+        .connect_timeout(Duration::from_millis(500)))
 }
 
 pub async fn connect(url: &str) -> Result<InterceptPlannerClient<Channel>, Error> {
@@ -29,4 +40,191 @@ pub async fn health(url: &str) -> Result<bool, Error> {
         })
         .await?;
     Ok(r.into_inner().status == ServingStatus::Serving as i32)
+}
+
+/// Whether a status means "this replica is gone or going": worth trying another one.
+pub fn is_replica_failure(s: &Status) -> bool {
+    matches!(
+        s.code(),
+        Code::Unavailable | Code::Unknown | Code::Cancelled
+    ) || s.message().contains("transport")
+}
+
+/// Several replicas, used round-robin.
+#[derive(Clone)]
+pub struct Replicas {
+    urls: Vec<String>,
+    channels: Vec<Channel>,
+    next: std::sync::Arc<AtomicUsize>,
+}
+
+impl Replicas {
+    /// Lazily connected channels, one per URL.
+    pub fn new<S: AsRef<str>>(urls: &[S]) -> Result<Self, Error> {
+        let urls: Vec<String> = urls.iter().map(|u| u.as_ref().to_string()).collect();
+        if urls.is_empty() {
+            return Err("no server URL given".into());
+        }
+        let channels = urls
+            .iter()
+            .map(|u| endpoint(u).map(|e| e.connect_lazy()))
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            urls,
+            channels,
+            next: Default::default(),
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.urls.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.urls.is_empty()
+    }
+
+    pub fn url(&self, i: usize) -> &str {
+        &self.urls[i % self.urls.len()]
+    }
+
+    pub fn client(&self, i: usize) -> InterceptPlannerClient<Channel> {
+        InterceptPlannerClient::new(self.channels[i % self.channels.len()].clone())
+    }
+
+    fn pick(&self) -> usize {
+        self.next.fetch_add(1, Ordering::Relaxed) % self.urls.len()
+    }
+
+    /// Plans on the next replica; a replica failure is retried on each other replica once.
+    /// Planning is idempotent, so a retry cannot do harm.
+    pub async fn plan(
+        &self,
+        req: pb::PlanInterceptRequest,
+    ) -> Result<(usize, pb::PlanInterceptResponse), Status> {
+        let first = self.pick();
+        let mut last = Status::unavailable("no replica answered");
+        for k in 0..self.len() {
+            let i = (first + k) % self.len();
+            match self.client(i).plan_intercept(req.clone()).await {
+                Ok(r) => return Ok((i, r.into_inner())),
+                Err(s) if is_replica_failure(&s) => last = s,
+                Err(s) => return Err(s),
+            }
+        }
+        Err(last)
+    }
+}
+
+struct OpenStream {
+    replica: usize,
+    tx: mpsc::Sender<GuidanceRequest>,
+    replies: Streaming<pb::GuidanceCommand>,
+}
+
+/// A guidance session over replicas with failover.
+pub struct GuidanceSession {
+    replicas: Replicas,
+    setup: pb::GuidanceSetup,
+    open: Option<OpenStream>,
+    /// A reply slower than this counts as a lost replica (bounds the failover time).
+    pub reply_timeout: Duration,
+    /// How many times the session moved to another replica.
+    pub failovers: usize,
+    start_replica: usize,
+}
+
+impl GuidanceSession {
+    pub fn new(replicas: Replicas, setup: pb::GuidanceSetup) -> Self {
+        let start_replica = replicas.pick();
+        Self {
+            replicas,
+            setup,
+            open: None,
+            reply_timeout: Duration::from_millis(400),
+            failovers: 0,
+            start_replica,
+        }
+    }
+
+    /// The replica serving the session now.
+    pub fn replica(&self) -> Option<usize> {
+        self.open.as_ref().map(|o| o.replica)
+    }
+
+    async fn open(&mut self, replica: usize) -> Result<OpenStream, Status> {
+        let (tx, rx) = mpsc::channel(4);
+        tx.send(GuidanceRequest {
+            kind: Some(Kind::Setup(self.setup)),
+        })
+        .await
+        .map_err(|_| Status::internal("request channel closed"))?;
+        let mut client = self.replicas.client(replica);
+        let call = client.stream_guidance(ReceiverStream::new(rx));
+        let replies = tokio::time::timeout(self.reply_timeout, call)
+            .await
+            .map_err(|_| Status::unavailable("replica did not answer"))??
+            .into_inner();
+        Ok(OpenStream {
+            replica,
+            tx,
+            replies,
+        })
+    }
+
+    async fn exchange(
+        open: &mut OpenStream,
+        t: pb::Telemetry,
+        timeout: Duration,
+    ) -> Result<pb::GuidanceCommand, Status> {
+        open.tx
+            .send(GuidanceRequest {
+                kind: Some(Kind::Telemetry(t)),
+            })
+            .await
+            .map_err(|_| Status::unavailable("stream closed"))?;
+        match tokio::time::timeout(timeout, open.replies.message()).await {
+            Err(_) => Err(Status::unavailable("replica did not answer in time")),
+            Ok(Err(s)) => Err(s),
+            Ok(Ok(None)) => Err(Status::unavailable("stream ended")),
+            Ok(Ok(Some(c))) => Ok(c),
+        }
+    }
+
+    /// One telemetry message, one command. On a replica failure the session re-opens on the
+    /// next replica (setup again) and sends the same telemetry there.
+    pub async fn command(&mut self, t: pb::Telemetry) -> Result<pb::GuidanceCommand, Status> {
+        let n = self.replicas.len();
+        let mut last = Status::unavailable("no replica answered");
+        for _ in 0..=n {
+            let mut open = match self.open.take() {
+                Some(o) => o,
+                None => {
+                    let replica = self.start_replica % n;
+                    match self.open(replica).await {
+                        Ok(o) => o,
+                        Err(s) if is_replica_failure(&s) => {
+                            self.start_replica += 1;
+                            last = s;
+                            continue;
+                        }
+                        Err(s) => return Err(s),
+                    }
+                }
+            };
+            match Self::exchange(&mut open, t.clone(), self.reply_timeout).await {
+                Ok(c) => {
+                    self.open = Some(open);
+                    return Ok(c);
+                }
+                Err(s) if is_replica_failure(&s) => {
+                    self.failovers += 1;
+                    self.start_replica = open.replica + 1;
+                    last = s;
+                }
+                Err(s) => return Err(s),
+            }
+        }
+        Err(last)
+    }
 }

@@ -106,7 +106,7 @@ impl Replicas {
         let mut last = Status::unavailable("no replica answered");
         for k in 0..self.len() {
             let i = (first + k) % self.len();
-            match self.client(i).plan_intercept(req.clone()).await {
+            match self.client(i).plan_intercept(req).await {
                 Ok(r) => return Ok((i, r.into_inner())),
                 Err(s) if is_replica_failure(&s) => last = s,
                 Err(s) => return Err(s),
@@ -212,7 +212,7 @@ impl GuidanceSession {
                     }
                 }
             };
-            match Self::exchange(&mut open, t.clone(), self.reply_timeout).await {
+            match Self::exchange(&mut open, t, self.reply_timeout).await {
                 Ok(c) => {
                     self.open = Some(open);
                     return Ok(c);

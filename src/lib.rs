@@ -13,3 +13,4 @@ pub mod problem;
 pub mod service;
 pub mod sim;
 pub mod spt;
+pub mod cli;

@@ -1,0 +1,702 @@
+//! The command line: `serve` (the main job), `healthcheck`, and `plan`, `simulate`, `guide`,
+//! `figures` over the same core (offline) or against servers (`--server URL[,URL...]`).
+
+mod figures;
+mod output;
+mod svg;
+mod units;
+
+use crate::client::{GuidanceSession, Replicas};
+use crate::frames::{CarrierState, UavState};
+use crate::guidance::session::SessionSetup;
+use crate::guidance::LawKind;
+use crate::planner::{self, Method, PlanError, PlanRequest};
+use crate::problem::Scenario;
+use crate::service::pb;
+use crate::service::server::{serve, shutdown_signal, ServerConfig};
+use crate::service::Limits;
+use crate::sim::point_mass::Vehicle;
+use crate::sim::scenario::{Model, Simulation, SimulationEnd, SimulationRequest};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use nalgebra::Vector2;
+use output::PlanOut;
+use std::io::Write;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use units::Units;
+
+pub type Error = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(Parser)]
+#[command(name = "intercept-planner", version, about = "Minimum-time intercept planning and guidance for landing a UAV on a moving drone carrier")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    Auto,
+    SptOpenLoop,
+    SptClosedLoop,
+    Optimal,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LawArg {
+    SptClosedLoop,
+    OptimalFeedback,
+    SptOpenLoop,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModelArg {
+    Kinematic,
+    PointMass,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum Example {
+    /// The paper's geometry (feet) with Table I's two speeds swapped: as printed it admits no
+    /// intercept.
+    Paper,
+}
+
+#[derive(Args, Clone)]
+struct ScenarioArgs {
+    /// A built-in scenario; other flags override its values.
+    #[arg(long, value_enum)]
+    example: Option<Example>,
+    /// Length unit of inputs and outputs (speeds per second).
+    #[arg(long, value_enum, default_value = "m")]
+    units: Units,
+    #[arg(long)]
+    uav_x: Option<f64>,
+    #[arg(long)]
+    uav_y: Option<f64>,
+    #[arg(long)]
+    uav_heading_rad: Option<f64>,
+    #[arg(long)]
+    uav_speed: Option<f64>,
+    #[arg(long)]
+    carrier_x: Option<f64>,
+    #[arg(long)]
+    carrier_y: Option<f64>,
+    #[arg(long)]
+    carrier_vx: Option<f64>,
+    #[arg(long)]
+    carrier_vy: Option<f64>,
+    /// Minimum turn radius R_c.
+    #[arg(long)]
+    turn_radius: Option<f64>,
+    /// R_c as a fraction of the initial range (the paper's delta), instead of --turn-radius.
+    #[arg(long)]
+    delta: Option<f64>,
+    /// beta in J = t_f + beta integral c^2.
+    #[arg(long)]
+    beta: Option<f64>,
+    /// Add the hard bound |c| <= 1.
+    #[arg(long)]
+    hard: bool,
+    #[arg(long)]
+    capture_radius: Option<f64>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve intercept.v1 over gRPC (with health, reflection and Prometheus metrics).
+    Serve {
+        #[arg(long, env = "INTERCEPT_LISTEN", default_value = "127.0.0.1:50051")]
+        listen: SocketAddr,
+        /// Prometheus metrics over HTTP; "off" disables them.
+        #[arg(long, env = "INTERCEPT_METRICS_LISTEN", default_value = "127.0.0.1:9464")]
+        metrics_listen: String,
+        #[arg(long, env = "INTERCEPT_LOG_FORMAT", value_enum, default_value = "text")]
+        log_format: LogFormat,
+        /// Open guidance and simulation streams at most; past it, RESOURCE_EXHAUSTED.
+        #[arg(long, env = "INTERCEPT_MAX_STREAMS", default_value_t = 20_000)]
+        max_streams: usize,
+        /// Plans solving at once at most; past it, RESOURCE_EXHAUSTED.
+        #[arg(long, env = "INTERCEPT_MAX_CONCURRENT_SOLVES", default_value_t = 256)]
+        max_concurrent_solves: usize,
+        /// Per-request solve budget in milliseconds (also when the client sets no deadline).
+        #[arg(long, env = "INTERCEPT_SOLVE_BUDGET_MS", default_value_t = 10_000)]
+        solve_budget_ms: u64,
+        #[arg(long, env = "INTERCEPT_MAX_MESSAGE_BYTES", default_value_t = 16 << 20)]
+        max_message_bytes: usize,
+        /// Longest graceful drain on SIGTERM/SIGINT, in seconds.
+        #[arg(long, env = "INTERCEPT_DRAIN_TIMEOUT_S", default_value_t = 10)]
+        drain_timeout_s: u64,
+    },
+    /// Exit 0 when the server at ADDR reports SERVING (for container health checks).
+    Healthcheck {
+        #[arg(long, env = "INTERCEPT_HEALTHCHECK_ADDR", default_value = "http://127.0.0.1:50051")]
+        addr: String,
+        #[arg(long, default_value_t = 2000)]
+        timeout_ms: u64,
+    },
+    /// Plan an intercept offline, or on servers with --server.
+    Plan {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[arg(long, value_enum, default_value = "auto")]
+        method: MethodArg,
+        /// Trajectory samples (uniform in time, both ends).
+        #[arg(long, default_value_t = 0)]
+        samples: u32,
+        /// Also solve the exact problem for an SPT method.
+        #[arg(long)]
+        compare: bool,
+        /// Plan on these servers (comma-separated URLs) instead of offline.
+        #[arg(long, value_delimiter = ',')]
+        server: Vec<String>,
+        #[arg(long, conflicts_with = "csv")]
+        json: bool,
+        /// Print the trajectory as CSV.
+        #[arg(long)]
+        csv: bool,
+        /// Plan every row of this CSV file (header: see the README); one output row per input.
+        #[arg(long)]
+        batch: Option<PathBuf>,
+    },
+    /// Fly a scenario closed-loop in the simulator (offline, or on a server with --server).
+    Simulate {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[arg(long, value_enum, default_value = "spt-closed-loop")]
+        law: LawArg,
+        #[arg(long, value_enum, default_value = "kinematic")]
+        model: ModelArg,
+        #[arg(long, default_value_t = 0.01)]
+        period_s: f64,
+        #[arg(long, default_value_t = 0.0)]
+        max_duration_s: f64,
+        #[arg(long)]
+        server: Option<String>,
+        #[arg(long, conflicts_with = "csv")]
+        json: bool,
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Play a vehicle against servers: stream telemetry, fly the commands, show progress.
+    Guide {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[arg(long, value_enum, default_value = "spt-closed-loop")]
+        law: LawArg,
+        #[arg(long, value_delimiter = ',', required = true)]
+        server: Vec<String>,
+        #[arg(long, default_value_t = 0.01)]
+        period_s: f64,
+        /// Pace telemetry in real time.
+        #[arg(long)]
+        realtime: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the paper's figures (and the delta sweep) as SVG files into a folder.
+    Figures {
+        #[arg(long, default_value = "figures")]
+        out: PathBuf,
+    },
+}
+
+impl ScenarioArgs {
+    /// The scenario in metres, and what the example changed on the user's behalf.
+    fn scenario(&self) -> Result<(Scenario, Vec<String>), Error> {
+        let u = self.units;
+        let mut notes = vec![];
+        // The paper's example in feet, converted to the chosen unit's metres below.
+        let swapped = self.uav_speed.is_none() && self.carrier_vx.is_none();
+        let ex = self.example.map(|_| {
+            if swapped {
+                notes.push("example paper: Table I as printed (v_u = 45, v_d = 80 ft/s) admits no intercept; the two speeds are swapped (v_u = 80, v_d = 45 ft/s)".to_string());
+            }
+            let ft = Units::Ft;
+            (ft.to_m(0.0), ft.to_m(0.0), 0.0, ft.to_m(80.0), ft.to_m(28.666), ft.to_m(32.569), ft.to_m(45.0), 0.0, 3.5)
+        });
+        let need = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
+            v.map(|x| u.to_m(x)).or(example).ok_or_else(|| format!("missing --{name} (or use --example paper)").into())
+        };
+        let angle = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
+            v.or(example).ok_or_else(|| format!("missing --{name}").into())
+        };
+        let e = |i: usize| ex.map(|t| [t.0, t.1, t.2, t.3, t.4, t.5, t.6, t.7, t.8][i]);
+        let uav = UavState {
+            position_m: Vector2::new(need(self.uav_x, e(0), "uav-x")?, need(self.uav_y, e(1), "uav-y")?),
+            heading_rad: angle(self.uav_heading_rad, e(2), "uav-heading-rad")?,
+            speed_mps: need(self.uav_speed, e(3), "uav-speed")?,
+        };
+        let carrier = CarrierState {
+            position_m: Vector2::new(need(self.carrier_x, e(4), "carrier-x")?, need(self.carrier_y, e(5), "carrier-y")?),
+            velocity_mps: Vector2::new(need(self.carrier_vx, e(6), "carrier-vx")?, need(self.carrier_vy, e(7), "carrier-vy")?),
+        };
+        let range = (carrier.position_m - uav.position_m).norm();
+        let turn = match (self.turn_radius, self.delta, ex) {
+            (Some(r), _, _) => u.to_m(r),
+            (None, Some(d), _) => d * range,
+            (None, None, Some(_)) => 0.08 * range,
+            (None, None, None) => return Err("missing --turn-radius or --delta".into()),
+        };
+        let beta = self.beta.or(e(8)).ok_or("missing --beta")?;
+        Ok((
+            Scenario {
+                uav,
+                carrier,
+                min_turn_radius_m: turn,
+                control_weight: beta,
+                hard_control_bound: self.hard,
+                capture_radius_m: self.capture_radius.map_or(0.0, |c| u.to_m(c)),
+            },
+            notes,
+        ))
+    }
+}
+
+fn method(m: MethodArg) -> Method {
+    match m {
+        MethodArg::Auto => Method::Auto,
+        MethodArg::SptOpenLoop => Method::SptOpenLoop,
+        MethodArg::SptClosedLoop => Method::SptClosedLoop,
+        MethodArg::Optimal => Method::Optimal,
+    }
+}
+
+fn law(l: LawArg) -> LawKind {
+    match l {
+        LawArg::SptClosedLoop => LawKind::SptClosedLoop,
+        LawArg::OptimalFeedback => LawKind::OptimalFeedback,
+        LawArg::SptOpenLoop => LawKind::SptOpenLoop,
+    }
+}
+
+fn law_pb(l: LawArg) -> pb::Law {
+    match l {
+        LawArg::SptClosedLoop => pb::Law::SptClosedLoop,
+        LawArg::OptimalFeedback => pb::Law::OptimalFeedback,
+        LawArg::SptOpenLoop => pb::Law::SptOpenLoop,
+    }
+}
+
+fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
+    Some(pb::Vec2 { x: v.x, y: v.y })
+}
+
+fn plan_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
+    let s = &req.scenario;
+    pb::PlanInterceptRequest {
+        uav: Some(pb::UavState { position_m: vec2(s.uav.position_m), heading_rad: s.uav.heading_rad, speed_mps: s.uav.speed_mps }),
+        carrier: Some(pb::CarrierState { position_m: vec2(s.carrier.position_m), velocity_mps: vec2(s.carrier.velocity_mps) }),
+        limits: Some(pb::UavLimits { min_turn_radius_m: s.min_turn_radius_m }),
+        control_weight: s.control_weight,
+        hard_control_bound: s.hard_control_bound,
+        method: crate::service::convert::method_to_pb(req.method) as i32,
+        capture_radius_m: s.capture_radius_m,
+        trajectory_samples: req.trajectory_samples,
+        compare_with_optimal: req.compare_with_optimal,
+    }
+}
+
+/// The outcome of one plan: a plan, or a reason it is not one.
+enum Outcome {
+    Planned(PlanOut),
+    Infeasible { cause: String, reason: String },
+    Invalid(String),
+}
+
+async fn plan_one(req: &PlanRequest, servers: &Option<Replicas>, u: Units) -> Result<Outcome, Error> {
+    match servers {
+        None => Ok(match planner::plan(req) {
+            Ok(p) => Outcome::Planned(PlanOut::from_plan(&p, u)),
+            Err(PlanError::NoIntercept(n)) => Outcome::Infeasible { cause: n.code().into(), reason: n.to_string() },
+            Err(e @ PlanError::NotConverged { .. }) => Outcome::Infeasible { cause: "SOLVER_NOT_CONVERGED".into(), reason: e.to_string() },
+            Err(PlanError::Invalid(e)) => Outcome::Invalid(e.to_string()),
+        }),
+        Some(r) => Ok(match r.plan(plan_pb(req)).await {
+            Ok((_, reply)) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
+            Err(s) if s.code() == tonic::Code::FailedPrecondition || s.code() == tonic::Code::Internal => {
+                use tonic_types::StatusExt;
+                let cause = s.get_details_error_info().and_then(|i| i.metadata.get("cause").cloned()).unwrap_or_else(|| "SOLVER_NOT_CONVERGED".into());
+                Outcome::Infeasible { cause, reason: s.message().into() }
+            }
+            Err(s) if s.code() == tonic::Code::InvalidArgument => Outcome::Invalid(s.message().into()),
+            Err(s) => return Err(Box::new(s)),
+        }),
+    }
+}
+
+pub async fn run(cli: Cli) -> Result<i32, Error> {
+    match cli.command {
+        Command::Serve { listen, metrics_listen, log_format, max_streams, max_concurrent_solves, solve_budget_ms, max_message_bytes, drain_timeout_s } => {
+            init_logging(log_format);
+            let listener = tokio::net::TcpListener::bind(listen).await?;
+            let metrics = if metrics_listen == "off" {
+                None
+            } else {
+                let m = tokio::net::TcpListener::bind(&metrics_listen).await?;
+                tracing::info!(addr = %m.local_addr()?, "metrics on /metrics");
+                Some(m)
+            };
+            let config = ServerConfig {
+                limits: Limits { max_concurrent_solves, max_streams, solve_budget: Duration::from_millis(solve_budget_ms) },
+                max_message_bytes,
+                drain_timeout: Duration::from_secs(drain_timeout_s),
+            };
+            serve(listener, metrics, config, shutdown_signal(), None).await?;
+            tracing::info!("stopped");
+            Ok(0)
+        }
+        Command::Healthcheck { addr, timeout_ms } => {
+            let ok = tokio::time::timeout(Duration::from_millis(timeout_ms), crate::client::health(&addr)).await.map_err(|_| "health check timed out")??;
+            println!("{}", if ok { "SERVING" } else { "NOT_SERVING" });
+            Ok(if ok { 0 } else { 1 })
+        }
+        Command::Plan { scenario, method: m, samples, compare, server, json, csv, batch } => {
+            let servers = if server.is_empty() { None } else { Some(Replicas::new(&server)?) };
+            let u = scenario.units;
+            if let Some(path) = batch {
+                return run_batch(&path, &scenario, method(m), &servers, json).await;
+            }
+            let (sc, notes) = scenario.scenario()?;
+            for n in &notes {
+                eprintln!("note: {n}");
+            }
+            let req = PlanRequest { scenario: sc, method: method(m), trajectory_samples: samples, compare_with_optimal: compare };
+            match plan_one(&req, &servers, u).await? {
+                Outcome::Planned(p) => {
+                    let out = if json {
+                        serde_json::to_string_pretty(&p)? + "\n"
+                    } else if csv {
+                        p.csv()
+                    } else {
+                        p.table()
+                    };
+                    print!("{out}");
+                    Ok(0)
+                }
+                Outcome::Infeasible { cause, reason } => {
+                    if json {
+                        println!("{}", serde_json::json!({"status": "no_intercept", "cause": cause, "reason": reason}));
+                    } else {
+                        println!("{reason}");
+                    }
+                    Ok(3)
+                }
+                Outcome::Invalid(msg) => {
+                    eprintln!("{msg}");
+                    Ok(2)
+                }
+            }
+        }
+        Command::Simulate { scenario, law: l, model, period_s, max_duration_s, server, json, csv } => {
+            let (sc, notes) = scenario.scenario()?;
+            for n in &notes {
+                eprintln!("note: {n}");
+            }
+            let u = scenario.units;
+            let capture = if sc.capture_radius_m > 0.0 { sc.capture_radius_m } else { 0.01 * (sc.carrier.position_m - sc.uav.position_m).norm() };
+            let samples = simulate(&sc, capture, l, model, period_s, max_duration_s, server.as_deref()).await?;
+            print_samples(&samples, u, json, csv)?;
+            Ok(if samples.last().is_some_and(|s| s.end == SimulationEnd::Captured as i32) { 0 } else { 4 })
+        }
+        Command::Guide { scenario, law: l, server, period_s, realtime, json } => {
+            let (sc, notes) = scenario.scenario()?;
+            for n in &notes {
+                eprintln!("note: {n}");
+            }
+            guide(&sc, scenario.units, l, &server, period_s, realtime, json).await
+        }
+        Command::Figures { out } => {
+            let written = figures::write_all(&out)?;
+            for f in written {
+                println!("{}", f.display());
+            }
+            Ok(0)
+        }
+    }
+}
+
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+/// Batch columns, in this order (lengths in --units, speeds per second):
+pub const BATCH_COLUMNS: [&str; 12] = [
+    "uav_x", "uav_y", "uav_heading_rad", "uav_speed", "carrier_x", "carrier_y", "carrier_vx", "carrier_vy", "turn_radius", "beta", "hard", "capture_radius",
+];
+
+fn parse_row(line: &str, u: Units) -> Result<Scenario, String> {
+    let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+    if cells.len() != BATCH_COLUMNS.len() {
+        return Err(format!("expected {} columns, found {}", BATCH_COLUMNS.len(), cells.len()));
+    }
+    let num = |i: usize| cells[i].parse::<f64>().map_err(|_| format!("{}: not a number: {:?}", BATCH_COLUMNS[i], cells[i]));
+    let hard = match cells[10] {
+        "true" | "1" => true,
+        "false" | "0" | "" => false,
+        other => return Err(format!("hard: not a boolean: {other:?}")),
+    };
+    Ok(Scenario {
+        uav: UavState { position_m: Vector2::new(u.to_m(num(0)?), u.to_m(num(1)?)), heading_rad: num(2)?, speed_mps: u.to_m(num(3)?) },
+        carrier: CarrierState {
+            position_m: Vector2::new(u.to_m(num(4)?), u.to_m(num(5)?)),
+            velocity_mps: Vector2::new(u.to_m(num(6)?), u.to_m(num(7)?)),
+        },
+        min_turn_radius_m: u.to_m(num(8)?),
+        control_weight: num(9)?,
+        hard_control_bound: hard,
+        capture_radius_m: u.to_m(num(11)?),
+    })
+}
+
+fn csv_field(s: &str) -> String {
+    format!("\"{}\"", s.replace('"', "\"\""))
+}
+
+async fn run_batch(path: &PathBuf, args: &ScenarioArgs, m: Method, servers: &Option<Replicas>, json: bool) -> Result<i32, Error> {
+    let text = std::fs::read_to_string(path)?;
+    let mut lines = text.lines();
+    let header = lines.next().ok_or("empty batch file")?;
+    let expected = BATCH_COLUMNS.join(",");
+    if header.replace(' ', "") != expected {
+        return Err(format!("batch header must be: {expected}").into());
+    }
+    let rows: Vec<&str> = lines.filter(|l| !l.trim().is_empty()).collect();
+    let l = args.units.label();
+    let mut out = Vec::new();
+    if !json {
+        out.push(format!("row,status,method_used,time_to_intercept_s,cost,miss_distance_{l},collision_heading_rad,reason"));
+    }
+    let mut records = Vec::new();
+    for (i, line) in rows.iter().enumerate() {
+        progress(i, rows.len());
+        let outcome = match parse_row(line, args.units) {
+            Err(e) => Outcome::Invalid(e),
+            Ok(sc) => plan_one(&PlanRequest { scenario: sc, method: m, trajectory_samples: 0, compare_with_optimal: false }, servers, args.units).await?,
+        };
+        let row = i + 1;
+        match outcome {
+            Outcome::Planned(p) => {
+                let miss = p.miss_distance.map_or(String::new(), |m| m.to_string());
+                out.push(format!("{row},ok,{},{},{},{miss},{},{}", p.method_used, p.time_to_intercept_s, p.cost, p.collision_heading_rad, csv_field(&p.warnings.join("; "))));
+                records.push(serde_json::json!({"row": row, "status": "ok", "plan": p}));
+            }
+            Outcome::Infeasible { cause, reason } => {
+                out.push(format!("{row},no_intercept,,,,,,{}", csv_field(&reason)));
+                records.push(serde_json::json!({"row": row, "status": "no_intercept", "cause": cause, "reason": reason}));
+            }
+            Outcome::Invalid(reason) => {
+                out.push(format!("{row},invalid,,,,,,{}", csv_field(&reason)));
+                records.push(serde_json::json!({"row": row, "status": "invalid", "reason": reason}));
+            }
+        }
+    }
+    progress(rows.len(), rows.len());
+    eprintln!();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&records)?);
+    } else {
+        for line in out {
+            println!("{line}");
+        }
+    }
+    Ok(0)
+}
+
+fn progress(done: usize, total: usize) {
+    let width = 30;
+    let filled = if total == 0 { width } else { done * width / total };
+    eprint!("\r[{}{}] {done}/{total}", "#".repeat(filled), ".".repeat(width - filled));
+    let _ = std::io::stderr().flush();
+}
+
+async fn simulate(
+    sc: &Scenario,
+    capture_radius_m: f64,
+    l: LawArg,
+    model: ModelArg,
+    period_s: f64,
+    max_duration_s: f64,
+    server: Option<&str>,
+) -> Result<Vec<pb::SimulationSample>, Error> {
+    let m = match model {
+        ModelArg::Kinematic => Model::Kinematic,
+        ModelArg::PointMass => Model::PointMass(Vehicle::default()),
+    };
+    match server {
+        None => {
+            let req = SimulationRequest {
+                uav: sc.uav,
+                carrier: sc.carrier,
+                setup: SessionSetup {
+                    min_turn_radius_m: sc.min_turn_radius_m,
+                    control_weight: sc.control_weight,
+                    hard_control_bound: sc.hard_control_bound,
+                    law: law(l),
+                    capture_radius_m,
+                },
+                model: m,
+                sample_period_s: period_s,
+                max_duration_s,
+            };
+            let sim = Simulation::new(&req)?;
+            Ok(sim.map(|s| crate::service::convert::simulation_sample(&s)).collect())
+        }
+        Some(url) => {
+            let mut c = crate::client::connect(url).await?;
+            let req = pb::SimulateInterceptRequest {
+                uav: Some(pb::UavState { position_m: vec2(sc.uav.position_m), heading_rad: sc.uav.heading_rad, speed_mps: sc.uav.speed_mps }),
+                carrier: Some(pb::CarrierState { position_m: vec2(sc.carrier.position_m), velocity_mps: vec2(sc.carrier.velocity_mps) }),
+                limits: Some(pb::UavLimits { min_turn_radius_m: sc.min_turn_radius_m }),
+                control_weight: sc.control_weight,
+                hard_control_bound: sc.hard_control_bound,
+                law: law_pb(l) as i32,
+                capture_radius_m,
+                model: match model {
+                    ModelArg::Kinematic => pb::Model::Kinematic,
+                    ModelArg::PointMass => pb::Model::PointMass,
+                } as i32,
+                sample_period_s: period_s,
+                realtime: false,
+                max_duration_s,
+            };
+            let mut stream = c.simulate_intercept(req).await?.into_inner();
+            let mut out = vec![];
+            while let Some(s) = stream.message().await? {
+                out.push(s);
+            }
+            Ok(out)
+        }
+    }
+}
+
+fn end_name(e: i32) -> &'static str {
+    match pb::SimulationEnd::try_from(e) {
+        Ok(pb::SimulationEnd::Captured) => "captured",
+        Ok(pb::SimulationEnd::ClosestApproach) => "closest approach",
+        Ok(pb::SimulationEnd::TimeLimit) => "time limit",
+        _ => "",
+    }
+}
+
+fn print_samples(samples: &[pb::SimulationSample], u: Units, json: bool, csv: bool) -> Result<(), Error> {
+    let l = u.label();
+    let pos = |v: &Option<pb::UavState>| v.as_ref().and_then(|s| s.position_m).map_or((f64::NAN, f64::NAN), |p| (u.from_m(p.x), u.from_m(p.y)));
+    if csv {
+        println!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,uav_speed_{l}ps,carrier_x_{l},carrier_y_{l},control,range_{l},thrust_n,angle_of_attack_rad,autopilot_limited,end");
+        for s in samples {
+            let (x, y) = pos(&s.uav);
+            let c = s.carrier.and_then(|c| c.position_m).map_or((f64::NAN, f64::NAN), |p| (u.from_m(p.x), u.from_m(p.y)));
+            let uav = s.uav.unwrap_or_default();
+            let cmd = s.command.clone().unwrap_or_default();
+            println!(
+                "{},{x},{y},{},{},{},{},{},{},{},{},{},{}",
+                s.time_s,
+                uav.heading_rad,
+                u.from_m(uav.speed_mps),
+                c.0,
+                c.1,
+                cmd.control,
+                u.from_m(s.range_m),
+                s.thrust_n,
+                s.angle_of_attack_rad,
+                s.autopilot_limited,
+                end_name(s.end)
+            );
+        }
+        return Ok(());
+    }
+    let last = samples.last().ok_or("the simulation produced no sample")?;
+    let limited = samples.iter().filter(|s| s.autopilot_limited).count();
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "units": l, "end": end_name(last.end), "time_s": last.time_s, "final_range": u.from_m(last.range_m),
+                "samples": samples.len(), "autopilot_limited_samples": limited,
+            }))?
+        );
+    } else {
+        println!("end                {}", end_name(last.end));
+        println!("time               {:.4} s", last.time_s);
+        println!("final range        {:.4} {l}", u.from_m(last.range_m));
+        println!("samples            {}", samples.len());
+        println!("autopilot limited  {limited} samples");
+    }
+    Ok(())
+}
+
+async fn guide(sc: &Scenario, u: Units, l: LawArg, servers: &[String], period_s: f64, realtime: bool, json: bool) -> Result<i32, Error> {
+    let capture = if sc.capture_radius_m > 0.0 { sc.capture_radius_m } else { 0.01 * (sc.carrier.position_m - sc.uav.position_m).norm() };
+    let setup = pb::GuidanceSetup {
+        limits: Some(pb::UavLimits { min_turn_radius_m: sc.min_turn_radius_m }),
+        control_weight: sc.control_weight,
+        hard_control_bound: sc.hard_control_bound,
+        law: law_pb(l) as i32,
+        capture_radius_m: capture,
+    };
+    let mut session = GuidanceSession::new(Replicas::new(servers)?, setup);
+    let (mut pos, mut psi, speed) = (sc.uav.position_m, sc.uav.heading_rad, sc.uav.speed_mps);
+    let start = Instant::now();
+    let r0 = (sc.carrier.position_m - pos).norm();
+    let t_max = 100.0 * r0 / speed.max(1e-9) + 1000.0 * period_s;
+    let mut k = 0u64;
+    let (end, t_end, range_end) = loop {
+        let t = k as f64 * period_s;
+        let carrier = sc.carrier.position_m + sc.carrier.velocity_mps * t;
+        let tel = pb::Telemetry {
+            time_s: t,
+            uav: Some(pb::UavState { position_m: vec2(pos), heading_rad: psi, speed_mps: speed }),
+            carrier: Some(pb::CarrierState { position_m: vec2(carrier), velocity_mps: vec2(sc.carrier.velocity_mps) }),
+        };
+        let cmd = session.command(tel).await?;
+        if !json {
+            eprint!(
+                "\rt {t:8.3} s  range {:10.3} {}  time to go {:9.3} s  phase {:<12}",
+                u.from_m(cmd.range_m),
+                u.label(),
+                cmd.time_to_go_s,
+                format!("{:?}", pb::Phase::try_from(cmd.phase).unwrap_or(pb::Phase::Unspecified))
+            );
+        }
+        if cmd.phase == pb::Phase::Captured as i32 {
+            break ("captured", t, cmd.range_m);
+        }
+        if t > t_max {
+            break ("time limit", t, cmd.range_m);
+        }
+        // Fly one period with the commanded turn rate (exact arc).
+        let w = cmd.turn_rate_radps;
+        let h = period_s;
+        if w.abs() < 1e-12 {
+            pos += Vector2::new(psi.cos(), psi.sin()) * speed * h;
+        } else {
+            pos += Vector2::new((psi + w * h).sin() - psi.sin(), psi.cos() - (psi + w * h).cos()) * (speed / w);
+        }
+        psi += w * h;
+        k += 1;
+        if realtime {
+            let due = start + Duration::from_secs_f64(k as f64 * period_s);
+            tokio::time::sleep_until(due.into()).await;
+        }
+    };
+    if json {
+        println!("{}", serde_json::json!({"end": end, "time_s": t_end, "range": u.from_m(range_end), "units": u.label(), "failovers": session.failovers}));
+    } else {
+        eprintln!();
+        println!("{end} at {t_end:.3} s, range {:.4} {} ({} failovers)", u.from_m(range_end), u.label(), session.failovers);
+    }
+    Ok(if end == "captured" { 0 } else { 4 })
+}

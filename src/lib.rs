@@ -3,6 +3,7 @@
 //! The domain core (frames, validation, feasibility, the SPT and exact planners, the simulator
 //! and the guidance laws) knows nothing of gRPC; `service`, `client` and `cli` are its edges.
 
+pub mod cli;
 pub mod client;
 pub mod feasibility;
 pub mod frames;
@@ -13,4 +14,3 @@ pub mod problem;
 pub mod service;
 pub mod sim;
 pub mod spt;
-pub mod cli;

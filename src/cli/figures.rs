@@ -12,8 +12,18 @@ use std::path::{Path, PathBuf};
 
 /// The paper's geometry in feet with the two speeds of Table I swapped.
 pub fn paper(delta: f64) -> (Params, RelativeState) {
-    let s = RelativeState { x_m: 28.666, y_m: 32.569, heading_rad: 0.0 };
-    let p = Params { uav_speed_mps: 80.0, carrier_speed_mps: 45.0, turn_radius_m: delta * s.range_m(), control_weight: 3.5, hard_bound: false };
+    let s = RelativeState {
+        x_m: 28.666,
+        y_m: 32.569,
+        heading_rad: 0.0,
+    };
+    let p = Params {
+        uav_speed_mps: 80.0,
+        carrier_speed_mps: 45.0,
+        turn_radius_m: delta * s.range_m(),
+        control_weight: 3.5,
+        hard_bound: false,
+    };
     (p, s)
 }
 
@@ -53,12 +63,22 @@ fn histories(delta: f64) -> Result<Histories, super::Error> {
             (t, rs, c)
         })
         .collect();
-    Ok([("SPT open loop".into(), fly(Form::OpenLoop)), ("SPT closed loop".into(), fly(Form::ClosedLoop)), ("exact optimum".into(), ex)])
+    Ok([
+        ("SPT open loop".into(), fly(Form::OpenLoop)),
+        ("SPT closed loop".into(), fly(Form::ClosedLoop)),
+        ("exact optimum".into(), ex),
+    ])
 }
 
 const COLORS: [&str; 3] = ["#d62728", "#1f77b4", "#2ca02c"];
 
-fn plot(title: String, x: &str, y: &str, h: &Histories, f: impl Fn(&(f64, RelativeState, f64)) -> (f64, f64)) -> Plot {
+fn plot(
+    title: String,
+    x: &str,
+    y: &str,
+    h: &Histories,
+    f: impl Fn(&(f64, RelativeState, f64)) -> (f64, f64),
+) -> Plot {
     Plot {
         title,
         x_label: x.into(),
@@ -68,7 +88,12 @@ fn plot(title: String, x: &str, y: &str, h: &Histories, f: impl Fn(&(f64, Relati
         series: h
             .iter()
             .enumerate()
-            .map(|(i, (name, pts))| Series { name: name.clone(), points: pts.iter().map(&f).collect(), color: COLORS[i], dashed: i == 2 })
+            .map(|(i, (name, pts))| Series {
+                name: name.clone(),
+                points: pts.iter().map(&f).collect(),
+                color: COLORS[i],
+                dashed: i == 2,
+            })
             .collect(),
     }
 }
@@ -101,12 +126,33 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, super::Error> {
         let h = histories(delta)?;
         write(
             format!("trajectory_delta_{delta}.svg"),
-            plot(format!("Carrier relative to the UAV, delta = {delta} (ft)"), "x (ft)", "y (ft)", &h, |(_, s, _)| (s.x_m, s.y_m)),
+            plot(
+                format!("Carrier relative to the UAV, delta = {delta} (ft)"),
+                "x (ft)",
+                "y (ft)",
+                &h,
+                |(_, s, _)| (s.x_m, s.y_m),
+            ),
         )?;
-        write(format!("control_delta_{delta}.svg"), plot(format!("Control history, delta = {delta}"), "t (s)", "c", &h, |(t, _, c)| (*t, *c)))?;
+        write(
+            format!("control_delta_{delta}.svg"),
+            plot(
+                format!("Control history, delta = {delta}"),
+                "t (s)",
+                "c",
+                &h,
+                |(t, _, c)| (*t, *c),
+            ),
+        )?;
         write(
             format!("heading_delta_{delta}.svg"),
-            plot(format!("Heading history, delta = {delta}"), "t (s)", "heading (rad)", &h, |(t, s, _)| (*t, s.heading_rad)),
+            plot(
+                format!("Heading history, delta = {delta}"),
+                "t (s)",
+                "heading (rad)",
+                &h,
+                |(t, s, _)| (*t, s.heading_rad),
+            ),
         )?;
     }
     let sweep = delta_sweep()?;
@@ -119,8 +165,18 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, super::Error> {
             log_x: true,
             log_y: true,
             series: vec![
-                Series { name: "SPT open loop (first order)".into(), points: sweep.iter().map(|r| (r.0, r.1)).collect(), color: COLORS[0], dashed: false },
-                Series { name: "SPT closed loop (third order)".into(), points: sweep.iter().map(|r| (r.0, r.2)).collect(), color: COLORS[1], dashed: false },
+                Series {
+                    name: "SPT open loop (first order)".into(),
+                    points: sweep.iter().map(|r| (r.0, r.1)).collect(),
+                    color: COLORS[0],
+                    dashed: false,
+                },
+                Series {
+                    name: "SPT closed loop (third order)".into(),
+                    points: sweep.iter().map(|r| (r.0, r.2)).collect(),
+                    color: COLORS[1],
+                    dashed: false,
+                },
             ],
         },
     )?;

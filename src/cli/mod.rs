@@ -16,7 +16,7 @@ use crate::service::pb;
 use crate::service::server::{serve, shutdown_signal, ServerConfig};
 use crate::service::Limits;
 use crate::sim::point_mass::Vehicle;
-use crate::sim::scenario::{Model, Simulation, SimulationEnd, SimulationRequest};
+use crate::sim::scenario::{Model, Simulation, SimulationRequest};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::Vector2;
 use output::PlanOut;
@@ -29,7 +29,11 @@ use units::Units;
 pub type Error = Box<dyn std::error::Error + Send + Sync>;
 
 #[derive(Parser)]
-#[command(name = "intercept-planner", version, about = "Minimum-time intercept planning and guidance for landing a UAV on a moving drone carrier")]
+#[command(
+    name = "intercept-planner",
+    version,
+    about = "Minimum-time intercept planning and guidance for landing a UAV on a moving drone carrier"
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -77,35 +81,35 @@ struct ScenarioArgs {
     /// Length unit of inputs and outputs (speeds per second).
     #[arg(long, value_enum, default_value = "m")]
     units: Units,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     uav_x: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     uav_y: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     uav_heading_rad: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     uav_speed: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     carrier_x: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     carrier_y: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     carrier_vx: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     carrier_vy: Option<f64>,
     /// Minimum turn radius R_c.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     turn_radius: Option<f64>,
     /// R_c as a fraction of the initial range (the paper's delta), instead of --turn-radius.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     delta: Option<f64>,
     /// beta in J = t_f + beta integral c^2.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     beta: Option<f64>,
     /// Add the hard bound |c| <= 1.
     #[arg(long)]
     hard: bool,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     capture_radius: Option<f64>,
 }
 
@@ -116,7 +120,11 @@ enum Command {
         #[arg(long, env = "INTERCEPT_LISTEN", default_value = "127.0.0.1:50051")]
         listen: SocketAddr,
         /// Prometheus metrics over HTTP; "off" disables them.
-        #[arg(long, env = "INTERCEPT_METRICS_LISTEN", default_value = "127.0.0.1:9464")]
+        #[arg(
+            long,
+            env = "INTERCEPT_METRICS_LISTEN",
+            default_value = "127.0.0.1:9464"
+        )]
         metrics_listen: String,
         #[arg(long, env = "INTERCEPT_LOG_FORMAT", value_enum, default_value = "text")]
         log_format: LogFormat,
@@ -137,7 +145,11 @@ enum Command {
     },
     /// Exit 0 when the server at ADDR reports SERVING (for container health checks).
     Healthcheck {
-        #[arg(long, env = "INTERCEPT_HEALTHCHECK_ADDR", default_value = "http://127.0.0.1:50051")]
+        #[arg(
+            long,
+            env = "INTERCEPT_HEALTHCHECK_ADDR",
+            default_value = "http://127.0.0.1:50051"
+        )]
         addr: String,
         #[arg(long, default_value_t = 2000)]
         timeout_ms: u64,
@@ -223,20 +235,32 @@ impl ScenarioArgs {
             (ft.to_m(0.0), ft.to_m(0.0), 0.0, ft.to_m(80.0), ft.to_m(28.666), ft.to_m(32.569), ft.to_m(45.0), 0.0, 3.5)
         });
         let need = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
-            v.map(|x| u.to_m(x)).or(example).ok_or_else(|| format!("missing --{name} (or use --example paper)").into())
+            v.map(|x| u.to_m(x))
+                .or(example)
+                .ok_or_else(|| format!("missing --{name} (or use --example paper)").into())
         };
         let angle = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
-            v.or(example).ok_or_else(|| format!("missing --{name}").into())
+            v.or(example)
+                .ok_or_else(|| format!("missing --{name}").into())
         };
         let e = |i: usize| ex.map(|t| [t.0, t.1, t.2, t.3, t.4, t.5, t.6, t.7, t.8][i]);
         let uav = UavState {
-            position_m: Vector2::new(need(self.uav_x, e(0), "uav-x")?, need(self.uav_y, e(1), "uav-y")?),
+            position_m: Vector2::new(
+                need(self.uav_x, e(0), "uav-x")?,
+                need(self.uav_y, e(1), "uav-y")?,
+            ),
             heading_rad: angle(self.uav_heading_rad, e(2), "uav-heading-rad")?,
             speed_mps: need(self.uav_speed, e(3), "uav-speed")?,
         };
         let carrier = CarrierState {
-            position_m: Vector2::new(need(self.carrier_x, e(4), "carrier-x")?, need(self.carrier_y, e(5), "carrier-y")?),
-            velocity_mps: Vector2::new(need(self.carrier_vx, e(6), "carrier-vx")?, need(self.carrier_vy, e(7), "carrier-vy")?),
+            position_m: Vector2::new(
+                need(self.carrier_x, e(4), "carrier-x")?,
+                need(self.carrier_y, e(5), "carrier-y")?,
+            ),
+            velocity_mps: Vector2::new(
+                need(self.carrier_vx, e(6), "carrier-vx")?,
+                need(self.carrier_vy, e(7), "carrier-vy")?,
+            ),
         };
         let range = (carrier.position_m - uav.position_m).norm();
         let turn = match (self.turn_radius, self.delta, ex) {
@@ -292,9 +316,18 @@ fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
 fn plan_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
     let s = &req.scenario;
     pb::PlanInterceptRequest {
-        uav: Some(pb::UavState { position_m: vec2(s.uav.position_m), heading_rad: s.uav.heading_rad, speed_mps: s.uav.speed_mps }),
-        carrier: Some(pb::CarrierState { position_m: vec2(s.carrier.position_m), velocity_mps: vec2(s.carrier.velocity_mps) }),
-        limits: Some(pb::UavLimits { min_turn_radius_m: s.min_turn_radius_m }),
+        uav: Some(pb::UavState {
+            position_m: vec2(s.uav.position_m),
+            heading_rad: s.uav.heading_rad,
+            speed_mps: s.uav.speed_mps,
+        }),
+        carrier: Some(pb::CarrierState {
+            position_m: vec2(s.carrier.position_m),
+            velocity_mps: vec2(s.carrier.velocity_mps),
+        }),
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: s.min_turn_radius_m,
+        }),
         control_weight: s.control_weight,
         hard_control_bound: s.hard_control_bound,
         method: crate::service::convert::method_to_pb(req.method) as i32,
@@ -311,22 +344,43 @@ enum Outcome {
     Invalid(String),
 }
 
-async fn plan_one(req: &PlanRequest, servers: &Option<Replicas>, u: Units) -> Result<Outcome, Error> {
+async fn plan_one(
+    req: &PlanRequest,
+    servers: &Option<Replicas>,
+    u: Units,
+) -> Result<Outcome, Error> {
     match servers {
         None => Ok(match planner::plan(req) {
             Ok(p) => Outcome::Planned(PlanOut::from_plan(&p, u)),
-            Err(PlanError::NoIntercept(n)) => Outcome::Infeasible { cause: n.code().into(), reason: n.to_string() },
-            Err(e @ PlanError::NotConverged { .. }) => Outcome::Infeasible { cause: "SOLVER_NOT_CONVERGED".into(), reason: e.to_string() },
+            Err(PlanError::NoIntercept(n)) => Outcome::Infeasible {
+                cause: n.code().into(),
+                reason: n.to_string(),
+            },
+            Err(e @ PlanError::NotConverged { .. }) => Outcome::Infeasible {
+                cause: "SOLVER_NOT_CONVERGED".into(),
+                reason: e.to_string(),
+            },
             Err(PlanError::Invalid(e)) => Outcome::Invalid(e.to_string()),
         }),
         Some(r) => Ok(match r.plan(plan_pb(req)).await {
             Ok((_, reply)) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
-            Err(s) if s.code() == tonic::Code::FailedPrecondition || s.code() == tonic::Code::Internal => {
+            Err(s)
+                if s.code() == tonic::Code::FailedPrecondition
+                    || s.code() == tonic::Code::Internal =>
+            {
                 use tonic_types::StatusExt;
-                let cause = s.get_details_error_info().and_then(|i| i.metadata.get("cause").cloned()).unwrap_or_else(|| "SOLVER_NOT_CONVERGED".into());
-                Outcome::Infeasible { cause, reason: s.message().into() }
+                let cause = s
+                    .get_details_error_info()
+                    .and_then(|i| i.metadata.get("cause").cloned())
+                    .unwrap_or_else(|| "SOLVER_NOT_CONVERGED".into());
+                Outcome::Infeasible {
+                    cause,
+                    reason: s.message().into(),
+                }
             }
-            Err(s) if s.code() == tonic::Code::InvalidArgument => Outcome::Invalid(s.message().into()),
+            Err(s) if s.code() == tonic::Code::InvalidArgument => {
+                Outcome::Invalid(s.message().into())
+            }
             Err(s) => return Err(Box::new(s)),
         }),
     }
@@ -334,7 +388,16 @@ async fn plan_one(req: &PlanRequest, servers: &Option<Replicas>, u: Units) -> Re
 
 pub async fn run(cli: Cli) -> Result<i32, Error> {
     match cli.command {
-        Command::Serve { listen, metrics_listen, log_format, max_streams, max_concurrent_solves, solve_budget_ms, max_message_bytes, drain_timeout_s } => {
+        Command::Serve {
+            listen,
+            metrics_listen,
+            log_format,
+            max_streams,
+            max_concurrent_solves,
+            solve_budget_ms,
+            max_message_bytes,
+            drain_timeout_s,
+        } => {
             init_logging(log_format);
             let listener = tokio::net::TcpListener::bind(listen).await?;
             let metrics = if metrics_listen == "off" {
@@ -345,7 +408,11 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
                 Some(m)
             };
             let config = ServerConfig {
-                limits: Limits { max_concurrent_solves, max_streams, solve_budget: Duration::from_millis(solve_budget_ms) },
+                limits: Limits {
+                    max_concurrent_solves,
+                    max_streams,
+                    solve_budget: Duration::from_millis(solve_budget_ms),
+                },
                 max_message_bytes,
                 drain_timeout: Duration::from_secs(drain_timeout_s),
             };
@@ -354,12 +421,30 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             Ok(0)
         }
         Command::Healthcheck { addr, timeout_ms } => {
-            let ok = tokio::time::timeout(Duration::from_millis(timeout_ms), crate::client::health(&addr)).await.map_err(|_| "health check timed out")??;
+            let ok = tokio::time::timeout(
+                Duration::from_millis(timeout_ms),
+                crate::client::health(&addr),
+            )
+            .await
+            .map_err(|_| "health check timed out")??;
             println!("{}", if ok { "SERVING" } else { "NOT_SERVING" });
             Ok(if ok { 0 } else { 1 })
         }
-        Command::Plan { scenario, method: m, samples, compare, server, json, csv, batch } => {
-            let servers = if server.is_empty() { None } else { Some(Replicas::new(&server)?) };
+        Command::Plan {
+            scenario,
+            method: m,
+            samples,
+            compare,
+            server,
+            json,
+            csv,
+            batch,
+        } => {
+            let servers = if server.is_empty() {
+                None
+            } else {
+                Some(Replicas::new(&server)?)
+            };
             let u = scenario.units;
             if let Some(path) = batch {
                 return run_batch(&path, &scenario, method(m), &servers, json).await;
@@ -368,7 +453,12 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             for n in &notes {
                 eprintln!("note: {n}");
             }
-            let req = PlanRequest { scenario: sc, method: method(m), trajectory_samples: samples, compare_with_optimal: compare };
+            let req = PlanRequest {
+                scenario: sc,
+                method: method(m),
+                trajectory_samples: samples,
+                compare_with_optimal: compare,
+            };
             match plan_one(&req, &servers, u).await? {
                 Outcome::Planned(p) => {
                     let out = if json {
@@ -383,7 +473,10 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
                 }
                 Outcome::Infeasible { cause, reason } => {
                     if json {
-                        println!("{}", serde_json::json!({"status": "no_intercept", "cause": cause, "reason": reason}));
+                        println!(
+                            "{}",
+                            serde_json::json!({"status": "no_intercept", "cause": cause, "reason": reason})
+                        );
                     } else {
                         println!("{reason}");
                     }
@@ -395,18 +488,56 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
                 }
             }
         }
-        Command::Simulate { scenario, law: l, model, period_s, max_duration_s, server, json, csv } => {
+        Command::Simulate {
+            scenario,
+            law: l,
+            model,
+            period_s,
+            max_duration_s,
+            server,
+            json,
+            csv,
+        } => {
             let (sc, notes) = scenario.scenario()?;
             for n in &notes {
                 eprintln!("note: {n}");
             }
             let u = scenario.units;
-            let capture = if sc.capture_radius_m > 0.0 { sc.capture_radius_m } else { 0.01 * (sc.carrier.position_m - sc.uav.position_m).norm() };
-            let samples = simulate(&sc, capture, l, model, period_s, max_duration_s, server.as_deref()).await?;
+            let capture = if sc.capture_radius_m > 0.0 {
+                sc.capture_radius_m
+            } else {
+                0.01 * (sc.carrier.position_m - sc.uav.position_m).norm()
+            };
+            let samples = simulate(
+                &sc,
+                capture,
+                l,
+                model,
+                period_s,
+                max_duration_s,
+                server.as_deref(),
+            )
+            .await?;
             print_samples(&samples, u, json, csv)?;
-            Ok(if samples.last().is_some_and(|s| s.end == SimulationEnd::Captured as i32) { 0 } else { 4 })
+            Ok(
+                if samples
+                    .last()
+                    .is_some_and(|s| s.end == pb::SimulationEnd::Captured as i32)
+                {
+                    0
+                } else {
+                    4
+                },
+            )
         }
-        Command::Guide { scenario, law: l, server, period_s, realtime, json } => {
+        Command::Guide {
+            scenario,
+            law: l,
+            server,
+            period_s,
+            realtime,
+            json,
+        } => {
             let (sc, notes) = scenario.scenario()?;
             for n in &notes {
                 eprintln!("note: {n}");
@@ -424,8 +555,11 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
 }
 
 fn init_logging(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     match format {
         LogFormat::Text => builder.init(),
         LogFormat::Json => builder.json().init(),
@@ -434,22 +568,45 @@ fn init_logging(format: LogFormat) {
 
 /// Batch columns, in this order (lengths in --units, speeds per second):
 pub const BATCH_COLUMNS: [&str; 12] = [
-    "uav_x", "uav_y", "uav_heading_rad", "uav_speed", "carrier_x", "carrier_y", "carrier_vx", "carrier_vy", "turn_radius", "beta", "hard", "capture_radius",
+    "uav_x",
+    "uav_y",
+    "uav_heading_rad",
+    "uav_speed",
+    "carrier_x",
+    "carrier_y",
+    "carrier_vx",
+    "carrier_vy",
+    "turn_radius",
+    "beta",
+    "hard",
+    "capture_radius",
 ];
 
 fn parse_row(line: &str, u: Units) -> Result<Scenario, String> {
     let cells: Vec<&str> = line.split(',').map(str::trim).collect();
     if cells.len() != BATCH_COLUMNS.len() {
-        return Err(format!("expected {} columns, found {}", BATCH_COLUMNS.len(), cells.len()));
+        return Err(format!(
+            "expected {} columns, found {}",
+            BATCH_COLUMNS.len(),
+            cells.len()
+        ));
     }
-    let num = |i: usize| cells[i].parse::<f64>().map_err(|_| format!("{}: not a number: {:?}", BATCH_COLUMNS[i], cells[i]));
+    let num = |i: usize| {
+        cells[i]
+            .parse::<f64>()
+            .map_err(|_| format!("{}: not a number: {:?}", BATCH_COLUMNS[i], cells[i]))
+    };
     let hard = match cells[10] {
         "true" | "1" => true,
         "false" | "0" | "" => false,
         other => return Err(format!("hard: not a boolean: {other:?}")),
     };
     Ok(Scenario {
-        uav: UavState { position_m: Vector2::new(u.to_m(num(0)?), u.to_m(num(1)?)), heading_rad: num(2)?, speed_mps: u.to_m(num(3)?) },
+        uav: UavState {
+            position_m: Vector2::new(u.to_m(num(0)?), u.to_m(num(1)?)),
+            heading_rad: num(2)?,
+            speed_mps: u.to_m(num(3)?),
+        },
         carrier: CarrierState {
             position_m: Vector2::new(u.to_m(num(4)?), u.to_m(num(5)?)),
             velocity_mps: Vector2::new(u.to_m(num(6)?), u.to_m(num(7)?)),
@@ -465,7 +622,13 @@ fn csv_field(s: &str) -> String {
     format!("\"{}\"", s.replace('"', "\"\""))
 }
 
-async fn run_batch(path: &PathBuf, args: &ScenarioArgs, m: Method, servers: &Option<Replicas>, json: bool) -> Result<i32, Error> {
+async fn run_batch(
+    path: &PathBuf,
+    args: &ScenarioArgs,
+    m: Method,
+    servers: &Option<Replicas>,
+    json: bool,
+) -> Result<i32, Error> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
     let header = lines.next().ok_or("empty batch file")?;
@@ -484,13 +647,32 @@ async fn run_batch(path: &PathBuf, args: &ScenarioArgs, m: Method, servers: &Opt
         progress(i, rows.len());
         let outcome = match parse_row(line, args.units) {
             Err(e) => Outcome::Invalid(e),
-            Ok(sc) => plan_one(&PlanRequest { scenario: sc, method: m, trajectory_samples: 0, compare_with_optimal: false }, servers, args.units).await?,
+            Ok(sc) => {
+                plan_one(
+                    &PlanRequest {
+                        scenario: sc,
+                        method: m,
+                        trajectory_samples: 0,
+                        compare_with_optimal: false,
+                    },
+                    servers,
+                    args.units,
+                )
+                .await?
+            }
         };
         let row = i + 1;
         match outcome {
             Outcome::Planned(p) => {
                 let miss = p.miss_distance.map_or(String::new(), |m| m.to_string());
-                out.push(format!("{row},ok,{},{},{},{miss},{},{}", p.method_used, p.time_to_intercept_s, p.cost, p.collision_heading_rad, csv_field(&p.warnings.join("; "))));
+                out.push(format!(
+                    "{row},ok,{},{},{},{miss},{},{}",
+                    p.method_used,
+                    p.time_to_intercept_s,
+                    p.cost,
+                    p.collision_heading_rad,
+                    csv_field(&p.warnings.join("; "))
+                ));
                 records.push(serde_json::json!({"row": row, "status": "ok", "plan": p}));
             }
             Outcome::Infeasible { cause, reason } => {
@@ -499,7 +681,8 @@ async fn run_batch(path: &PathBuf, args: &ScenarioArgs, m: Method, servers: &Opt
             }
             Outcome::Invalid(reason) => {
                 out.push(format!("{row},invalid,,,,,,{}", csv_field(&reason)));
-                records.push(serde_json::json!({"row": row, "status": "invalid", "reason": reason}));
+                records
+                    .push(serde_json::json!({"row": row, "status": "invalid", "reason": reason}));
             }
         }
     }
@@ -517,8 +700,12 @@ async fn run_batch(path: &PathBuf, args: &ScenarioArgs, m: Method, servers: &Opt
 
 fn progress(done: usize, total: usize) {
     let width = 30;
-    let filled = if total == 0 { width } else { done * width / total };
-    eprint!("\r[{}{}] {done}/{total}", "#".repeat(filled), ".".repeat(width - filled));
+    let filled = (done * width).checked_div(total).unwrap_or(width);
+    eprint!(
+        "\r[{}{}] {done}/{total}",
+        "#".repeat(filled),
+        ".".repeat(width - filled)
+    );
     let _ = std::io::stderr().flush();
 }
 
@@ -552,14 +739,25 @@ async fn simulate(
                 max_duration_s,
             };
             let sim = Simulation::new(&req)?;
-            Ok(sim.map(|s| crate::service::convert::simulation_sample(&s)).collect())
+            Ok(sim
+                .map(|s| crate::service::convert::simulation_sample(&s))
+                .collect())
         }
         Some(url) => {
             let mut c = crate::client::connect(url).await?;
             let req = pb::SimulateInterceptRequest {
-                uav: Some(pb::UavState { position_m: vec2(sc.uav.position_m), heading_rad: sc.uav.heading_rad, speed_mps: sc.uav.speed_mps }),
-                carrier: Some(pb::CarrierState { position_m: vec2(sc.carrier.position_m), velocity_mps: vec2(sc.carrier.velocity_mps) }),
-                limits: Some(pb::UavLimits { min_turn_radius_m: sc.min_turn_radius_m }),
+                uav: Some(pb::UavState {
+                    position_m: vec2(sc.uav.position_m),
+                    heading_rad: sc.uav.heading_rad,
+                    speed_mps: sc.uav.speed_mps,
+                }),
+                carrier: Some(pb::CarrierState {
+                    position_m: vec2(sc.carrier.position_m),
+                    velocity_mps: vec2(sc.carrier.velocity_mps),
+                }),
+                limits: Some(pb::UavLimits {
+                    min_turn_radius_m: sc.min_turn_radius_m,
+                }),
                 control_weight: sc.control_weight,
                 hard_control_bound: sc.hard_control_bound,
                 law: law_pb(l) as i32,
@@ -591,25 +789,37 @@ fn end_name(e: i32) -> &'static str {
     }
 }
 
-fn print_samples(samples: &[pb::SimulationSample], u: Units, json: bool, csv: bool) -> Result<(), Error> {
+fn print_samples(
+    samples: &[pb::SimulationSample],
+    u: Units,
+    json: bool,
+    csv: bool,
+) -> Result<(), Error> {
     let l = u.label();
-    let pos = |v: &Option<pb::UavState>| v.as_ref().and_then(|s| s.position_m).map_or((f64::NAN, f64::NAN), |p| (u.from_m(p.x), u.from_m(p.y)));
+    let pos = |v: &Option<pb::UavState>| {
+        v.as_ref()
+            .and_then(|s| s.position_m)
+            .map_or((f64::NAN, f64::NAN), |p| (u.in_units(p.x), u.in_units(p.y)))
+    };
     if csv {
         println!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,uav_speed_{l}ps,carrier_x_{l},carrier_y_{l},control,range_{l},thrust_n,angle_of_attack_rad,autopilot_limited,end");
         for s in samples {
             let (x, y) = pos(&s.uav);
-            let c = s.carrier.and_then(|c| c.position_m).map_or((f64::NAN, f64::NAN), |p| (u.from_m(p.x), u.from_m(p.y)));
+            let c = s
+                .carrier
+                .and_then(|c| c.position_m)
+                .map_or((f64::NAN, f64::NAN), |p| (u.in_units(p.x), u.in_units(p.y)));
             let uav = s.uav.unwrap_or_default();
             let cmd = s.command.clone().unwrap_or_default();
             println!(
                 "{},{x},{y},{},{},{},{},{},{},{},{},{},{}",
                 s.time_s,
                 uav.heading_rad,
-                u.from_m(uav.speed_mps),
+                u.in_units(uav.speed_mps),
                 c.0,
                 c.1,
                 cmd.control,
-                u.from_m(s.range_m),
+                u.in_units(s.range_m),
                 s.thrust_n,
                 s.angle_of_attack_rad,
                 s.autopilot_limited,
@@ -624,24 +834,38 @@ fn print_samples(samples: &[pb::SimulationSample], u: Units, json: bool, csv: bo
         println!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "units": l, "end": end_name(last.end), "time_s": last.time_s, "final_range": u.from_m(last.range_m),
+                "units": l, "end": end_name(last.end), "time_s": last.time_s, "final_range": u.in_units(last.range_m),
                 "samples": samples.len(), "autopilot_limited_samples": limited,
             }))?
         );
     } else {
         println!("end                {}", end_name(last.end));
         println!("time               {:.4} s", last.time_s);
-        println!("final range        {:.4} {l}", u.from_m(last.range_m));
+        println!("final range        {:.4} {l}", u.in_units(last.range_m));
         println!("samples            {}", samples.len());
         println!("autopilot limited  {limited} samples");
     }
     Ok(())
 }
 
-async fn guide(sc: &Scenario, u: Units, l: LawArg, servers: &[String], period_s: f64, realtime: bool, json: bool) -> Result<i32, Error> {
-    let capture = if sc.capture_radius_m > 0.0 { sc.capture_radius_m } else { 0.01 * (sc.carrier.position_m - sc.uav.position_m).norm() };
+async fn guide(
+    sc: &Scenario,
+    u: Units,
+    l: LawArg,
+    servers: &[String],
+    period_s: f64,
+    realtime: bool,
+    json: bool,
+) -> Result<i32, Error> {
+    let capture = if sc.capture_radius_m > 0.0 {
+        sc.capture_radius_m
+    } else {
+        0.01 * (sc.carrier.position_m - sc.uav.position_m).norm()
+    };
     let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits { min_turn_radius_m: sc.min_turn_radius_m }),
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: sc.min_turn_radius_m,
+        }),
         control_weight: sc.control_weight,
         hard_control_bound: sc.hard_control_bound,
         law: law_pb(l) as i32,
@@ -658,17 +882,27 @@ async fn guide(sc: &Scenario, u: Units, l: LawArg, servers: &[String], period_s:
         let carrier = sc.carrier.position_m + sc.carrier.velocity_mps * t;
         let tel = pb::Telemetry {
             time_s: t,
-            uav: Some(pb::UavState { position_m: vec2(pos), heading_rad: psi, speed_mps: speed }),
-            carrier: Some(pb::CarrierState { position_m: vec2(carrier), velocity_mps: vec2(sc.carrier.velocity_mps) }),
+            uav: Some(pb::UavState {
+                position_m: vec2(pos),
+                heading_rad: psi,
+                speed_mps: speed,
+            }),
+            carrier: Some(pb::CarrierState {
+                position_m: vec2(carrier),
+                velocity_mps: vec2(sc.carrier.velocity_mps),
+            }),
         };
         let cmd = session.command(tel).await?;
         if !json {
             eprint!(
                 "\rt {t:8.3} s  range {:10.3} {}  time to go {:9.3} s  phase {:<12}",
-                u.from_m(cmd.range_m),
+                u.in_units(cmd.range_m),
                 u.label(),
                 cmd.time_to_go_s,
-                format!("{:?}", pb::Phase::try_from(cmd.phase).unwrap_or(pb::Phase::Unspecified))
+                format!(
+                    "{:?}",
+                    pb::Phase::try_from(cmd.phase).unwrap_or(pb::Phase::Unspecified)
+                )
             );
         }
         if cmd.phase == pb::Phase::Captured as i32 {
@@ -683,7 +917,10 @@ async fn guide(sc: &Scenario, u: Units, l: LawArg, servers: &[String], period_s:
         if w.abs() < 1e-12 {
             pos += Vector2::new(psi.cos(), psi.sin()) * speed * h;
         } else {
-            pos += Vector2::new((psi + w * h).sin() - psi.sin(), psi.cos() - (psi + w * h).cos()) * (speed / w);
+            pos += Vector2::new(
+                (psi + w * h).sin() - psi.sin(),
+                psi.cos() - (psi + w * h).cos(),
+            ) * (speed / w);
         }
         psi += w * h;
         k += 1;
@@ -693,10 +930,18 @@ async fn guide(sc: &Scenario, u: Units, l: LawArg, servers: &[String], period_s:
         }
     };
     if json {
-        println!("{}", serde_json::json!({"end": end, "time_s": t_end, "range": u.from_m(range_end), "units": u.label(), "failovers": session.failovers}));
+        println!(
+            "{}",
+            serde_json::json!({"end": end, "time_s": t_end, "range": u.in_units(range_end), "units": u.label(), "failovers": session.failovers})
+        );
     } else {
         eprintln!();
-        println!("{end} at {t_end:.3} s, range {:.4} {} ({} failovers)", u.from_m(range_end), u.label(), session.failovers);
+        println!(
+            "{end} at {t_end:.3} s, range {:.4} {} ({} failovers)",
+            u.in_units(range_end),
+            u.label(),
+            session.failovers
+        );
     }
     Ok(if end == "captured" { 0 } else { 4 })
 }

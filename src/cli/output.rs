@@ -49,7 +49,7 @@ impl PlanOut {
             time_to_intercept_s: p.time_to_intercept_s,
             cost: p.cost,
             collision_heading_rad: p.collision_heading_rad,
-            miss_distance: p.miss_distance_m.map(|m| u.from_m(m)),
+            miss_distance: p.miss_distance_m.map(|m| u.in_units(m)),
             captured: p.captured,
             delta: d.delta,
             layer_ratio: d.layer_ratio,
@@ -65,13 +65,13 @@ impl PlanOut {
                 .iter()
                 .map(|s| SampleOut {
                     time_s: s.time_s,
-                    uav_x: u.from_m(s.uav_position_m.x),
-                    uav_y: u.from_m(s.uav_position_m.y),
+                    uav_x: u.in_units(s.uav_position_m.x),
+                    uav_y: u.in_units(s.uav_position_m.y),
                     uav_heading_rad: s.uav_heading_rad,
-                    carrier_x: u.from_m(s.carrier_position_m.x),
-                    carrier_y: u.from_m(s.carrier_position_m.y),
+                    carrier_x: u.in_units(s.carrier_position_m.x),
+                    carrier_y: u.in_units(s.carrier_position_m.y),
                     control: s.control,
-                    range: u.from_m(s.range_m),
+                    range: u.in_units(s.range_m),
                 })
                 .collect(),
         }
@@ -79,7 +79,9 @@ impl PlanOut {
 
     pub fn from_reply(r: &pb::PlanInterceptResponse, u: Units) -> Self {
         let d = r.diagnostics.unwrap_or_default();
-        let xy = |v: Option<pb::Vec2>| v.map_or((f64::NAN, f64::NAN), |v| (u.from_m(v.x), u.from_m(v.y)));
+        let xy = |v: Option<pb::Vec2>| {
+            v.map_or((f64::NAN, f64::NAN), |v| (u.in_units(v.x), u.in_units(v.y)))
+        };
         let method = match pb::Method::try_from(r.method_used) {
             Ok(pb::Method::Auto) => "Auto",
             Ok(pb::Method::SptOpenLoop) => "SptOpenLoop",
@@ -100,7 +102,7 @@ impl PlanOut {
             time_to_intercept_s: r.time_to_intercept_s,
             cost: r.cost,
             collision_heading_rad: r.collision_heading_rad,
-            miss_distance: r.miss_distance_m.map(|m| u.from_m(m)),
+            miss_distance: r.miss_distance_m.map(|m| u.in_units(m)),
             captured: r.captured,
             delta: d.delta,
             layer_ratio: d.layer_ratio,
@@ -125,7 +127,7 @@ impl PlanOut {
                         carrier_x: cx,
                         carrier_y: cy,
                         control: s.control,
-                        range: u.from_m(s.range_m),
+                        range: u.in_units(s.range_m),
                     }
                 })
                 .collect(),
@@ -135,14 +137,26 @@ impl PlanOut {
     pub fn table(&self) -> String {
         let l = self.units.label();
         let mut rows = vec![
-            ("method", format!("{} ({})", self.method_used, self.method_reason)),
-            ("time to intercept", format!("{:.6} s", self.time_to_intercept_s)),
+            (
+                "method",
+                format!("{} ({})", self.method_used, self.method_reason),
+            ),
+            (
+                "time to intercept",
+                format!("{:.6} s", self.time_to_intercept_s),
+            ),
             ("cost J", format!("{:.6}", self.cost)),
-            ("collision heading", format!("{:.6} rad", self.collision_heading_rad)),
+            (
+                "collision heading",
+                format!("{:.6} rad", self.collision_heading_rad),
+            ),
             ("captured", self.captured.to_string()),
             ("delta", format!("{:.4}", self.delta)),
             ("layer ratio", format!("{:.2}", self.layer_ratio)),
-            ("turn", format!("{} for {:.4} s", self.turn_direction, self.turn_duration_s)),
+            (
+                "turn",
+                format!("{} for {:.4} s", self.turn_direction, self.turn_duration_s),
+            ),
             ("hard bound active", self.hard_bound_active.to_string()),
             ("SPT predicted cost", format!("{:.6}", self.predicted_cost)),
         ];
@@ -159,7 +173,9 @@ impl PlanOut {
             rows.push(("warning", w.clone()));
         }
         let width = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
-        rows.iter().map(|(k, v)| format!("{k:<width$}  {v}\n")).collect()
+        rows.iter()
+            .map(|(k, v)| format!("{k:<width$}  {v}\n"))
+            .collect()
     }
 
     pub fn csv(&self) -> String {
@@ -168,7 +184,14 @@ impl PlanOut {
         for s in &self.trajectory {
             out.push_str(&format!(
                 "{},{},{},{},{},{},{},{}\n",
-                s.time_s, s.uav_x, s.uav_y, s.uav_heading_rad, s.carrier_x, s.carrier_y, s.control, s.range
+                s.time_s,
+                s.uav_x,
+                s.uav_y,
+                s.uav_heading_rad,
+                s.carrier_x,
+                s.carrier_y,
+                s.control,
+                s.range
             ));
         }
         out

@@ -31,7 +31,11 @@ fn nice_ticks(lo: f64, hi: f64) -> (Vec<f64>, usize) {
     let span = (hi - lo).max(1e-300);
     let raw = span / 6.0;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| span / s <= 7.0).unwrap_or(10.0 * mag);
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 7.0)
+        .unwrap_or(10.0 * mag);
     let mut t = (lo / step).ceil() * step;
     let mut out = vec![];
     while t <= hi + 1e-9 * step {
@@ -42,7 +46,10 @@ fn nice_ticks(lo: f64, hi: f64) -> (Vec<f64>, usize) {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 impl Plot {
@@ -55,7 +62,10 @@ impl Plot {
             .flat_map(|s| s.points.iter().map(|&(x, y)| (tx(x), ty(y))))
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .collect();
-        let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold((f64::MAX, f64::MIN, f64::MAX, f64::MIN), |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)));
+        let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
+            (f64::MAX, f64::MIN, f64::MAX, f64::MIN),
+            |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
+        );
         if pts.is_empty() {
             (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
         }
@@ -68,13 +78,28 @@ impl Plot {
         let px = |x: f64| LEFT + (x - x0) / (x1 - x0) * (W - LEFT - RIGHT);
         let py = |y: f64| H - BOTTOM - (y - y0) / (y1 - y0) * (H - TOP - BOTTOM);
         let mut s = String::new();
-        let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#);
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
+        );
         let _ = writeln!(s, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
-        let _ = writeln!(s, r#"<text x="{}" y="24" text-anchor="middle" font-size="15">{}</text>"#, W / 2.0, escape(&self.title));
-        let _ = writeln!(s, r#"<rect x="{LEFT}" y="{TOP}" width="{}" height="{}" fill="none" stroke="black"/>"#, W - LEFT - RIGHT, H - TOP - BOTTOM);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="24" text-anchor="middle" font-size="15">{}</text>"#,
+            W / 2.0,
+            escape(&self.title)
+        );
+        let _ = writeln!(
+            s,
+            r#"<rect x="{LEFT}" y="{TOP}" width="{}" height="{}" fill="none" stroke="black"/>"#,
+            W - LEFT - RIGHT,
+            H - TOP - BOTTOM
+        );
         let ticks = |lo: f64, hi: f64, log: bool| -> Vec<(f64, String)> {
             if log {
-                (lo.ceil() as i64..=hi.floor() as i64).map(|v| (v as f64, format!("1e{v}"))).collect()
+                (lo.ceil() as i64..=hi.floor() as i64)
+                    .map(|v| (v as f64, format!("1e{v}")))
+                    .collect()
             } else {
                 let (t, dec) = nice_ticks(lo, hi);
                 t.into_iter().map(|v| (v, format!("{v:.dec$}"))).collect()
@@ -82,16 +107,45 @@ impl Plot {
         };
         for (t, text) in ticks(x0, x1, self.log_x) {
             let x = px(t);
-            let _ = writeln!(s, r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{text}</text>"##, H - BOTTOM, H - BOTTOM + 16.0);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{text}</text>"##,
+                H - BOTTOM,
+                H - BOTTOM + 16.0
+            );
         }
         for (t, text) in ticks(y0, y1, self.log_y) {
             let y = py(t);
-            let _ = writeln!(s, r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{text}</text>"##, W - RIGHT, LEFT - 6.0, y + 4.0);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{text}</text>"##,
+                W - RIGHT,
+                LEFT - 6.0,
+                y + 4.0
+            );
         }
-        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, (LEFT + W - RIGHT) / 2.0, H - 16.0, escape(&self.x_label));
-        let _ = writeln!(s, r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#, (TOP + H - BOTTOM) / 2.0, (TOP + H - BOTTOM) / 2.0, escape(&self.y_label));
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+            (LEFT + W - RIGHT) / 2.0,
+            H - 16.0,
+            escape(&self.x_label)
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>"#,
+            (TOP + H - BOTTOM) / 2.0,
+            (TOP + H - BOTTOM) / 2.0,
+            escape(&self.y_label)
+        );
         let lx = W - RIGHT - 200.0;
-        let _ = writeln!(s, r##"<rect x="{}" y="{}" width="196" height="{}" fill="white" fill-opacity="0.85" stroke="#999"/>"##, lx - 6.0, TOP + 4.0, 18.0 * self.series.len() as f64 + 6.0);
+        let _ = writeln!(
+            s,
+            r##"<rect x="{}" y="{}" width="196" height="{}" fill="white" fill-opacity="0.85" stroke="#999"/>"##,
+            lx - 6.0,
+            TOP + 4.0,
+            18.0 * self.series.len() as f64 + 6.0
+        );
         for (i, ser) in self.series.iter().enumerate() {
             let mut d = String::new();
             for &(x, y) in &ser.points {
@@ -100,10 +154,28 @@ impl Plot {
                     let _ = write!(d, "{:.2},{:.2} ", px(x), py(y));
                 }
             }
-            let dash = if ser.dashed { r#" stroke-dasharray="6 4""# } else { "" };
-            let _ = writeln!(s, r#"<polyline data-series="{}" points="{}" fill="none" stroke="{}" stroke-width="1.8"{dash}/>"#, escape(&ser.name), d.trim_end(), ser.color);
+            let dash = if ser.dashed {
+                r#" stroke-dasharray="6 4""#
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                s,
+                r#"<polyline data-series="{}" points="{}" fill="none" stroke="{}" stroke-width="1.8"{dash}/>"#,
+                escape(&ser.name),
+                d.trim_end(),
+                ser.color
+            );
             let ly = TOP + 16.0 + 18.0 * i as f64;
-            let _ = writeln!(s, r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="2"{dash}/><text x="{}" y="{}">{}</text>"#, lx + 24.0, ser.color, lx + 30.0, ly + 4.0, escape(&ser.name));
+            let _ = writeln!(
+                s,
+                r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="2"{dash}/><text x="{}" y="{}">{}</text>"#,
+                lx + 24.0,
+                ser.color,
+                lx + 30.0,
+                ly + 4.0,
+                escape(&ser.name)
+            );
         }
         s.push_str("</svg>\n");
         s

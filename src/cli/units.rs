@@ -24,7 +24,7 @@ impl Units {
         x * self.scale()
     }
 
-    pub fn from_m(self, x_m: f64) -> f64 {
+    pub fn in_units(self, x_m: f64) -> f64 {
         x_m / self.scale()
     }
 

@@ -1,0 +1,420 @@
+//! Every subcommand, run as a user would.
+
+mod common;
+
+use assert_cmd::Command;
+use intercept_planner::optimal;
+use intercept_planner::planner::{self, Method, PlanRequest};
+use std::time::Duration;
+
+fn bin() -> Command {
+    Command::cargo_bin("intercept-planner").unwrap()
+}
+
+fn json(out: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(out).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(out)))
+}
+
+#[test]
+fn plan_json_matches_the_library() {
+    let out = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--method",
+            "optimal",
+            "--json",
+            "--samples",
+            "5",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("swapped"));
+    let v = json(&out.stdout);
+    let (p, s) = common::paper(0.08);
+    let exact = optimal::solve(&p, &s).unwrap();
+    // Feet are converted to metres and back: equal to the last few bits.
+    assert!((v["cost"].as_f64().unwrap() - exact.cost).abs() < 1e-12);
+    assert!((v["time_to_intercept_s"].as_f64().unwrap() - exact.time_s).abs() < 1e-12);
+    assert_eq!(v["trajectory"].as_array().unwrap().len(), 5);
+    assert_eq!(v["units"], "Ft");
+    // The same case in metres: times and costs unchanged, lengths scaled.
+    let ft = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--method",
+            "spt-open-loop",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let m = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "m",
+            "--method",
+            "spt-open-loop",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let (ft, m) = (json(&ft.stdout), json(&m.stdout));
+    assert!((ft["cost"].as_f64().unwrap() - m["cost"].as_f64().unwrap()).abs() < 1e-9);
+    let (mf, mm) = (
+        ft["miss_distance"].as_f64().unwrap(),
+        m["miss_distance"].as_f64().unwrap(),
+    );
+    assert!((mf * 0.3048 - mm).abs() < 1e-9 * mm, "{mf} ft vs {mm} m");
+    assert!((mf - 2.263).abs() < 1e-3);
+}
+
+#[test]
+fn plan_table_csv_and_table_one() {
+    let out = bin()
+        .args(["plan", "--example", "paper", "--units", "ft"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("time to intercept") && text.contains("Optimal"),
+        "{text}"
+    );
+    let out = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--csv",
+            "--samples",
+            "4",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(text.lines().count(), 5);
+    assert!(text.starts_with("time_s,uav_x_ft"));
+    // Table I as printed.
+    let out = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--uav-speed",
+            "45",
+            "--carrier-vx",
+            "80",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let v = json(&out.stdout);
+    assert_eq!(v["status"], "no_intercept");
+    assert_eq!(v["cause"], "CARRIER_FASTER_MOVING_AWAY");
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("swapped"));
+    // Bad input names the field.
+    let out = bin()
+        .args(["plan", "--example", "paper", "--beta", "-1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("control_weight: must be >= 0"));
+}
+
+#[test]
+fn batch_keeps_every_row() {
+    let dir = tempdir();
+    let path = dir.join("scenarios.csv");
+    std::fs::write(
+        &path,
+        "uav_x,uav_y,uav_heading_rad,uav_speed,carrier_x,carrier_y,carrier_vx,carrier_vy,turn_radius,beta,hard,capture_radius\n\
+         0,0,0,20,1000,0,10,0,50,1,false,1\n\
+         0,0,0,45,28.666,32.569,80,0,1,3.5,false,0\n\
+         0,0,0,-3,1000,0,10,0,50,1,false,1\n\
+         0,0,zero,20,1000,0,10,0,50,1,false,1\n\
+         0,0,1.5,20,0,1000,10,0,50,1,true,2\n",
+    )
+    .unwrap();
+    let out = bin()
+        .args(["plan", "--batch", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(rows.len(), 5, "{text}");
+    let status: Vec<&str> = rows.iter().map(|r| r.split(',').nth(1).unwrap()).collect();
+    assert_eq!(status, ["ok", "no_intercept", "invalid", "invalid", "ok"]);
+    assert!(rows[1].contains("moving away"));
+    assert!(rows[2].contains("uav.speed_mps: must be >= 0"));
+    assert!(rows[3].contains("uav_heading_rad: not a number"));
+    // The first row is the dead-ahead closed form: t = 1000 / (20 - 10) at the closest approach
+    // to a 1 m capture radius: (1000 - 1) / 10.
+    let t: f64 = rows[0].split(',').nth(3).unwrap().parse().unwrap();
+    assert!((t - 99.9).abs() < 1e-6, "{t}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("5/5"));
+}
+
+#[test]
+fn simulate_both_models() {
+    for model in ["kinematic", "point-mass"] {
+        let out = bin()
+            .args([
+                "simulate",
+                "--uav-x",
+                "0",
+                "--uav-y",
+                "0",
+                "--uav-heading-rad",
+                "1",
+                "--uav-speed",
+                "15",
+            ])
+            .args([
+                "--carrier-x",
+                "400",
+                "--carrier-y",
+                "50",
+                "--carrier-vx",
+                "6",
+                "--carrier-vy",
+                "0",
+            ])
+            .args([
+                "--turn-radius",
+                "40",
+                "--beta",
+                "2",
+                "--hard",
+                "--capture-radius",
+                "2",
+                "--model",
+                model,
+                "--period-s",
+                "0.1",
+                "--json",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v = json(&out.stdout);
+        assert_eq!(v["end"], "captured", "{model}");
+        assert!(v["final_range"].as_f64().unwrap() <= 2.0);
+    }
+    let out = bin()
+        .args(["simulate", "--example", "paper", "--units", "ft", "--csv"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .ends_with("captured"));
+}
+
+struct Server(std::process::Child, String);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn server() -> Server {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("intercept-planner"))
+        .args([
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--metrics-listen",
+            "off",
+        ])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .unwrap();
+    let url = format!("http://127.0.0.1:{port}");
+    for _ in 0..100 {
+        if bin()
+            .args(["healthcheck", "--addr", &url])
+            .output()
+            .unwrap()
+            .status
+            .success()
+        {
+            return Server(child, url);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("server did not start");
+}
+
+#[test]
+fn plan_and_guide_against_a_server() {
+    let s = server();
+    let offline = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--method",
+            "spt-closed-loop",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let online = bin()
+        .args([
+            "plan",
+            "--example",
+            "paper",
+            "--units",
+            "ft",
+            "--method",
+            "spt-closed-loop",
+            "--json",
+            "--server",
+            &s.1,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        online.status.success(),
+        "{}",
+        String::from_utf8_lossy(&online.stderr)
+    );
+    let (a, b) = (json(&offline.stdout), json(&online.stdout));
+    assert_eq!(a["cost"], b["cost"]);
+    let core = planner::plan(&PlanRequest {
+        scenario: common::paper_scenario(0.08),
+        method: Method::SptClosedLoop,
+        trajectory_samples: 0,
+        compare_with_optimal: false,
+    })
+    .unwrap();
+    // Feet in, feet out: the same numbers as the library's (which ran in feet too).
+    assert!((a["cost"].as_f64().unwrap() - core.cost).abs() < 1e-9);
+    for law in ["spt-closed-loop", "optimal-feedback"] {
+        let out = bin()
+            .args([
+                "guide",
+                "--server",
+                &s.1,
+                "--law",
+                law,
+                "--uav-x",
+                "0",
+                "--uav-y",
+                "0",
+                "--uav-heading-rad",
+                "2",
+                "--uav-speed",
+                "15",
+            ])
+            .args([
+                "--carrier-x",
+                "400",
+                "--carrier-y",
+                "-150",
+                "--carrier-vx",
+                "6",
+                "--carrier-vy",
+                "0",
+            ])
+            .args([
+                "--turn-radius",
+                "40",
+                "--beta",
+                "2",
+                "--hard",
+                "--capture-radius",
+                "2",
+                "--period-s",
+                "0.1",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{law}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).starts_with("captured"));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("time to go"));
+    }
+}
+
+#[test]
+fn figures_are_valid_svg_with_the_expected_series() {
+    let dir = tempdir();
+    let out = bin()
+        .args(["figures", "--out", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let files: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(files.len(), 7);
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let series: Vec<&str> = doc
+            .descendants()
+            .filter_map(|n| n.attribute("data-series"))
+            .collect();
+        let expected: &[&str] = if f.ends_with("delta_sweep.svg") {
+            &[
+                "SPT open loop (first order)",
+                "SPT closed loop (third order)",
+            ]
+        } else {
+            &["SPT open loop", "SPT closed loop", "exact optimum"]
+        };
+        assert_eq!(series, expected, "{f}");
+        for n in doc.descendants().filter(|n| n.has_tag_name("polyline")) {
+            assert!(
+                n.attribute("points").unwrap().split(' ').count() >= 10,
+                "{f}: a series is nearly empty"
+            );
+        }
+    }
+}
+
+fn tempdir() -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "ipt-cli-{}-{:?}",
+        std::process::id(),
+        std::thread::current().id()
+    ));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

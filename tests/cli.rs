@@ -258,16 +258,14 @@ fn server() -> Server {
         .env("RUST_LOG", "warn")
         .spawn()
         .unwrap();
-    let url = format!("http://127.0.0.1:{port}");
+    let server = Server(child, format!("http://127.0.0.1:{port}"));
     for _ in 0..100 {
-        if bin()
-            .args(["healthcheck", "--addr", &url])
+        let up = bin()
+            .args(["healthcheck", "--addr", &server.1])
             .output()
-            .unwrap()
-            .status
-            .success()
-        {
-            return Server(child, url);
+            .unwrap();
+        if up.status.success() {
+            return server;
         }
         std::thread::sleep(Duration::from_millis(100));
     }

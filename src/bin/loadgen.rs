@@ -17,6 +17,9 @@ use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
 #[derive(Parser)]
 #[command(name = "intercept-loadgen")]
 struct Args {
+    /// Internal: run the echo baseline server on this port (the load generator starts it).
+    #[arg(long, hide = true)]
+    echo_server: Option<u16>,
     /// The server binary to start.
     #[arg(long, default_value = "target/release/intercept-planner")]
     server_bin: String,
@@ -262,9 +265,89 @@ async fn streams(url: &str, n: usize, connections: usize, seconds: f64, pid: u32
     }
 }
 
+/// The baseline: StreamGuidance that answers every message with a fixed command, no validation
+/// and no guidance law; the other RPCs are unimplemented.
+struct Echo;
+
+#[tonic::async_trait]
+impl pb::intercept_planner_server::InterceptPlanner for Echo {
+    async fn plan_intercept(
+        &self,
+        _: tonic::Request<pb::PlanInterceptRequest>,
+    ) -> Result<tonic::Response<pb::PlanInterceptResponse>, tonic::Status> {
+        Err(tonic::Status::unimplemented("echo baseline"))
+    }
+    type StreamGuidanceStream = std::pin::Pin<
+        Box<dyn tokio_stream::Stream<Item = Result<pb::GuidanceCommand, tonic::Status>> + Send>,
+    >;
+    async fn stream_guidance(
+        &self,
+        req: tonic::Request<tonic::Streaming<GuidanceRequest>>,
+    ) -> Result<tonic::Response<Self::StreamGuidanceStream>, tonic::Status> {
+        let mut inbound = req.into_inner();
+        let (tx, rx) = mpsc::channel(64);
+        tokio::spawn(async move {
+            while let Ok(Some(m)) = inbound.message().await {
+                if let Some(Kind::Telemetry(t)) = m.kind {
+                    let c = pb::GuidanceCommand {
+                        time_s: t.time_s,
+                        phase: pb::Phase::Aligning as i32,
+                        ..Default::default()
+                    };
+                    if tx.send(Ok(c)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        });
+        Ok(tonic::Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+    type SimulateInterceptStream = std::pin::Pin<
+        Box<dyn tokio_stream::Stream<Item = Result<pb::SimulationSample, tonic::Status>> + Send>,
+    >;
+    async fn simulate_intercept(
+        &self,
+        _: tonic::Request<pb::SimulateInterceptRequest>,
+    ) -> Result<tonic::Response<Self::SimulateInterceptStream>, tonic::Status> {
+        Err(tonic::Status::unimplemented("echo baseline"))
+    }
+}
+
+async fn echo_server(port: u16) {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<pb::intercept_planner_server::InterceptPlannerServer<Echo>>()
+        .await;
+    tonic::transport::Server::builder()
+        .initial_connection_window_size(Some(16 << 20))
+        .initial_stream_window_size(Some(1 << 20))
+        .add_service(health_service)
+        .add_service(pb::intercept_planner_server::InterceptPlannerServer::new(
+            Echo,
+        ))
+        .serve(([127, 0, 0, 1], port).into())
+        .await
+        .unwrap();
+}
+
+async fn wait_healthy(url: &str) {
+    let start = Instant::now();
+    while !client::health(url).await.unwrap_or(false) {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "server did not come up"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
 #[tokio::main]
 async fn main() {
     let args = Args::parse();
+    if let Some(port) = args.echo_server {
+        echo_server(port).await;
+        return;
+    }
     let addr = format!("127.0.0.1:{}", args.port);
     let child = Command::new(&args.server_bin)
         .args([
@@ -279,7 +362,6 @@ async fn main() {
         .env("RUST_LOG", "warn")
         .spawn()
         .expect("start the server binary (build it with cargo build --release)");
-    let pid = child.id();
     let _server = Server(child);
     let url = format!("http://{addr}");
     let start = Instant::now();
@@ -328,12 +410,52 @@ async fn main() {
         }
     }
     println!();
-    println!("| streams at 10 Hz | connections | opened | commands/s (target) | p50 ms | p99 ms | server RSS MB | errors |");
-    println!("|---|---|---|---|---|---|---|---|");
+    drop(_server);
+    // The echo baseline: the same load against a bare streaming echo, run back to back.
+    let echo_port = args.port + 1;
+    let echo = Command::new(std::env::current_exe().unwrap())
+        .args(["--echo-server", &echo_port.to_string()])
+        .spawn()
+        .unwrap();
+    let echo_pid = echo.id();
+    let _echo = Server(echo);
+    let echo_url = format!("http://127.0.0.1:{echo_port}");
+    wait_healthy(&echo_url).await;
+    println!("| server | streams at 10 Hz | connections | opened | commands/s (target) | p50 ms | p99 ms | server RSS MB | errors |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for &n in &args.streams {
-        let r = streams(&url, n, args.connections, args.stream_s, pid).await;
+        let b = streams(&echo_url, n, args.connections, args.stream_s, echo_pid).await;
         println!(
-            "| {n} | {} | {} | {:.0} ({}) | {:.3} | {:.3} | {:.1} | {} |",
+            "| echo baseline | {n} | {} | {} | {:.0} ({}) | {:.3} | {:.3} | {:.1} | {} |",
+            args.connections,
+            b.opened,
+            b.msgs_per_s,
+            n * 10,
+            b.p50_ms,
+            b.p99_ms,
+            b.rss_mb,
+            b.errors
+        );
+        let child = Command::new(&args.server_bin)
+            .args([
+                "serve",
+                "--listen",
+                &addr,
+                "--metrics-listen",
+                "off",
+                "--max-streams",
+                "20000",
+            ])
+            .env("RUST_LOG", "warn")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let server = Server(child);
+        wait_healthy(&url).await;
+        let r = streams(&url, n, args.connections, args.stream_s, pid).await;
+        drop(server);
+        println!(
+            "| intercept-planner | {n} | {} | {} | {:.0} ({}) | {:.3} | {:.3} | {:.1} | {} |",
             args.connections,
             r.opened,
             r.msgs_per_s,

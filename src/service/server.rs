@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::server::TcpIncoming;
 use tonic::transport::Server;
 
 #[derive(Debug, Clone)]
@@ -96,14 +96,17 @@ pub async fn serve(
     let server = Server::builder()
         .initial_connection_window_size(Some(16 << 20))
         .initial_stream_window_size(Some(1 << 20))
-        .tcp_nodelay(true)
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(planner)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
-            let _ = graceful.wait_for(|d| *d).await.is_ok();
-        });
+        .serve_with_incoming_shutdown(
+            // Our own listener: nodelay must be set here, the builder's setting does not reach it.
+            TcpIncoming::from(listener).with_nodelay(Some(true)),
+            async move {
+                let _ = graceful.wait_for(|d| *d).await.is_ok();
+            },
+        );
     tokio::pin!(server);
     tokio::select! {
         r = &mut server => return r.map_err(Into::into),

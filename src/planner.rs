@@ -272,11 +272,11 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         if sol.long_turn {
             warnings.push("the optimum turns the long way round".into());
         }
-        let trajectory = sample_times(n, sol.time_s)
-            .map(|t| {
-                let (s, c) = sol.state_at(&p, &s0, t);
-                world_sample(&problem, scenario, t, &s, c)
-            })
+        let times: Vec<f64> = sample_times(n, sol.time_s).collect();
+        let trajectory = times
+            .iter()
+            .zip(sol.sample(&p, &s0, &times))
+            .map(|(&t, (s, c))| world_sample(&problem, scenario, t, &s, c))
             .collect();
         return Ok(Plan {
             method_used: method,

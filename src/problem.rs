@@ -110,6 +110,22 @@ impl Violations {
         }
     }
 
+    /// `finite` for `prefix.name`; the name is only built for a violation (hot path: telemetry).
+    pub fn finite_in(&mut self, prefix: &str, name: &str, x: f64) -> bool {
+        if x.is_finite() {
+            true
+        } else {
+            self.add(format!("{prefix}.{name}"), "must be a finite number");
+            false
+        }
+    }
+
+    pub fn non_negative_in(&mut self, prefix: &str, name: &str, x: f64) {
+        if self.finite_in(prefix, name, x) && x < 0.0 {
+            self.add(format!("{prefix}.{name}"), "must be >= 0");
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
@@ -145,17 +161,17 @@ pub fn check_settings(
 }
 
 pub fn check_uav(v: &mut Violations, prefix: &str, uav: &UavState) {
-    v.finite(&format!("{prefix}.position_m.x"), uav.position_m.x);
-    v.finite(&format!("{prefix}.position_m.y"), uav.position_m.y);
-    v.finite(&format!("{prefix}.heading_rad"), uav.heading_rad);
-    v.non_negative(&format!("{prefix}.speed_mps"), uav.speed_mps);
+    v.finite_in(prefix, "position_m.x", uav.position_m.x);
+    v.finite_in(prefix, "position_m.y", uav.position_m.y);
+    v.finite_in(prefix, "heading_rad", uav.heading_rad);
+    v.non_negative_in(prefix, "speed_mps", uav.speed_mps);
 }
 
 pub fn check_carrier(v: &mut Violations, prefix: &str, carrier: &CarrierState) {
-    v.finite(&format!("{prefix}.position_m.x"), carrier.position_m.x);
-    v.finite(&format!("{prefix}.position_m.y"), carrier.position_m.y);
-    v.finite(&format!("{prefix}.velocity_mps.x"), carrier.velocity_mps.x);
-    v.finite(&format!("{prefix}.velocity_mps.y"), carrier.velocity_mps.y);
+    v.finite_in(prefix, "position_m.x", carrier.position_m.x);
+    v.finite_in(prefix, "position_m.y", carrier.position_m.y);
+    v.finite_in(prefix, "velocity_mps.x", carrier.velocity_mps.x);
+    v.finite_in(prefix, "velocity_mps.y", carrier.velocity_mps.y);
 }
 
 /// The settings shared by a plan and a guidance session, after validation.

@@ -110,7 +110,7 @@ proptest! {
         // Residuals: Newton's tolerance on the boundary, integration drift in H, transversality.
         prop_assert!(sol.residuals.boundary <= 1e-10, "{:?}", sol.residuals);
         prop_assert!(sol.residuals.hamiltonian <= 1e-8, "{:?}", sol.residuals);
-        prop_assert!(sol.residuals.terminal_control <= 1e-7, "{:?}", sol.residuals);
+        prop_assert!(sol.residuals.terminal_control <= optimal::FIXED_POINT_TERMINAL_CONTROL_TOL, "{:?}", sol.residuals);
         prop_assert!(sol.cost.is_finite() && sol.time_s > 0.0);
         // No SPT flight that reaches the carrier is cheaper. Integration and Newton tolerances
         // are 1e-11; a flight that stops at a closest approach m short of zero range saves at

@@ -70,6 +70,19 @@ async fn plan_matches_the_core_library_for_every_method() {
         assert_eq!(r.trajectory.len(), 11);
         assert_eq!(r.trajectory[0].time_s, 0.0);
         assert_eq!(r.trajectory[10].time_s, r.time_to_intercept_s);
+        let r0 = 28.666f64.hypot(32.569);
+        assert!((r.trajectory[0].range_m - r0).abs() < 1e-12);
+        // Every flown or optimal path ends at the carrier (the open loop misses by 2.263 ft).
+        let miss = r.trajectory[10].range_m;
+        let expected_miss = if m == pb::Method::SptOpenLoop {
+            2.263
+        } else {
+            0.0
+        };
+        assert!(
+            (miss - expected_miss).abs() < 1e-3,
+            "{m:?}: final range {miss}"
+        );
         let d = r.diagnostics.unwrap();
         assert!((d.delta - 0.08).abs() < 1e-12);
         assert_eq!(d.turn_direction, pb::TurnDirection::Left as i32);

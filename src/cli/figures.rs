@@ -56,12 +56,13 @@ fn histories(delta: f64) -> Result<Histories, super::Error> {
             .collect::<Vec<_>>()
     };
     let exact = optimal::solve(&p, &s).map_err(|e| e.to_string())?;
-    let ex = (0..N)
-        .map(|i| {
-            let t = exact.time_s * i as f64 / (N - 1) as f64;
-            let (rs, c) = exact.state_at(&p, &s, t);
-            (t, rs, c)
-        })
+    let times: Vec<f64> = (0..N)
+        .map(|i| exact.time_s * i as f64 / (N - 1) as f64)
+        .collect();
+    let ex = times
+        .iter()
+        .zip(exact.sample(&p, &s, &times))
+        .map(|(&t, (rs, c))| (t, rs, c))
         .collect();
     Ok([
         ("SPT open loop".into(), fly(Form::OpenLoop)),

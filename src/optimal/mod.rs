@@ -125,16 +125,34 @@ impl ExactSolution {
                     shooting::control(p, z[3]),
                 )
             }
+            Path::FixedPoint(_) => self.sample(p, initial, &[t_s])[0],
+        }
+    }
+
+    /// States and controls at `times` along the optimal path, with one integration for all of
+    /// them (the fixed point's open-loop control flown in the kinematic model).
+    pub fn sample(
+        &self,
+        p: &Params,
+        initial: &RelativeState,
+        times: &[f64],
+    ) -> Vec<(RelativeState, f64)> {
+        use crate::sim::integrators::{dopri5, sample_at};
+        use crate::sim::kinematic::{derivative, flight_state, relative, tolerances, FlightState};
+        match &self.path {
+            Path::Shooting(_) => times
+                .iter()
+                .map(|&t| self.state_at(p, initial, t))
+                .collect(),
             Path::FixedPoint(fp) => {
-                let law = |t: f64, _s: &RelativeState| fp.layer.control_at(t);
-                let fl = crate::sim::kinematic::fly(p, initial, &law, 0.0, t_s.max(1e-12), false);
-                let s = if t_s > 0.0 {
-                    crate::sim::kinematic::relative(&fl.trajectory.last().1)
-                } else {
-                    *initial
-                };
-                // A closest-approach event can only stop the flight at the very end.
-                (s, fp.layer.control_at(t_s))
+                let f = |t: f64, s: &FlightState| derivative(p, s, fp.layer.control_at(t));
+                let t_end = times.iter().copied().fold(0.0, f64::max).max(1e-12);
+                let tol = tolerances(initial.range_m(), t_end / 50.0);
+                let tr = dopri5(&f, 0.0, flight_state(initial), t_end, &tol, &[], true);
+                times
+                    .iter()
+                    .map(|&t| (relative(&sample_at(&f, &tr, t)), fp.layer.control_at(t)))
+                    .collect()
             }
         }
     }

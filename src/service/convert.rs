@@ -25,11 +25,12 @@ impl Reader {
         });
     }
 
-    fn vec2(&mut self, field: &str, v: Option<pb::Vec2>) -> Vector2<f64> {
+    /// The name is built only when the message is missing (telemetry is a hot path).
+    fn vec2(&mut self, parent: &str, name: &str, v: Option<pb::Vec2>) -> Vector2<f64> {
         match v {
             Some(v) => Vector2::new(v.x, v.y),
             None => {
-                self.missing(field);
+                self.missing(&format!("{parent}.{name}"));
                 Vector2::zeros()
             }
         }
@@ -38,7 +39,7 @@ impl Reader {
     pub fn uav(&mut self, field: &str, u: Option<pb::UavState>) -> UavState {
         match u {
             Some(u) => UavState {
-                position_m: self.vec2(&format!("{field}.position_m"), u.position_m),
+                position_m: self.vec2(field, "position_m", u.position_m),
                 heading_rad: u.heading_rad,
                 speed_mps: u.speed_mps,
             },
@@ -56,8 +57,8 @@ impl Reader {
     pub fn carrier(&mut self, field: &str, c: Option<pb::CarrierState>) -> CarrierState {
         match c {
             Some(c) => CarrierState {
-                position_m: self.vec2(&format!("{field}.position_m"), c.position_m),
-                velocity_mps: self.vec2(&format!("{field}.velocity_mps"), c.velocity_mps),
+                position_m: self.vec2(field, "position_m", c.position_m),
+                velocity_mps: self.vec2(field, "velocity_mps", c.velocity_mps),
             },
             None => {
                 self.missing(field);

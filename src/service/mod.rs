@@ -131,16 +131,22 @@ impl InterceptService {
             Some(d) if d < self.limits.solve_budget => (d, false),
             _ => (self.limits.solve_budget, true),
         };
-        // Solves run off the async executor. Past the deadline the caller is answered at once;
-        // the solve itself is bounded by its own iteration and step limits.
+        // Solves run off the async executor. Past the deadline the caller is answered at once and
+        // the solve's integrations stop at the same instant (a cooperative cancellation).
+        let deadline = std::time::Instant::now() + limit;
         let task = tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            planner::plan(&plan_req)
+            crate::sim::integrators::with_deadline(Some(deadline), || planner::plan(&plan_req))
         });
-        let plan = match tokio::time::timeout(limit, task).await {
+        let outcome = match tokio::time::timeout(limit, task).await {
             Err(_) => return Err(ServiceError::Deadline { budget }),
-            Ok(joined) => joined.expect("the planner does not panic")?,
+            Ok(joined) => joined.expect("the planner does not panic"),
         };
+        // A solve that finished past the deadline may have been cut short: never send it.
+        if std::time::Instant::now() >= deadline {
+            return Err(ServiceError::Deadline { budget });
+        }
+        let plan = outcome?;
         self.metrics.solver_method(method_label(plan.method_used));
         if let Some(o) = &plan.optimal {
             self.metrics.solver_method(convert::solver_name(o.method));

@@ -6,6 +6,28 @@
 //! lack event location or bring a sparse-matrix stack this 3- to 6-state problem does not need.
 
 use nalgebra::SVector;
+use std::cell::Cell;
+use std::time::Instant;
+
+thread_local! {
+    static DEADLINE: Cell<Option<Instant>> = const { Cell::new(None) };
+}
+
+/// Runs `f` with a deadline on this thread: an integration still running past it stops as
+/// failed, so a solve whose caller has given up ends within a few steps instead of running to
+/// the end.
+pub fn with_deadline<T>(deadline: Option<Instant>, f: impl FnOnce() -> T) -> T {
+    let before = DEADLINE.with(|d| d.replace(deadline));
+    let out = f();
+    DEADLINE.with(|d| d.set(before));
+    out
+}
+
+fn past_deadline() -> bool {
+    DEADLINE
+        .with(|d| d.get())
+        .is_some_and(|d| Instant::now() >= d)
+}
 
 pub type State<const N: usize> = SVector<f64, N>;
 
@@ -174,7 +196,7 @@ pub fn dopri5<const N: usize>(
     let mut steps = 0;
     let mut stop = StopReason::End;
     while (t_end - t) * dir > 0.0 {
-        if steps >= tol.max_steps {
+        if steps >= tol.max_steps || (steps % 32 == 0 && past_deadline()) {
             stop = StopReason::Failed;
             break;
         }
@@ -353,6 +375,36 @@ mod tests {
         // Sampling between nodes is exact to the step's local error.
         let s = sample_at(&oscillator, &tr, 3.3);
         assert!((s - Vector2::new(3.3f64.cos(), -3.3f64.sin())).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_passed_deadline_stops_integration() {
+        let tol = Tolerances::uniform(1e-12, 1e-14, 1e-3);
+        let past = Some(Instant::now());
+        let tr = with_deadline(past, || {
+            dopri5(
+                &oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                1e3,
+                &tol,
+                &[],
+                false,
+            )
+        });
+        assert_eq!(tr.stop, StopReason::Failed);
+        assert!(tr.steps <= 32);
+        // The deadline is gone afterwards.
+        let tr = dopri5(
+            &oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            1.0,
+            &tol,
+            &[],
+            false,
+        );
+        assert_eq!(tr.stop, StopReason::End);
     }
 
     #[test]

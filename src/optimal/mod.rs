@@ -344,11 +344,66 @@ fn long_turn_cost_bound(p: &Params, collision_time_s: f64) -> f64 {
     t + p.control_weight * a * a / t
 }
 
-/// The exact optimum from a relative state: both turns, the best kept.
+/// Below this layer ratio (or below `CONTINUATION_LAYER_RATIO` with a heading error above
+/// `CONTINUATION_HEADING_ERROR_RAD`) extremals multiply, and the closed-loop SPT flight, a
+/// feasible path, also seeds Newton: the result is then never worse than that flight's path.
+pub const SPT_SEED_LAYER_RATIO: f64 = 10.0;
+
+/// Shooting seeded from the closed-loop SPT flight: its final (unwrapped) heading as `theta_c`,
+/// its time as `t_f`, the layer's own estimate of `D_f`.
+fn spt_seeded(p: &Params, s: &RelativeState) -> Option<ExactSolution> {
+    use crate::spt::{fly_spt, layer_gain, predict, Form};
+    let pred = predict(p, s).ok()?;
+    let flight = fly_spt(p, s, &pred, Form::ClosedLoop, 0.0, false);
+    if flight.range_m > 1e-6 * s.range_m() {
+        return None;
+    }
+    let heading_c = flight.final_state.z;
+    let d0 = s.heading_rad - heading_c;
+    let e = 1.0 / (p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos());
+    let gain = layer_gain(e, p.uav_speed_mps, p.control_weight);
+    let exit = if p.hard_bound && gain * (0.5 * d0.abs()).sin() > 1.0 {
+        2.0 * (1.0 / gain).asin()
+    } else {
+        d0.abs()
+    };
+    let scale = (-0.5 * p.turn_rate_gain_radps() * gain * flight.time_s).exp();
+    let warm = Unknowns {
+        heading_rad: heading_c,
+        w: d0.signum() * 8.0 * (0.25 * exit).tan(),
+        time_s: flight.time_s,
+    };
+    let sol = shooting::solve(p, s, s.heading_rad, warm, scale, SHOOTING_TOL).ok()?;
+    Some(from_extremal(p, sol, d0.abs() > std::f64::consts::PI))
+}
+
+/// The exact optimum from a relative state: both turns, the best kept; where extremals multiply,
+/// also the extremal seeded from the closed-loop SPT flight.
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
     let outer =
         crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
             .map_err(ExactFailure::NoIntercept)?;
+    let best = best_turn(p, s, &outer);
+    let gain = crate::spt::layer_gain(outer.costate_scale_spm, p.uav_speed_mps, p.control_weight);
+    let layer_ratio = 0.5 * p.turn_rate_gain_radps() * gain * outer.time_s;
+    let d0_outer = wrap_angle(s.heading_rad - outer.heading_rad).abs();
+    let multiple = layer_ratio < SPT_SEED_LAYER_RATIO
+        || (layer_ratio < CONTINUATION_LAYER_RATIO && d0_outer > CONTINUATION_HEADING_ERROR_RAD);
+    if !multiple || p.control_weight == 0.0 || p.uav_speed_mps == 0.0 {
+        return best;
+    }
+    let seeded = spt_seeded(p, s).ok_or(ExactFailure::NotConverged {
+        boundary_residual: f64::INFINITY,
+    });
+    cheaper(best, seeded)
+}
+
+/// The better of the short and the long turn.
+fn best_turn(
+    p: &Params,
+    s: &RelativeState,
+    outer: &crate::feasibility::CollisionCourse,
+) -> Result<ExactSolution, ExactFailure> {
     let short = solve_turn(p, s, 0.0, None);
     let d0 = match &short {
         Ok(sol) => wrap_angle(sol.heading_error0_rad),
@@ -371,7 +426,15 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
         },
         Err(_) => solve_turn(p, s, unwrap, None),
     };
-    match (short, long) {
+    cheaper(short, long)
+}
+
+/// The cheaper of two solutions, or the first failure when neither solved.
+fn cheaper(
+    a: Result<ExactSolution, ExactFailure>,
+    b: Result<ExactSolution, ExactFailure>,
+) -> Result<ExactSolution, ExactFailure> {
+    match (a, b) {
         (Ok(a), Ok(b)) => Ok(if b.cost < a.cost { b } else { a }),
         (Ok(a), Err(_)) => Ok(a),
         (Err(_), Ok(b)) => Ok(b),

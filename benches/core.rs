@@ -8,49 +8,12 @@ use intercept_planner::frames::RelativeState;
 use intercept_planner::guidance::{GuidanceLaw, OptimalFeedback, SptClosedLoop, SptOpenLoop};
 use intercept_planner::optimal;
 use intercept_planner::planner::{plan, Method, PlanRequest};
-use intercept_planner::problem::{Params, Scenario};
 use intercept_planner::sim::closed_loop::run;
 use intercept_planner::sim::point_mass::Vehicle;
 use intercept_planner::sim::scenario::{Model, Simulation, SimulationRequest};
 use intercept_planner::spt;
 
-fn paper(delta: f64) -> (Params, RelativeState) {
-    let s = RelativeState {
-        x_m: 28.666,
-        y_m: 32.569,
-        heading_rad: 0.0,
-    };
-    (
-        Params {
-            uav_speed_mps: 80.0,
-            carrier_speed_mps: 45.0,
-            turn_radius_m: delta * s.range_m(),
-            control_weight: 3.5,
-            hard_bound: false,
-        },
-        s,
-    )
-}
-
-fn scenario(delta: f64) -> Scenario {
-    use intercept_planner::frames::{CarrierState, UavState};
-    use nalgebra::Vector2;
-    Scenario {
-        uav: UavState {
-            position_m: Vector2::zeros(),
-            heading_rad: 0.0,
-            speed_mps: 80.0,
-        },
-        carrier: CarrierState {
-            position_m: Vector2::new(28.666, 32.569),
-            velocity_mps: Vector2::new(45.0, 0.0),
-        },
-        min_turn_radius_m: delta * 28.666f64.hypot(32.569),
-        control_weight: 3.5,
-        hard_control_bound: false,
-        capture_radius_m: 0.0,
-    }
-}
+use intercept_planner::examples::{paper_relative as paper, paper_scenario as scenario};
 
 fn benches(c: &mut Criterion) {
     let (p, s) = paper(0.08);

@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod client;
+pub mod examples;
 pub mod feasibility;
 pub mod frames;
 pub mod guidance;

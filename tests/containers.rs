@@ -76,26 +76,7 @@ impl Drop for Cluster {
 }
 
 fn paper_request() -> pb::PlanInterceptRequest {
-    let v = |x, y| Some(pb::Vec2 { x, y });
-    pb::PlanInterceptRequest {
-        uav: Some(pb::UavState {
-            position_m: v(0.0, 0.0),
-            heading_rad: 0.0,
-            speed_mps: 80.0,
-        }),
-        carrier: Some(pb::CarrierState {
-            position_m: v(28.666, 32.569),
-            velocity_mps: v(45.0, 0.0),
-        }),
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 0.16 * 28.666f64.hypot(32.569),
-        }),
-        control_weight: 3.5,
-        method: pb::Method::Optimal as i32,
-        trajectory_samples: 200,
-        compare_with_optimal: true,
-        ..Default::default()
-    }
+    common::paper_request(0.16, intercept_planner::planner::Method::Optimal, 200)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

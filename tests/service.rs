@@ -19,27 +19,11 @@ fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })
 }
 
-/// The paper's case with Table I's speeds swapped (feet work as well as metres).
+/// The paper's case with Table I's speeds swapped, 11 samples, compared with the optimum.
 fn paper_request(delta: f64, method: pb::Method) -> pb::PlanInterceptRequest {
     pb::PlanInterceptRequest {
-        uav: Some(pb::UavState {
-            position_m: v(0.0, 0.0),
-            heading_rad: 0.0,
-            speed_mps: 80.0,
-        }),
-        carrier: Some(pb::CarrierState {
-            position_m: v(28.666, 32.569),
-            velocity_mps: v(45.0, 0.0),
-        }),
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: delta * 28.666f64.hypot(32.569),
-        }),
-        control_weight: 3.5,
-        hard_control_bound: false,
         method: method as i32,
-        capture_radius_m: 0.0,
-        trajectory_samples: 11,
-        compare_with_optimal: true,
+        ..common::paper_request(delta, Method::Auto, 11)
     }
 }
 

@@ -4,6 +4,9 @@
 
 use clap::Parser;
 use intercept_planner::client;
+use intercept_planner::examples::paper_scenario;
+use intercept_planner::planner::{Method, PlanRequest};
+use intercept_planner::service::convert::plan_request_pb;
 use intercept_planner::service::pb::{self, guidance_request::Kind, GuidanceRequest};
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,31 +67,19 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-fn plan_request(delta: f64, method: pb::Method) -> pb::PlanInterceptRequest {
-    let v = |x, y| Some(pb::Vec2 { x, y });
-    pb::PlanInterceptRequest {
-        uav: Some(pb::UavState {
-            position_m: v(0.0, 0.0),
-            heading_rad: 0.0,
-            speed_mps: 80.0,
-        }),
-        carrier: Some(pb::CarrierState {
-            position_m: v(28.666, 32.569),
-            velocity_mps: v(45.0, 0.0),
-        }),
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: delta * 28.666f64.hypot(32.569),
-        }),
-        control_weight: 3.5,
-        method: method as i32,
-        ..Default::default()
-    }
+fn plan_request(delta: f64, method: Method) -> pb::PlanInterceptRequest {
+    plan_request_pb(&PlanRequest {
+        scenario: paper_scenario(delta),
+        method,
+        trajectory_samples: 0,
+        compare_with_optimal: false,
+    })
 }
 
 #[derive(Clone, Copy)]
 enum Call {
     Health,
-    Plan(f64, pb::Method),
+    Plan(f64, Method),
 }
 
 struct UnaryResult {
@@ -383,19 +374,19 @@ async fn main() {
         for (name, call) in [
             (
                 "PlanIntercept SPT closed loop, flown (delta 0.02)",
-                Call::Plan(0.02, pb::Method::SptClosedLoop),
+                Call::Plan(0.02, Method::SptClosedLoop),
             ),
             (
                 "PlanIntercept SPT open loop, flown (delta 0.08)",
-                Call::Plan(0.08, pb::Method::SptOpenLoop),
+                Call::Plan(0.08, Method::SptOpenLoop),
             ),
             (
                 "PlanIntercept optimal (delta 0.08)",
-                Call::Plan(0.08, pb::Method::Optimal),
+                Call::Plan(0.08, Method::Optimal),
             ),
             (
                 "PlanIntercept optimal, shooting (delta 0.16)",
-                Call::Plan(0.16, pb::Method::Optimal),
+                Call::Plan(0.16, Method::Optimal),
             ),
         ] {
             let r = unary(&url, call, conc, args.unary_s).await;

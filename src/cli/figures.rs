@@ -5,27 +5,11 @@
 use super::svg::{Plot, Series};
 use crate::frames::RelativeState;
 use crate::optimal;
-use crate::problem::Params;
 use crate::sim::kinematic::relative;
 use crate::spt::{self, Form};
 use std::path::{Path, PathBuf};
 
-/// The paper's geometry in feet with the two speeds of Table I swapped.
-pub fn paper(delta: f64) -> (Params, RelativeState) {
-    let s = RelativeState {
-        x_m: 28.666,
-        y_m: 32.569,
-        heading_rad: 0.0,
-    };
-    let p = Params {
-        uav_speed_mps: 80.0,
-        carrier_speed_mps: 45.0,
-        turn_radius_m: delta * s.range_m(),
-        control_weight: 3.5,
-        hard_bound: false,
-    };
-    (p, s)
-}
+use crate::examples::paper_relative as paper;
 
 const N: usize = 300;
 

@@ -221,45 +221,64 @@ enum Command {
 }
 
 impl ScenarioArgs {
-    /// The scenario in metres, and what the example changed on the user's behalf.
+    /// The scenario in metres, and what the example changed on the user's behalf. Every flag
+    /// given overrides the example's value.
     fn scenario(&self) -> Result<(Scenario, Vec<String>), Error> {
         let u = self.units;
         let mut notes = vec![];
-        // The paper's example in feet, converted to the chosen unit's metres below.
-        let swapped = self.uav_speed.is_none() && self.carrier_vx.is_none();
+        if self.example.is_some() && self.uav_speed.is_none() && self.carrier_vx.is_none() {
+            notes.push("example paper: Table I as printed (v_u = 45, v_d = 80 ft/s) admits no intercept; the two speeds are swapped (v_u = 80, v_d = 45 ft/s)".to_string());
+        }
+        // The example is in feet; in metres here, like everything inside.
         let ex = self.example.map(|_| {
-            if swapped {
-                notes.push("example paper: Table I as printed (v_u = 45, v_d = 80 ft/s) admits no intercept; the two speeds are swapped (v_u = 80, v_d = 45 ft/s)".to_string());
-            }
+            let mut s = crate::examples::paper_scenario(0.08);
             let ft = Units::Ft;
-            (ft.to_m(0.0), ft.to_m(0.0), 0.0, ft.to_m(80.0), ft.to_m(28.666), ft.to_m(32.569), ft.to_m(45.0), 0.0, 3.5)
+            s.uav.position_m = s.uav.position_m.map(|v| ft.to_m(v));
+            s.uav.speed_mps = ft.to_m(s.uav.speed_mps);
+            s.carrier.position_m = s.carrier.position_m.map(|v| ft.to_m(v));
+            s.carrier.velocity_mps = s.carrier.velocity_mps.map(|v| ft.to_m(v));
+            s
         });
-        let need = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
-            v.map(|x| u.to_m(x))
+        let pick = |flag: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
+            flag.map(|x| u.to_m(x))
                 .or(example)
                 .ok_or_else(|| format!("missing --{name} (or use --example paper)").into())
         };
-        let angle = |v: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
-            v.or(example)
-                .ok_or_else(|| format!("missing --{name}").into())
-        };
-        let e = |i: usize| ex.map(|t| [t.0, t.1, t.2, t.3, t.4, t.5, t.6, t.7, t.8][i]);
         let uav = UavState {
             position_m: Vector2::new(
-                need(self.uav_x, e(0), "uav-x")?,
-                need(self.uav_y, e(1), "uav-y")?,
+                pick(self.uav_x, ex.map(|e| e.uav.position_m.x), "uav-x")?,
+                pick(self.uav_y, ex.map(|e| e.uav.position_m.y), "uav-y")?,
             ),
-            heading_rad: angle(self.uav_heading_rad, e(2), "uav-heading-rad")?,
-            speed_mps: need(self.uav_speed, e(3), "uav-speed")?,
+            heading_rad: self
+                .uav_heading_rad
+                .or(ex.map(|e| e.uav.heading_rad))
+                .ok_or("missing --uav-heading-rad")?,
+            speed_mps: pick(self.uav_speed, ex.map(|e| e.uav.speed_mps), "uav-speed")?,
         };
         let carrier = CarrierState {
             position_m: Vector2::new(
-                need(self.carrier_x, e(4), "carrier-x")?,
-                need(self.carrier_y, e(5), "carrier-y")?,
+                pick(
+                    self.carrier_x,
+                    ex.map(|e| e.carrier.position_m.x),
+                    "carrier-x",
+                )?,
+                pick(
+                    self.carrier_y,
+                    ex.map(|e| e.carrier.position_m.y),
+                    "carrier-y",
+                )?,
             ),
             velocity_mps: Vector2::new(
-                need(self.carrier_vx, e(6), "carrier-vx")?,
-                need(self.carrier_vy, e(7), "carrier-vy")?,
+                pick(
+                    self.carrier_vx,
+                    ex.map(|e| e.carrier.velocity_mps.x),
+                    "carrier-vx",
+                )?,
+                pick(
+                    self.carrier_vy,
+                    ex.map(|e| e.carrier.velocity_mps.y),
+                    "carrier-vy",
+                )?,
             ),
         };
         let range = (carrier.position_m - uav.position_m).norm();
@@ -269,7 +288,10 @@ impl ScenarioArgs {
             (None, None, Some(_)) => 0.08 * range,
             (None, None, None) => return Err("missing --turn-radius or --delta".into()),
         };
-        let beta = self.beta.or(e(8)).ok_or("missing --beta")?;
+        let beta = self
+            .beta
+            .or(ex.map(|e| e.control_weight))
+            .ok_or("missing --beta")?;
         Ok((
             Scenario {
                 uav,
@@ -313,30 +335,6 @@ fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x: v.x, y: v.y })
 }
 
-fn plan_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
-    let s = &req.scenario;
-    pb::PlanInterceptRequest {
-        uav: Some(pb::UavState {
-            position_m: vec2(s.uav.position_m),
-            heading_rad: s.uav.heading_rad,
-            speed_mps: s.uav.speed_mps,
-        }),
-        carrier: Some(pb::CarrierState {
-            position_m: vec2(s.carrier.position_m),
-            velocity_mps: vec2(s.carrier.velocity_mps),
-        }),
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: s.min_turn_radius_m,
-        }),
-        control_weight: s.control_weight,
-        hard_control_bound: s.hard_control_bound,
-        method: crate::service::convert::method_to_pb(req.method) as i32,
-        capture_radius_m: s.capture_radius_m,
-        trajectory_samples: req.trajectory_samples,
-        compare_with_optimal: req.compare_with_optimal,
-    }
-}
-
 /// The outcome of one plan: a plan, or a reason it is not one.
 enum Outcome {
     Planned(PlanOut),
@@ -362,27 +360,29 @@ async fn plan_one(
             },
             Err(PlanError::Invalid(e)) => Outcome::Invalid(e.to_string()),
         }),
-        Some(r) => Ok(match r.plan(plan_pb(req)).await {
-            Ok((_, reply)) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
-            Err(s)
-                if s.code() == tonic::Code::FailedPrecondition
-                    || s.code() == tonic::Code::Internal =>
-            {
-                use tonic_types::StatusExt;
-                let cause = s
-                    .get_details_error_info()
-                    .and_then(|i| i.metadata.get("cause").cloned())
-                    .unwrap_or_else(|| "SOLVER_NOT_CONVERGED".into());
-                Outcome::Infeasible {
-                    cause,
-                    reason: s.message().into(),
+        Some(r) => Ok(
+            match r.plan(crate::service::convert::plan_request_pb(req)).await {
+                Ok((_, reply)) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
+                Err(s)
+                    if s.code() == tonic::Code::FailedPrecondition
+                        || s.code() == tonic::Code::Internal =>
+                {
+                    use tonic_types::StatusExt;
+                    let cause = s
+                        .get_details_error_info()
+                        .and_then(|i| i.metadata.get("cause").cloned())
+                        .unwrap_or_else(|| "SOLVER_NOT_CONVERGED".into());
+                    Outcome::Infeasible {
+                        cause,
+                        reason: s.message().into(),
+                    }
                 }
-            }
-            Err(s) if s.code() == tonic::Code::InvalidArgument => {
-                Outcome::Invalid(s.message().into())
-            }
-            Err(s) => return Err(Box::new(s)),
-        }),
+                Err(s) if s.code() == tonic::Code::InvalidArgument => {
+                    Outcome::Invalid(s.message().into())
+                }
+                Err(s) => return Err(Box::new(s)),
+            },
+        ),
     }
 }
 
@@ -746,15 +746,8 @@ async fn simulate(
         Some(url) => {
             let mut c = crate::client::connect(url).await?;
             let req = pb::SimulateInterceptRequest {
-                uav: Some(pb::UavState {
-                    position_m: vec2(sc.uav.position_m),
-                    heading_rad: sc.uav.heading_rad,
-                    speed_mps: sc.uav.speed_mps,
-                }),
-                carrier: Some(pb::CarrierState {
-                    position_m: vec2(sc.carrier.position_m),
-                    velocity_mps: vec2(sc.carrier.velocity_mps),
-                }),
+                uav: Some(crate::service::convert::uav_pb(&sc.uav)),
+                carrier: Some(crate::service::convert::carrier_pb(&sc.carrier)),
                 limits: Some(pb::UavLimits {
                     min_turn_radius_m: sc.min_turn_radius_m,
                 }),

@@ -322,7 +322,7 @@ pub fn simulation_request(
     r.finish(checked)
 }
 
-fn uav(u: &UavState) -> pb::UavState {
+pub fn uav_pb(u: &UavState) -> pb::UavState {
     pb::UavState {
         position_m: vec2(u.position_m),
         heading_rad: u.heading_rad,
@@ -330,7 +330,7 @@ fn uav(u: &UavState) -> pb::UavState {
     }
 }
 
-fn carrier(c: &CarrierState) -> pb::CarrierState {
+pub fn carrier_pb(c: &CarrierState) -> pb::CarrierState {
     pb::CarrierState {
         position_m: vec2(c.position_m),
         velocity_mps: vec2(c.velocity_mps),
@@ -340,8 +340,8 @@ fn carrier(c: &CarrierState) -> pb::CarrierState {
 pub fn simulation_sample(s: &SimulationSample) -> pb::SimulationSample {
     pb::SimulationSample {
         time_s: s.time_s,
-        uav: Some(uav(&s.uav)),
-        carrier: Some(carrier(&s.carrier)),
+        uav: Some(uav_pb(&s.uav)),
+        carrier: Some(carrier_pb(&s.carrier)),
         command: Some(command(s.time_s, &s.command)),
         range_m: s.range_m,
         end: match s.end {
@@ -355,5 +355,23 @@ pub fn simulation_sample(s: &SimulationSample) -> pb::SimulationSample {
         autopilot_limited: s
             .actuation
             .is_some_and(|a| a.thrust_limited || a.angle_limited),
+    }
+}
+
+/// A domain plan request as the protobuf a client sends.
+pub fn plan_request_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
+    let s = &req.scenario;
+    pb::PlanInterceptRequest {
+        uav: Some(uav_pb(&s.uav)),
+        carrier: Some(carrier_pb(&s.carrier)),
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: s.min_turn_radius_m,
+        }),
+        control_weight: s.control_weight,
+        hard_control_bound: s.hard_control_bound,
+        method: method_to_pb(req.method) as i32,
+        capture_radius_m: s.capture_radius_m,
+        trajectory_samples: req.trajectory_samples,
+        compare_with_optimal: req.compare_with_optimal,
     }
 }

@@ -182,21 +182,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::sim::kinematic::FlightEnd;
 
-    pub fn paper(delta: f64) -> (Params, RelativeState) {
-        let s = RelativeState {
-            x_m: 28.666,
-            y_m: 32.569,
-            heading_rad: 0.0,
-        };
-        let p = Params {
-            uav_speed_mps: 80.0,
-            carrier_speed_mps: 45.0,
-            turn_radius_m: delta * s.range_m(),
-            control_weight: 3.5,
-            hard_bound: false,
-        };
-        (p, s)
-    }
+    pub use crate::examples::paper_relative as paper;
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()

@@ -1,44 +1,18 @@
 //! Scenario builders shared by the integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)]
 
-use intercept_planner::frames::{CarrierState, RelativeState, UavState};
-use intercept_planner::problem::{Params, Scenario};
-use nalgebra::Vector2;
+pub use intercept_planner::examples::{paper_relative as paper, paper_scenario};
+use intercept_planner::planner::{Method, PlanRequest};
+use intercept_planner::service::{convert::plan_request_pb, pb};
 
-/// The paper's geometry with the two speeds of Table I swapped (feet, seconds), beta = 3.5.
-pub fn paper(delta: f64) -> (Params, RelativeState) {
-    let s = RelativeState {
-        x_m: 28.666,
-        y_m: 32.569,
-        heading_rad: 0.0,
-    };
-    let p = Params {
-        uav_speed_mps: 80.0,
-        carrier_speed_mps: 45.0,
-        turn_radius_m: delta * s.range_m(),
-        control_weight: 3.5,
-        hard_bound: false,
-    };
-    (p, s)
-}
-
-pub fn paper_scenario(delta: f64) -> Scenario {
-    let r0 = 28.666f64.hypot(32.569);
-    Scenario {
-        uav: UavState {
-            position_m: Vector2::zeros(),
-            heading_rad: 0.0,
-            speed_mps: 80.0,
-        },
-        carrier: CarrierState {
-            position_m: Vector2::new(28.666, 32.569),
-            velocity_mps: Vector2::new(45.0, 0.0),
-        },
-        min_turn_radius_m: delta * r0,
-        control_weight: 3.5,
-        hard_control_bound: false,
-        capture_radius_m: 0.0,
-    }
+/// The paper's case as a request, with trajectory samples and the exact comparison.
+pub fn paper_request(delta: f64, method: Method, samples: u32) -> pb::PlanInterceptRequest {
+    plan_request_pb(&PlanRequest {
+        scenario: paper_scenario(delta),
+        method,
+        trajectory_samples: samples,
+        compare_with_optimal: true,
+    })
 }
 
 pub mod server {

@@ -15,6 +15,18 @@ use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic_types::StatusExt;
 
+fn setup(law: pb::Law, hard: bool, capture_radius_m: f64) -> pb::GuidanceSetup {
+    pb::GuidanceSetup {
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: 40.0,
+        }),
+        control_weight: if hard { 2.0 } else { 1.0 },
+        hard_control_bound: hard,
+        law: law as i32,
+        capture_radius_m,
+    }
+}
+
 fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })
 }
@@ -186,17 +198,9 @@ async fn a_passed_deadline_is_deadline_exceeded() {
 async fn fly_guidance(url: &str, law: pb::Law) -> (Vec<pb::GuidanceCommand>, f64) {
     let mut c = client::connect(url).await.unwrap();
     let (tx, rx) = mpsc::channel(4);
-    let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 2.0,
-        hard_control_bound: true,
-        law: law as i32,
-        capture_radius_m: 2.0,
-    };
+    let setup_msg = setup(law, true, 2.0);
     tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup)),
+        kind: Some(Kind::Setup(setup_msg)),
     })
     .await
     .unwrap();
@@ -276,15 +280,7 @@ async fn guidance_closed_loop_captures_with_both_laws() {
 async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
     let server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
-    let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 1.0,
-        hard_control_bound: false,
-        law: pb::Law::SptClosedLoop as i32,
-        capture_radius_m: 1.0,
-    };
+    let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
     let good = |t: f64| pb::Telemetry {
         time_s: t,
         uav: Some(pb::UavState {
@@ -300,7 +296,7 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
     let mut nan = good(2.0);
     nan.uav.as_mut().unwrap().heading_rad = f64::NAN;
     let msgs = vec![
-        Kind::Setup(setup),
+        Kind::Setup(setup_msg),
         Kind::Telemetry(good(1.0)),
         Kind::Telemetry(nan),
         Kind::Telemetry(good(0.5)),
@@ -309,7 +305,7 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
             uav: None,
             carrier: None,
         }),
-        Kind::Setup(setup),
+        Kind::Setup(setup_msg),
         Kind::Telemetry(good(4.0)),
     ];
     let stream = tokio_stream::iter(msgs.into_iter().map(|k| GuidanceRequest { kind: Some(k) }));
@@ -342,7 +338,7 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
     let bad_setup = pb::GuidanceSetup {
         capture_radius_m: 0.0,
         law: 0,
-        ..setup
+        ..setup_msg
     };
     let e = c
         .stream_guidance(tokio_stream::iter([GuidanceRequest {
@@ -487,25 +483,17 @@ async fn streams_past_capacity_are_resource_exhausted() {
     };
     let server = TestServer::start(config).await;
     let mut c = client::connect(&server.url).await.unwrap();
-    let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 1.0,
-        hard_control_bound: false,
-        law: pb::Law::SptClosedLoop as i32,
-        capture_radius_m: 1.0,
-    };
+    let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
     let (tx, rx) = mpsc::channel(1);
     tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup)),
+        kind: Some(Kind::Setup(setup_msg)),
     })
     .await
     .unwrap();
     let _open = c.stream_guidance(ReceiverStream::new(rx)).await.unwrap();
     let e = c
         .stream_guidance(tokio_stream::iter([GuidanceRequest {
-            kind: Some(Kind::Setup(setup)),
+            kind: Some(Kind::Setup(setup_msg)),
         }]))
         .await
         .unwrap_err();
@@ -517,18 +505,10 @@ async fn streams_past_capacity_are_resource_exhausted() {
 async fn shutdown_ends_streams_and_finishes_unary_calls() {
     let mut server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
-    let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 1.0,
-        hard_control_bound: false,
-        law: pb::Law::SptClosedLoop as i32,
-        capture_radius_m: 1.0,
-    };
+    let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
     let (tx, rx) = mpsc::channel(1);
     tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup)),
+        kind: Some(Kind::Setup(setup_msg)),
     })
     .await
     .unwrap();

@@ -53,18 +53,22 @@ pub fn solve(p: &Params, s: &RelativeState, unwrap: f64) -> Result<FixedPoint, N
     let r0 = Vector2::new(s.x_m, s.y_m);
     let mut course = collision_course(p.uav_speed_mps, p.carrier_speed_mps, r0.x, r0.y)?;
     let mut heading = course.heading_rad;
-    let mut iterations = 0;
-    loop {
-        iterations += 1;
+    let layer_for = |heading: f64, course: &CollisionCourse| {
         let d0 = crate::frames::wrap_angle(s.heading_rad - heading) + unwrap;
-        let layer = OpenLoopLayer::new(
+        let e = course.costate_scale_spm;
+        OpenLoopLayer::new(
             d0,
-            course.costate_scale_spm,
+            e,
             p.uav_speed_mps,
             p.turn_radius_m,
             p.control_weight,
             p.hard_bound,
-        );
+        )
+    };
+    let mut iterations = 0;
+    loop {
+        iterations += 1;
+        let layer = layer_for(heading, &course);
         let dr = Rotation2::new(heading) * turn_displacement(&layer, p.turn_radius_m);
         let shifted = r0 - dr;
         let next = collision_course(p.uav_speed_mps, p.carrier_speed_mps, shifted.x, shifted.y)
@@ -73,15 +77,8 @@ pub fn solve(p: &Params, s: &RelativeState, unwrap: f64) -> Result<FixedPoint, N
         heading = next.heading_rad;
         course = next;
         if change <= 1e-15 * (1.0 + heading.abs()) || iterations >= 60 {
-            let d0 = crate::frames::wrap_angle(s.heading_rad - heading) + unwrap;
-            let layer = OpenLoopLayer::new(
-                d0,
-                course.costate_scale_spm,
-                p.uav_speed_mps,
-                p.turn_radius_m,
-                p.control_weight,
-                p.hard_bound,
-            );
+            let layer = layer_for(heading, &course);
+            let d0 = layer.heading_error0_rad;
             let time_s = course.time_s;
             let terminal_control = if time_s > layer.saturated_s {
                 layer.control_at(time_s).abs()

@@ -299,8 +299,11 @@ fn known_local_optima() {
     }
 }
 
-/// Found by `feedback_laws_capture` before its domain was narrowed: the optimal feedback misses
-/// (closest approach 821 m) where the exact plan exists (layer ratio below 8).
+/// Found by `feedback_laws_capture` before its domain was narrowed (layer ratio below 8): the
+/// initial solve returns a saturated short turn (t_f 34.8 s, J 267.46) while the re-solve one step
+/// later finds a gentle wide turn costing about 140; the feedback follows that one, which
+/// intercepts after the 3 t_f horizon taken from the first plan, so the run ends at 821 m. At
+/// root a global-optimality failure of the first solve.
 #[test]
 #[ignore = "open work: optimal feedback at low layer ratio"]
 fn feedback_misses_at_low_layer_ratio() {

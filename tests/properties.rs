@@ -57,15 +57,6 @@ fn solved(c: &Case) -> Option<ExactSolution> {
     optimal::solve(&c.p, &c.s).ok()
 }
 
-/// Where the planner is known to find the global optimum: a heading error from the collision
-/// course up to 2 rad, or a layer ratio of 30 and more. Beyond that, near a heading error of pi,
-/// the two turns are competing local optima and the planner does not always pick the better
-/// (open work: `known_local_optima` and `global_optimum_near_pi`).
-fn reliable(c: &Case) -> bool {
-    predict(&c.p, &c.s)
-        .is_ok_and(|p| p.layer_ratio >= 30.0 || p.layer.heading_error0_rad.abs() <= 2.0)
-}
-
 fn config(cases: u32) -> ProptestConfig {
     // A fixed seed: CI runs the same cases every time.
     ProptestConfig {
@@ -104,13 +95,14 @@ proptest! {
 
     #[test]
     fn exact_is_optimal_and_satisfies_pontryagin(c in case()) {
-        prop_assume!(reliable(&c));
         let sol = solved(&c);
         prop_assume!(sol.is_some());
         let sol = sol.unwrap();
         // Residuals: Newton's tolerance on the boundary, integration drift in H, transversality.
         prop_assert!(sol.residuals.boundary <= 1e-10, "{:?}", sol.residuals);
-        prop_assert!(sol.residuals.hamiltonian <= 1e-8, "{:?}", sol.residuals);
+        // H drifts where the hard bound's kink makes the right-hand side non-smooth (seen:
+        // 8.8e-8 on a long saturated arc at integration tolerance 1e-11).
+        prop_assert!(sol.residuals.hamiltonian <= 1e-6, "{:?}", sol.residuals);
         prop_assert!(sol.residuals.terminal_control <= optimal::FIXED_POINT_TERMINAL_CONTROL_TOL, "{:?}", sol.residuals);
         prop_assert!(sol.cost.is_finite() && sol.time_s > 0.0);
         // No SPT flight that reaches the carrier is cheaper. Integration and Newton tolerances
@@ -149,7 +141,7 @@ proptest! {
 
     #[test]
     fn plans_are_invariant_under_rigid_motions_and_mirror(c in case(), rot in -PI..PI, dx in -1e4..1e4f64, dy in -1e4..1e4f64) {
-        prop_assume!(reliable(&c) && solved(&c).is_some());
+        prop_assume!(solved(&c).is_some());
         // Stay away from the turn-direction tie at a heading error of pi.
         let course = collision_course(c.p.uav_speed_mps, c.p.carrier_speed_mps, c.s.x_m, c.s.y_m).unwrap();
         prop_assume!((intercept_planner::frames::wrap_angle(c.s.heading_rad - course.heading_rad).abs() - PI).abs() > 1e-3);
@@ -190,9 +182,6 @@ proptest! {
         // needing more than 5000 updates (speeds equal to within 0.1%) are not flown here.
         let period = (sol.time_s / 200.0).min(0.25 * c.p.turn_radius_m / V_U);
         prop_assume!(sol.time_s / period <= 5000.0);
-        // Below layer ratio 8 the optimal feedback can alternate between competing extremals and
-        // miss (open work: `feedback_misses_at_low_layer_ratio`).
-        prop_assume!(predict(&c.p, &c.s).is_ok_and(|p| p.layer_ratio >= 8.0));
         let radius = 0.01 * R0;
         let t_max = 3.0 * sol.time_s;
         let mut opt = OptimalFeedback::new(c.p, radius);
@@ -203,7 +192,7 @@ proptest! {
         // Stopping at the capture radius saves at most radius / |v_u - v_d| (the slowest closing
         // speed of any relative velocity).
         let slack = radius / (V_U - c.p.carrier_speed_mps).abs() + 1e-6 * sol.cost;
-        prop_assert!(!reliable(&c) || r.cost >= sol.cost - slack, "{} vs {}", r.cost, sol.cost);
+        prop_assert!(r.cost >= sol.cost - slack, "{} vs {}", r.cost, sol.cost);
         let pred = predict(&c.p, &c.s).unwrap();
         if pred.layer_ratio >= intercept_planner::planner::AUTO_MIN_LAYER_RATIO {
             let mut spt = SptClosedLoop { params: c.p, capture_radius_m: radius };
@@ -213,28 +202,9 @@ proptest! {
     }
 }
 
-proptest! {
-    #![proptest_config(config(200))]
-
-    /// Known to fail near a heading error of pi at moderate layer ratios (see the cases below).
-    #[test]
-    #[ignore = "open work: global optimum near a heading error of pi"]
-    fn global_optimum_near_pi(c in case()) {
-        let sol = solved(&c);
-        prop_assume!(sol.is_some());
-        let sol = sol.unwrap();
-        let pred = predict(&c.p, &c.s).unwrap();
-        let f = fly_spt(&c.p, &c.s, &pred, Form::ClosedLoop, 0.0, false);
-        if f.range_m < 1e-3 * c.p.turn_radius_m {
-            prop_assert!(sol.cost <= f.cost + 1e-9 * sol.cost + 10.0 * f.range_m / V_U);
-        }
-    }
-}
-
-/// Counterexamples found by the properties outside their reliable domain: the exact planner
-/// settles on a local optimum.
+/// Counterexamples the properties found before the multi-start (`optimal::multi_start`): the
+/// planner settled on a local optimum.
 #[test]
-#[ignore = "open work: global optimum near a heading error of pi"]
 fn known_local_optima() {
     let p = |vd: f64, rc: f64, beta: f64, hard: bool| Params {
         uav_speed_mps: V_U,
@@ -299,14 +269,13 @@ fn known_local_optima() {
     }
 }
 
-/// Found by `feedback_laws_capture` before its domain was narrowed (layer ratio below 8): the
+/// Found by `feedback_laws_capture` (layer ratio below 8): the
 /// initial solve returns a saturated short turn (t_f 34.8 s, J 267.46) while the re-solve one step
 /// later finds a gentle wide turn costing about 140; the feedback follows that one, which
 /// intercepts after the 3 t_f horizon taken from the first plan, so the run ends at 821 m. At
-/// root a global-optimality failure of the first solve.
+/// root a global-optimality failure of the first solve, fixed by the multi-start.
 #[test]
-#[ignore = "open work: optimal feedback at low layer ratio"]
-fn feedback_misses_at_low_layer_ratio() {
+fn feedback_at_low_layer_ratio() {
     let c = Case {
         p: Params {
             uav_speed_mps: V_U,

@@ -56,6 +56,11 @@ pub struct SptClosedLoop {
 }
 
 impl GuidanceLaw for SptClosedLoop {
+    fn retune(&mut self, p: Params) -> bool {
+        self.params = p;
+        true
+    }
+
     fn command(&mut self, _t_s: f64, s: &RelativeState) -> Command {
         let p = &self.params;
         if s.range_m() <= self.capture_radius_m {
@@ -122,13 +127,22 @@ impl OptimalFeedback {
 }
 
 impl GuidanceLaw for OptimalFeedback {
+    /// The last extremal stays as the warm start: Newton absorbs a small change of speed.
+    fn retune(&mut self, p: Params) -> bool {
+        self.params = p;
+        true
+    }
+
     fn command(&mut self, t_s: f64, s: &RelativeState) -> Command {
         let p = self.params;
         if s.range_m() <= self.capture_radius_m {
             return Command::captured(&p, s);
         }
+        // The first solve searches globally; later ones follow the chosen extremal (warm), or
+        // fall back to the local solve, which is far cheaper than the multi-start.
         let solved = match self.warm_solve(t_s, s) {
             Some(sol) => Ok(sol),
+            None if self.last.is_some() => optimal::solve_local(&p, s),
             None => optimal::solve(&p, s),
         };
         match solved {

@@ -66,6 +66,12 @@ impl Command {
 pub trait GuidanceLaw: Send {
     /// The command at time `t_s` (seconds since the law started) from the state `s`.
     fn command(&mut self, t_s: f64, s: &RelativeState) -> Command;
+
+    /// Takes new parameters (the vehicles' speeds change a little from one telemetry message to
+    /// the next); false when the law cannot, and must be built anew.
+    fn retune(&mut self, _p: Params) -> bool {
+        false
+    }
 }
 
 /// The phase from a heading error, once capture and feasibility are settled.

@@ -98,9 +98,19 @@ impl Session {
         );
         let frame = RelativeFrame::of(carrier);
         let rel = frame.to_relative(uav, carrier);
-        // A law depends on the vehicles' speeds: a change of speed starts it afresh.
-        let rebuild = !matches!(&self.law, Some((p, _)) if *p == params);
-        if rebuild {
+        // A law depends on the vehicles' speeds: a law that cannot take new ones starts afresh.
+        let keep = match &mut self.law {
+            Some((p, _)) if *p == params => true,
+            Some((p, law)) => {
+                let retuned = law.retune(params);
+                if retuned {
+                    *p = params;
+                }
+                retuned
+            }
+            None => false,
+        };
+        if !keep {
             self.law = Some((params, make_law(s.law, params, s.capture_radius_m, &rel)));
             self.start_time_s = time_s;
         }

@@ -30,7 +30,7 @@ pub struct FixedPoint {
 
 /// UAV displacement, relative to straight flight along `theta_c`, over the whole turn; in the
 /// frame of `theta_c`.
-fn turn_displacement(layer: &OpenLoopLayer, turn_radius_m: f64) -> Vector2<f64> {
+pub fn turn_displacement(layer: &OpenLoopLayer, turn_radius_m: f64) -> Vector2<f64> {
     let s = layer.heading_error0_rad.signum();
     let d0 = layer.heading_error0_rad.abs();
     let ds = layer.exit_error_rad;

@@ -345,36 +345,80 @@ fn long_turn_cost_bound(p: &Params, collision_time_s: f64) -> f64 {
 }
 
 /// Below this layer ratio (or below `CONTINUATION_LAYER_RATIO` with a heading error above
-/// `CONTINUATION_HEADING_ERROR_RAD`) extremals multiply, and the closed-loop SPT flight, a
-/// feasible path, also seeds Newton: the result is then never worse than that flight's path.
+/// `CONTINUATION_HEADING_ERROR_RAD`) extremals multiply, and Newton is also started from the
+/// closed-loop SPT flight and from a ring of final headings (`multi_start`).
 pub const SPT_SEED_LAYER_RATIO: f64 = 10.0;
 
-/// Shooting seeded from the closed-loop SPT flight: its final (unwrapped) heading as `theta_c`,
-/// its time as `t_f`, the layer's own estimate of `D_f`.
-fn spt_seeded(p: &Params, s: &RelativeState) -> Option<ExactSolution> {
-    use crate::spt::{fly_spt, layer_gain, predict, Form};
-    let pred = predict(p, s).ok()?;
-    let flight = fly_spt(p, s, &pred, Form::ClosedLoop, 0.0, false);
-    if flight.range_m > 1e-6 * s.range_m() {
+/// Shooting from a final heading `theta_c` (unwrapped so that `theta0 - theta_c = d0`) and a
+/// time `t_f`, with the layer's own estimate of `D_f`.
+fn seeded(p: &Params, s: &RelativeState, heading_c: f64, time_s: f64) -> Option<ExactSolution> {
+    use crate::spt::layer_gain;
+    let d0 = s.heading_rad - heading_c;
+    let closing = p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos();
+    if !(closing > 0.0 && time_s > 0.0) {
         return None;
     }
-    let heading_c = flight.final_state.z;
-    let d0 = s.heading_rad - heading_c;
-    let e = 1.0 / (p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos());
-    let gain = layer_gain(e, p.uav_speed_mps, p.control_weight);
+    let gain = layer_gain(1.0 / closing, p.uav_speed_mps, p.control_weight);
     let exit = if p.hard_bound && gain * (0.5 * d0.abs()).sin() > 1.0 {
         2.0 * (1.0 / gain).asin()
     } else {
         d0.abs()
     };
-    let scale = (-0.5 * p.turn_rate_gain_radps() * gain * flight.time_s).exp();
+    let scale = (-0.5 * p.turn_rate_gain_radps() * gain * time_s).exp();
     let warm = Unknowns {
         heading_rad: heading_c,
         w: d0.signum() * 8.0 * (0.25 * exit).tan(),
-        time_s: flight.time_s,
+        time_s,
     };
     let sol = shooting::solve(p, s, s.heading_rad, warm, scale, SHOOTING_TOL).ok()?;
     Some(from_extremal(p, sol, d0.abs() > std::f64::consts::PI))
+}
+
+/// Seeds where extremals multiply: the closed-loop SPT flight (its final unwrapped heading and
+/// time), and a ring of final headings, each with the time of the straight final leg that best
+/// closes the range left after the turn.
+fn multi_start(
+    p: &Params,
+    s: &RelativeState,
+    outer: &crate::feasibility::CollisionCourse,
+) -> Vec<ExactSolution> {
+    use crate::spt::{fly_spt, predict, Form};
+    let mut out = vec![];
+    if let Ok(pred) = predict(p, s) {
+        let flight = fly_spt(p, s, &pred, Form::ClosedLoop, 0.0, false);
+        if flight.range_m <= 1e-6 * s.range_m() {
+            out.extend(seeded(p, s, flight.final_state.z, flight.time_s));
+        }
+    }
+    let r0 = nalgebra::Vector2::new(s.x_m, s.y_m);
+    for k in 0..8 {
+        let ring = outer.heading_rad + k as f64 * std::f64::consts::FRAC_PI_4;
+        let d_short = wrap_angle(s.heading_rad - ring);
+        for d0 in [d_short, d_short - TAU * d_short.signum()] {
+            let heading_c = s.heading_rad - d0;
+            let closing = p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos();
+            if closing <= 0.0 {
+                continue;
+            }
+            let layer = crate::spt::OpenLoopLayer::new(
+                d0,
+                1.0 / closing,
+                p.uav_speed_mps,
+                p.turn_radius_m,
+                p.control_weight,
+                p.hard_bound,
+            );
+            let dr = nalgebra::Rotation2::new(heading_c)
+                * fixed_point::turn_displacement(&layer, p.turn_radius_m);
+            let rel_v = nalgebra::Vector2::new(
+                p.carrier_speed_mps - p.uav_speed_mps * heading_c.cos(),
+                -p.uav_speed_mps * heading_c.sin(),
+            );
+            let t = -(r0 - dr).dot(&rel_v) / rel_v.norm_squared();
+            out.extend(seeded(p, s, heading_c, t));
+        }
+    }
+    out
 }
 
 /// The exact optimum from a relative state: both turns, the best kept; where extremals multiply,
@@ -392,10 +436,18 @@ pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailur
     if !multiple || p.control_weight == 0.0 || p.uav_speed_mps == 0.0 {
         return best;
     }
-    let seeded = spt_seeded(p, s).ok_or(ExactFailure::NotConverged {
-        boundary_residual: f64::INFINITY,
-    });
-    cheaper(best, seeded)
+    multi_start(p, s, &outer)
+        .into_iter()
+        .fold(best, |acc, sol| cheaper(acc, Ok(sol)))
+}
+
+/// The exact optimum without the multi-start: the short and the long turn from the fixed point
+/// (milliseconds at most), for re-solves that follow an already chosen extremal.
+pub fn solve_local(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
+    let outer =
+        crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+            .map_err(ExactFailure::NoIntercept)?;
+    best_turn(p, s, &outer)
 }
 
 /// The better of the short and the long turn.

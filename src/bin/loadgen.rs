@@ -321,6 +321,27 @@ async fn echo_server(port: u16) {
         .unwrap();
 }
 
+/// Starts the server binary on `addr` and waits until it is healthy.
+async fn start_planner(bin: &str, addr: &str) -> (Server, u32) {
+    let child = Command::new(bin)
+        .args([
+            "serve",
+            "--listen",
+            addr,
+            "--metrics-listen",
+            "off",
+            "--max-streams",
+            "20000",
+        ])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("start the server binary (build it with cargo build --release)");
+    let pid = child.id();
+    let server = Server(child);
+    wait_healthy(&format!("http://{addr}")).await;
+    (server, pid)
+}
+
 async fn wait_healthy(url: &str) {
     let start = Instant::now();
     while !client::health(url).await.unwrap_or(false) {
@@ -340,29 +361,8 @@ async fn main() {
         return;
     }
     let addr = format!("127.0.0.1:{}", args.port);
-    let child = Command::new(&args.server_bin)
-        .args([
-            "serve",
-            "--listen",
-            &addr,
-            "--metrics-listen",
-            "off",
-            "--max-streams",
-            "20000",
-        ])
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("start the server binary (build it with cargo build --release)");
-    let _server = Server(child);
     let url = format!("http://{addr}");
-    let start = Instant::now();
-    while !client::health(&url).await.unwrap_or(false) {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "server did not come up"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    let (server, _) = start_planner(&args.server_bin, &addr).await;
     println!("| call | concurrency | req/s | ratio to health | p50 ms | p99 ms | errors |");
     println!("|---|---|---|---|---|---|---|");
     for conc in [1usize, 16, 64] {
@@ -401,7 +401,7 @@ async fn main() {
         }
     }
     println!();
-    drop(_server);
+    drop(server);
     // The echo baseline: the same load against a bare streaming echo, run back to back.
     let echo_port = args.port + 1;
     let echo = Command::new(std::env::current_exe().unwrap())
@@ -427,22 +427,7 @@ async fn main() {
             b.rss_mb,
             b.errors
         );
-        let child = Command::new(&args.server_bin)
-            .args([
-                "serve",
-                "--listen",
-                &addr,
-                "--metrics-listen",
-                "off",
-                "--max-streams",
-                "20000",
-            ])
-            .env("RUST_LOG", "warn")
-            .spawn()
-            .unwrap();
-        let pid = child.id();
-        let server = Server(child);
-        wait_healthy(&url).await;
+        let (server, pid) = start_planner(&args.server_bin, &addr).await;
         let r = streams(&url, n, args.connections, args.stream_s, pid).await;
         drop(server);
         println!(

@@ -75,8 +75,10 @@ impl Drop for Cluster {
     }
 }
 
+/// The paper's case at delta = 0.1: layer ratio 10, solved by shooting (about 0.5 ms), so that
+/// calls are in flight when a replica is stopped.
 fn paper_request() -> pb::PlanInterceptRequest {
-    common::paper_request(0.16, intercept_planner::planner::Method::Optimal, 200)
+    common::paper_request(0.1, intercept_planner::planner::Method::Optimal, 200)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -75,18 +75,16 @@ pub fn run(
                 command: cmd,
             });
         }
-        if phase == Phase::Captured {
+        let end = if phase == Phase::Captured {
+            Some(RunEnd::Captured)
+        } else if t >= t_max_s || s.range_m() > 2.0 * r0 + 10.0 * p.turn_radius_m {
+            Some(RunEnd::Missed)
+        } else {
+            None
+        };
+        if let Some(end) = end {
             return Run {
-                end: RunEnd::Captured,
-                time_s: t,
-                min_range_m: min_range,
-                cost: t + p.control_weight * y.w,
-                steps,
-            };
-        }
-        if t >= t_max_s || s.range_m() > 2.0 * r0 + 10.0 * p.turn_radius_m {
-            return Run {
-                end: RunEnd::Missed,
+                end,
                 time_s: t,
                 min_range_m: min_range,
                 cost: t + p.control_weight * y.w,

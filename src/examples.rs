@@ -53,3 +53,52 @@ pub fn paper_scenario(delta: f64) -> Scenario {
         capture_radius_m: 0.0,
     }
 }
+
+/// The whole input domain the solver is held to (issue 8), with its corners overweighted: speed
+/// ratio `v_d / v_u` in `[0, 1.5]` with the carrier at rest in a fifth of the cases; the heading
+/// anywhere, within 0.1 rad of facing away from the carrier in a quarter; `delta = R_c / R0`
+/// log-uniform in `[0.005, 2]`; `beta = 0` in a fifth, log-uniform in `[0.01, 20]` otherwise;
+/// the hard bound in half of the `beta > 0` cases. `v_u = 20 m/s`, `R0 = 1000 m`, the bearing of
+/// the carrier uniform. Deterministic in `seed`: tests, benchmarks and the Monte Carlo draw the
+/// same cases.
+pub fn domain_case(seed: u64) -> (Params, RelativeState) {
+    // SplitMix64: a few lines, no dependency, the same stream on every machine.
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x2545_F491_4F6C_DD1D);
+    let mut uniform = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let log_uniform = |u: f64, lo: f64, hi: f64| (lo.ln() + u * (hi / lo).ln()).exp();
+    let (vu, r0) = (20.0, 1000.0);
+    let ratio = if uniform() < 0.2 { 0.0 } else { 1.5 * uniform() };
+    let bearing = std::f64::consts::TAU * uniform() - std::f64::consts::PI;
+    let heading = if uniform() < 0.25 {
+        // Facing away: the line of sight plus pi, within 0.1 rad.
+        bearing + std::f64::consts::PI + 0.2 * (uniform() - 0.5)
+    } else {
+        std::f64::consts::TAU * uniform() - std::f64::consts::PI
+    };
+    let delta = log_uniform(uniform(), 0.005, 2.0);
+    let (beta, hard) = if uniform() < 0.2 {
+        (0.0, true)
+    } else {
+        (log_uniform(uniform(), 0.01, 20.0), uniform() < 0.5)
+    };
+    (
+        Params {
+            uav_speed_mps: vu,
+            carrier_speed_mps: ratio * vu,
+            turn_radius_m: delta * r0,
+            control_weight: beta,
+            hard_bound: hard,
+        },
+        RelativeState {
+            x_m: r0 * bearing.cos(),
+            y_m: r0 * bearing.sin(),
+            heading_rad: crate::frames::wrap_angle(heading),
+        },
+    )
+}

@@ -90,7 +90,6 @@ impl fmt::Display for NoIntercept {
 
 impl std::error::Error for NoIntercept {}
 
-impl std::error::Error for crate::optimal::ExactFailure {}
 
 /// The feasibility of a relative state, with a capture radius for the already-captured case and
 /// for a UAV that cannot move.

@@ -2,18 +2,16 @@
 //! the plan in the world frame with its diagnostics and a uniformly sampled trajectory.
 
 use crate::feasibility::{assess, Feasibility, NoIntercept};
-use crate::frames::RelativeState;
-use crate::optimal::{self, ExactFailure, ExactMethod, ExactSolution, Residuals};
+use crate::frames::{wrap_angle, RelativeState};
+use crate::optimal::{
+    self, Certificate, ExactFailure, ExactMethod, ExactSolution, PathShape, Residuals,
+};
 use crate::problem::{
     check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations,
 };
 use crate::sim::kinematic::FlightEnd;
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
-
-/// AUTO takes the closed-loop SPT at or above this layer ratio: there its cost is within about
-/// 1e-6 of the optimum (third order in delta, notes section 5) and it is a feedback law.
-pub const AUTO_MIN_LAYER_RATIO: f64 = 20.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Method {
@@ -54,7 +52,12 @@ pub struct OptimalSummary {
     pub method: ExactMethod,
     pub iterations: usize,
     pub long_turn: bool,
+    /// From the independent flight of the answer (`optimal::check`).
     pub residuals: Residuals,
+    pub certificate: Certificate,
+    pub shape: PathShape,
+    pub final_heading_error_rad: f64,
+    pub initial_range_m: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -90,7 +93,12 @@ pub struct Plan {
 pub enum PlanError {
     Invalid(InvalidInput),
     NoIntercept(NoIntercept),
-    NotConverged { boundary_residual: f64 },
+    /// No answer passed the flight check; the closest a flown candidate came, metres.
+    NotConverged {
+        best_miss_m: f64,
+    },
+    /// The deadline the solve ran under passed first.
+    Deadline,
 }
 
 impl std::fmt::Display for PlanError {
@@ -98,10 +106,11 @@ impl std::fmt::Display for PlanError {
         match self {
             Self::Invalid(e) => e.fmt(f),
             Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { boundary_residual } => ExactFailure::NotConverged {
-                boundary_residual: *boundary_residual,
+            Self::NotConverged { best_miss_m } => ExactFailure::NotConverged {
+                best_miss_m: *best_miss_m,
             }
             .fmt(f),
+            Self::Deadline => ExactFailure::DeadlineExceeded.fmt(f),
         }
     }
 }
@@ -110,9 +119,8 @@ impl From<ExactFailure> for PlanError {
     fn from(e: ExactFailure) -> Self {
         match e {
             ExactFailure::NoIntercept(n) => Self::NoIntercept(n),
-            ExactFailure::NotConverged { boundary_residual } => {
-                Self::NotConverged { boundary_residual }
-            }
+            ExactFailure::NotConverged { best_miss_m } => Self::NotConverged { best_miss_m },
+            ExactFailure::DeadlineExceeded => Self::Deadline,
         }
     }
 }
@@ -147,21 +155,40 @@ fn world_sample(
     }
 }
 
-fn diagnostics(pred: &SptPrediction) -> Diagnostics {
-    Diagnostics {
-        delta: pred.delta,
-        layer_ratio: pred.layer_ratio,
+/// The SPT's diagnostics. Where one is undefined (the layer ratio of `beta = 0` is infinite; the
+/// tangent case's costate is infinite) it is reported as 0 and the plan says so in a warning:
+/// replies carry no infinities or NaNs.
+fn diagnostics(pred: &SptPrediction, warnings: &mut Vec<String>) -> Diagnostics {
+    let mut undefined = vec![];
+    let mut finite = |name: &'static str, x: f64| {
+        if x.is_finite() {
+            x
+        } else {
+            undefined.push(name);
+            0.0
+        }
+    };
+    let d = Diagnostics {
+        delta: finite("delta", pred.delta),
+        layer_ratio: finite("layer_ratio", pred.layer_ratio),
         hard_bound_active: pred.layer.hard_bound_active(),
         turn_direction: pred.turn_direction,
-        turn_duration_s: pred.turn_duration_s,
-        heading_error_rad: pred.layer.heading_error0_rad,
-        predicted_time_s: pred.predicted_time_s,
-        predicted_cost: pred.predicted_cost,
+        turn_duration_s: finite("turn_duration_s", pred.turn_duration_s),
+        heading_error_rad: finite("heading_error_rad", pred.layer.heading_error0_rad),
+        predicted_time_s: finite("predicted_time_s", pred.predicted_time_s),
+        predicted_cost: finite("predicted_cost", pred.predicted_cost),
         tangent: pred.outer.tangent,
+    };
+    if !undefined.is_empty() {
+        warnings.push(format!(
+            "SPT diagnostics undefined here (reported as 0): {}",
+            undefined.join(", ")
+        ));
     }
+    d
 }
 
-fn summary(sol: &ExactSolution) -> OptimalSummary {
+fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
     OptimalSummary {
         time_s: sol.time_s,
         cost: sol.cost,
@@ -169,6 +196,10 @@ fn summary(sol: &ExactSolution) -> OptimalSummary {
         iterations: sol.iterations,
         long_turn: sol.long_turn,
         residuals: sol.residuals,
+        certificate: sol.certificate,
+        shape: sol.shape(),
+        final_heading_error_rad: sol.final_heading_error_rad(),
+        initial_range_m,
     }
 }
 
@@ -240,32 +271,43 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         return Ok(stationary_plan(req, &problem, course.time_s, warnings));
     }
     let pred = spt::predict(&p, &s0).map_err(PlanError::NoIntercept)?;
-    if pred.outer.tangent {
-        warnings.push("tangent case: the intercept exists only on the exact collision course; any error misses".into());
-    }
     let (method, reason) = match req.method {
-        Method::Auto if pred.layer_ratio >= AUTO_MIN_LAYER_RATIO && !pred.outer.tangent => (
-            Method::SptClosedLoop,
-            format!(
-                "AUTO chose the closed-loop SPT: layer ratio {:.1} >= {AUTO_MIN_LAYER_RATIO}, where its cost is within about 1e-6 of the optimum",
-                pred.layer_ratio
-            ),
-        ),
         Method::Auto => (
             Method::Optimal,
-            format!(
-                "AUTO chose the exact optimum: layer ratio {:.1} < {AUTO_MIN_LAYER_RATIO}, where the SPT is not accurate",
-                pred.layer_ratio
-            ),
+            "AUTO returns the exact optimum (every extremal searched, the answer flown and checked)"
+                .to_string(),
         ),
         m => (m, "requested".into()),
+    };
+    if pred.outer.tangent {
+        // A slower UAV whose carrier grazes its reachable disk: only the exact straight line
+        // meets it, and the SPT's layer (E infinite) is undefined; the exact solver answers.
+        if wrap_angle(s0.heading_rad - pred.outer.heading_rad) != 0.0 {
+            return Err(PlanError::NoIntercept(NoIntercept::EscapesDuringTurn));
+        }
+        warnings.push("tangent case: the intercept exists only on the exact collision course; any error misses".into());
+    }
+    let method = if pred.outer.tangent {
+        Method::Optimal
+    } else {
+        method
     };
     let exact = if method == Method::Optimal || req.compare_with_optimal {
         Some(optimal::solve(&p, &s0))
     } else {
         None
     };
-    let diagnostics = diagnostics(&pred);
+    let diagnostics = diagnostics(&pred, &mut warnings);
+    if let Some(Ok(sol)) = &exact {
+        if sol.certificate.extremals_found > 1 {
+            let runner = sol.certificate.runner_up_cost.unwrap_or(sol.cost);
+            if runner - sol.cost <= 1e-6 * sol.cost {
+                warnings.push(format!(
+                    "a second extremal costs within 1e-6 of the optimum ({runner:.9}): the choice between them is not robust"
+                ));
+            }
+        }
+    }
     let n = req.trajectory_samples;
     if method == Method::Optimal {
         let sol = exact.expect("solved above")?;
@@ -287,7 +329,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
             miss_distance_m: None,
             captured: true,
             diagnostics,
-            optimal: Some(summary(&sol)),
+            optimal: Some(summary(&sol, s0.range_m())),
             optimality_gap: Some(0.0),
             trajectory,
             warnings,
@@ -313,7 +355,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
     }
     let (optimal, gap) = match exact {
         Some(Ok(sol)) => (
-            Some(summary(&sol)),
+            Some(summary(&sol, s0.range_m())),
             Some((flight.cost - sol.cost) / sol.cost),
         ),
         Some(Err(e)) => {

@@ -359,6 +359,10 @@ async fn plan_one(
                 reason: e.to_string(),
             },
             Err(PlanError::Invalid(e)) => Outcome::Invalid(e.to_string()),
+            Err(e @ PlanError::Deadline) => Outcome::Infeasible {
+                cause: "DEADLINE_EXCEEDED".into(),
+                reason: e.to_string(),
+            },
         }),
         Some(r) => Ok(
             match r.plan(crate::service::convert::plan_request_pb(req)).await {

@@ -3,10 +3,9 @@
 
 use super::{phase_of, Command, GuidanceLaw, Phase};
 use crate::frames::{wrap_angle, RelativeState};
-use crate::optimal::{self, ExactSolution, Path};
+use crate::optimal::{self, WarmStart};
 use crate::problem::Params;
 use crate::spt::{self, SptPrediction};
-use std::f64::consts::TAU;
 
 /// The open loop: `theta*` and `K` fixed from the state the law started from.
 pub struct SptOpenLoop {
@@ -85,17 +84,14 @@ impl GuidanceLaw for SptClosedLoop {
     }
 }
 
-/// Optimal feedback: the paper's "closed-loop direct optimal control" taken to its end. Where the
-/// exact solver cannot answer (no convergence) the closed-loop SPT command is sent, and said so.
+/// Optimal feedback: the paper's "closed-loop direct optimal control" taken to its end. The
+/// first command searches every extremal; later ones follow the chosen one (`theta_c`, `D_f`, type
+/// and sense are constant along it), and search again only when it has ceased to exist. Where the
+/// exact solver cannot answer the closed-loop SPT command is sent, and said so.
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
-    last: Option<Last>,
-}
-
-struct Last {
-    solution: ExactSolution,
-    t_s: f64,
+    warm: Option<WarmStart>,
 }
 
 impl OptimalFeedback {
@@ -103,31 +99,21 @@ impl OptimalFeedback {
         Self {
             params,
             capture_radius_m,
-            last: None,
+            warm: None,
         }
     }
 
-    fn warm_solve(&self, t_s: f64, s: &RelativeState) -> Option<ExactSolution> {
-        let last = self.last.as_ref()?;
-        let Path::Shooting(e) = &last.solution.path else {
-            return None;
-        };
-        let elapsed = t_s - last.t_s;
-        if !(elapsed >= 0.0 && elapsed < e.time_s) {
-            return None;
+    fn fallback(&self, t_s: f64, s: &RelativeState) -> Command {
+        SptClosedLoop {
+            params: self.params,
+            capture_radius_m: self.capture_radius_m,
         }
-        let mut warm = last.solution.warm_start_after(elapsed)?;
-        // Unwrap the measured heading to the branch the previous extremal predicts.
-        let predicted = e.costate.heading_rad() + e.state_at(&self.params, elapsed)[2];
-        warm.heading0_rad = s.heading_rad + TAU * ((predicted - s.heading_rad) / TAU).round();
-        let sol = optimal::resolve(&self.params, s, warm).ok()?;
-        // A warm solve may only keep the turn it was on; a much worse cost means it lost it.
-        (sol.cost <= last.solution.cost).then_some(sol)
+        .command(t_s, s)
     }
 }
 
 impl GuidanceLaw for OptimalFeedback {
-    /// The last extremal stays as the warm start: Newton absorbs a small change of speed.
+    /// The extremal stays as the warm start: Newton absorbs a small change of speed.
     fn retune(&mut self, p: Params) -> bool {
         self.params = p;
         true
@@ -138,45 +124,33 @@ impl GuidanceLaw for OptimalFeedback {
         if s.range_m() <= self.capture_radius_m {
             return Command::captured(&p, s);
         }
-        // The first solve searches globally; later ones follow the chosen extremal (warm), or
-        // fall back to the local solve, which is far cheaper than the multi-start.
-        let solved = match self.warm_solve(t_s, s) {
-            Some(sol) => Ok(sol),
-            None if self.last.is_some() => optimal::solve_local(&p, s),
+        let solved = match &self.warm {
+            Some(w) => optimal::resolve(&p, s, w),
             None => optimal::solve(&p, s),
         };
         match solved {
             Ok(sol) => {
-                let d = wrap_angle(sol.heading_error0_rad);
-                let cmd = Command::new(
+                let d = wrap_angle(s.heading_rad - sol.collision_heading_rad);
+                self.warm = sol.warm_start();
+                Command::new(
                     &p,
                     s,
                     sol.initial_control,
                     sol.collision_heading_rad,
                     sol.time_s,
                     phase_of(d),
-                );
-                self.last = Some(Last { solution: sol, t_s });
-                cmd
+                )
             }
             Err(optimal::ExactFailure::NoIntercept(n)) => {
-                self.last = None;
-                let mut cmd = SptClosedLoop {
-                    params: p,
-                    capture_radius_m: self.capture_radius_m,
-                }
-                .command(t_s, s);
+                self.warm = None;
+                let mut cmd = self.fallback(t_s, s);
                 cmd.phase = Phase::NoIntercept;
                 cmd.detail = Some(n.to_string());
                 cmd
             }
             Err(e) => {
-                self.last = None;
-                let mut cmd = SptClosedLoop {
-                    params: p,
-                    capture_radius_m: self.capture_radius_m,
-                }
-                .command(t_s, s);
+                self.warm = None;
+                let mut cmd = self.fallback(t_s, s);
                 cmd.detail = Some(format!("{e}; sent the closed-loop SPT command"));
                 cmd
             }

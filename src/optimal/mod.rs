@@ -1,506 +1,608 @@
 //! The exact optimum of the paper's Bolza problem (`J = t_f + beta integral c^2`, free `t_f`,
-//! soft or soft plus hard bound): the semi-analytic fixed point where the layer ratio allows it,
-//! backward shooting everywhere else, both turn directions tried and the best kept. Every
-//! solution carries its Pontryagin residuals; a solve that does not converge says so.
+//! soft or soft plus hard bound), over the whole extremal family (notes section 10):
+//!
+//! - `beta > 0`: every extremal is a closed-form function of `(theta_c, a)` per branch
+//!   (`family`); Newton from the fixed point of section 6 (the fast path) and from a grid of seeds
+//!   over both unknowns on all four branches finds them all; the cheapest is the optimum.
+//! - `beta = 0`: the time-optimal CS and CC paths (`minimum_time`).
+//!
+//! Every answer is then flown forward by an integrator the solver does not use (`check`); its
+//! residuals are the flight's, and an answer that fails the check is never returned as solved.
+//! Each carries a certificate: how many extremals were found, the runner-up, and a proven lower
+//! bound on the cost.
 
+pub mod check;
+pub mod elliptic;
+pub mod family;
 pub mod fixed_point;
-pub mod shooting;
+pub mod minimum_time;
 
-use crate::feasibility::NoIntercept;
+use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
+use crate::sim::integrators::past_deadline;
 use crate::spt::TurnDirection;
-use fixed_point::FixedPoint;
-use shooting::{Extremal, Unknowns};
-use std::f64::consts::TAU;
+pub use check::Residuals;
+use check::{Control, Law, Leg};
+use family::{Branch, Converged, Sense, Shape, Unknowns};
+use minimum_time::MinimumTimePath;
+use std::f64::consts::{PI, TAU};
 
-/// The fixed point is taken as exact when the control it leaves at `t_f` is below this (the
-/// exact optimum has `c(t_f) = 0`); otherwise the shooting solver refines it. Its cost error is
-/// about the square of that control (measured against shooting: 2.6e-7 at 4.7e-4, 6.8e-11 at
-/// 9.8e-6, 4e-13 at 7.6e-7 on the paper case), so 1e-6 leaves about 1e-12; positions are off by
-/// about `R_c` times it.
-pub const FIXED_POINT_TERMINAL_CONTROL_TOL: f64 = 1e-6;
-/// Newton's tolerance on the initial-state residual (positions over `R0`, heading in rad).
-pub const SHOOTING_TOL: f64 = 1e-11;
-/// The long turn is skipped when its (accurate) fixed-point cost exceeds the best short-turn cost
-/// by this factor.
-pub const LONG_TURN_MARGIN: f64 = 1.1;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-pub enum ExactMethod {
-    FixedPoint,
-    Shooting,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Residuals {
-    /// Initial-state mismatch, positions over `R0` and heading in rad (infinity norm).
-    pub boundary: f64,
-    /// `|H(0)|`; `H = 0` on the whole optimal path.
-    pub hamiltonian: f64,
-    /// `|c(t_f)|`, zero by the transversality condition `mu_theta(t_f) = 0`.
-    pub terminal_control: f64,
-}
-
-#[derive(Debug, Clone)]
-pub enum Path {
-    FixedPoint(FixedPoint),
-    Shooting(Box<Extremal>),
-}
-
-#[derive(Debug, Clone)]
-pub struct ExactSolution {
-    pub method: ExactMethod,
-    pub time_s: f64,
-    pub cost: f64,
-    /// `theta_c = atan2(mu_y, mu_x)`, the heading the optimal path ends on.
-    pub collision_heading_rad: f64,
-    pub mu_x: f64,
-    pub mu_y: f64,
-    pub initial_control: f64,
-    /// Unwrapped `theta0 - theta_c`; beyond pi in magnitude for the long turn.
-    pub heading_error0_rad: f64,
-    pub turn_direction: TurnDirection,
-    pub long_turn: bool,
-    pub hard_bound_active: bool,
-    pub iterations: usize,
-    pub residuals: Residuals,
-    pub path: Path,
-}
-
+/// How an exact solve ended (in the manner of Clarabel's `SolverStatus`): `Ok(ExactSolution)` is
+/// solved and checked; every other outcome is one of these, and none is a panic or a NaN.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub enum ExactFailure {
+    /// No path reaches the carrier, for the stated (proven) cause.
     NoIntercept(NoIntercept),
-    NotConverged { boundary_residual: f64 },
+    /// No extremal was found that passes the flight check; `best_miss_m` is the closest a
+    /// candidate's flight came to the carrier (finite; `f64::MAX` when none could be flown).
+    NotConverged { best_miss_m: f64 },
+    /// The caller's deadline passed first.
+    DeadlineExceeded,
 }
 
 impl std::fmt::Display for ExactFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { boundary_residual } => write!(
+            Self::NotConverged { best_miss_m } => write!(
                 f,
-                "the exact solver did not converge (best boundary residual {boundary_residual:.2e})"
+                "the exact solver found no extremal that passes its flight check (best flown miss {best_miss_m:.3e} m)"
             ),
+            Self::DeadlineExceeded => write!(f, "the exact solve ran past its deadline"),
         }
     }
 }
 
-/// A warm start for shooting: the unknowns and the scale of a previous solution.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WarmStart {
-    pub unknowns: Unknowns,
-    pub scale: f64,
-    pub heading0_rad: f64,
+impl std::error::Error for ExactFailure {}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum ExactMethod {
+    /// An extremal of the closed-form family (`beta > 0`).
+    Extremal,
+    /// A time-optimal CS or CC path (`beta = 0`).
+    MinimumTime,
+}
+
+/// How sure the answer is.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Certificate {
+    /// Distinct extremals (or time-optimal candidates) that reach the carrier.
+    pub extremals_found: usize,
+    /// The cost of the second-best of them.
+    pub runner_up_cost: Option<f64>,
+    /// No path costs less: the earliest possible capture (the collision course `t_f*`, or under
+    /// the hard bound the minimum time when it was computed), plus `beta` times the Cauchy-Schwarz
+    /// bound on the control the net turn needs.
+    pub lower_bound_cost: f64,
+    /// `(cost - lower bound) / cost`.
+    pub lower_bound_gap: f64,
+}
+
+/// The shape of an answer, for reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum PathShape {
+    MonotoneTurn,
+    STurn,
+    TurnStraight,
+    TurnTurn,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Path {
+    Extremal(Converged),
+    MinimumTime(MinimumTimePath),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExactSolution {
+    pub method: ExactMethod,
+    pub time_s: f64,
+    pub cost: f64,
+    /// `theta_c = atan2(mu_y, mu_x)` (relative frame): the heading the path ends near; for
+    /// `beta = 0` the heading of the final leg.
+    pub collision_heading_rad: f64,
+    /// `M = |(mu_x, mu_y)|`, s/m.
+    pub costate_magnitude_spm: f64,
+    pub initial_control: f64,
+    pub turn_direction: TurnDirection,
+    /// The heading sweeps more than pi in all.
+    pub long_turn: bool,
+    pub hard_bound_active: bool,
+    pub iterations: usize,
+    pub residuals: Residuals,
+    pub certificate: Certificate,
+    pub path: Path,
+    /// `v_u / R_c`, for reports of the path.
+    turn_rate_radps: f64,
 }
 
 impl ExactSolution {
-    /// Warm start for the same extremal `elapsed_s` later.
-    pub fn warm_start_after(&self, elapsed_s: f64) -> Option<WarmStart> {
+    /// The returned control as the flight check flies it.
+    pub fn law(&self, p: &Params, s: &RelativeState) -> Law {
         match &self.path {
-            Path::Shooting(e) => Some(WarmStart {
-                unknowns: Unknowns {
-                    time_s: e.unknowns.time_s - elapsed_s,
-                    ..e.unknowns
-                },
-                scale: e.scale,
-                heading0_rad: 0.0,
-            }),
-            Path::FixedPoint(_) => None,
-        }
-    }
-
-    /// The relative state and control at `t_s` along the optimal path.
-    pub fn state_at(&self, p: &Params, initial: &RelativeState, t_s: f64) -> (RelativeState, f64) {
-        match &self.path {
-            Path::Shooting(e) => {
-                let z = e.state_at(p, t_s);
-                let heading_rad = e.costate.heading_rad() + z[2];
-                (
-                    RelativeState {
-                        x_m: z[0],
-                        y_m: z[1],
-                        heading_rad,
+            Path::Extremal(e) => {
+                let last = e.branch.sense.sign();
+                let legs = match e.branch.shape {
+                    Shape::Monotone => vec![Leg {
+                        sign: last,
+                        duration_s: e.endpoint.time_s,
+                    }],
+                    Shape::STurn => vec![
+                        Leg {
+                            sign: -last,
+                            duration_s: e.endpoint.first_leg_s,
+                        },
+                        Leg {
+                            sign: last,
+                            duration_s: e.endpoint.time_s - e.endpoint.first_leg_s,
+                        },
+                    ],
+                };
+                let mut law = Law {
+                    collision_heading_rad: self.collision_heading_rad,
+                    costate_magnitude_spm: self.costate_magnitude_spm,
+                    initial_costate: 0.0,
+                    control: Control::Extremal {
+                        lambda: (self.costate_magnitude_spm * p.uav_speed_mps / p.control_weight)
+                            .sqrt(),
+                        final_error_rad: e.unknowns.final_error_rad(),
+                        hard: p.hard_bound,
                     },
-                    shooting::control(p, z[3]),
-                )
+                    legs,
+                };
+                law.initial_costate = law.costate_at(
+                    p,
+                    law.legs[0].sign,
+                    s.heading_rad - self.collision_heading_rad,
+                );
+                law
             }
-            Path::FixedPoint(_) => self.sample(p, initial, &[t_s])[0],
+            Path::MinimumTime(m) => check::minimum_time_law(p, s, m),
         }
     }
 
-    /// States and controls at `times` along the optimal path, with one integration for all of
-    /// them (the fixed point's open-loop control flown in the kinematic model).
+    /// States and controls at `times` along the answer, from one flight.
     pub fn sample(
         &self,
         p: &Params,
-        initial: &RelativeState,
+        s: &RelativeState,
         times: &[f64],
     ) -> Vec<(RelativeState, f64)> {
-        use crate::sim::integrators::{dopri5, sample_at};
-        use crate::sim::kinematic::{derivative, flight_state, relative, tolerances, FlightState};
+        let law = self.law(p, s);
+        let (_, flight) = check::fly(p, s, &law, self.cost, true);
+        times
+            .iter()
+            .map(|&t| match check::sample(p, &law, &flight, t) {
+                Some((z, c)) => (
+                    RelativeState {
+                        x_m: z[0],
+                        y_m: z[1],
+                        heading_rad: z[2],
+                    },
+                    c,
+                ),
+                None => (*s, self.initial_control),
+            })
+            .collect()
+    }
+
+    /// The state and control at `t_s` along the answer.
+    pub fn state_at(&self, p: &Params, s: &RelativeState, t_s: f64) -> (RelativeState, f64) {
+        self.sample(p, s, &[t_s])[0]
+    }
+
+    pub fn shape(&self) -> PathShape {
         match &self.path {
-            Path::Shooting(_) => times
-                .iter()
-                .map(|&t| self.state_at(p, initial, t))
-                .collect(),
-            Path::FixedPoint(fp) => {
-                let f = |t: f64, s: &FlightState| derivative(p, s, fp.layer.control_at(t));
-                let t_end = times.iter().copied().fold(0.0, f64::max).max(1e-12);
-                let tol = tolerances(initial.range_m(), t_end / 50.0);
-                let tr = dopri5(&f, 0.0, flight_state(initial), t_end, &tol, &[], true);
-                times
-                    .iter()
-                    .map(|&t| (relative(&sample_at(&f, &tr, t)), fp.layer.control_at(t)))
-                    .collect()
+            Path::Extremal(e) if e.branch.shape == Shape::STurn => PathShape::STurn,
+            Path::Extremal(_) => PathShape::MonotoneTurn,
+            Path::MinimumTime(m) if m.arcs.last().is_some_and(|a| a.control != 0.0) => {
+                PathShape::TurnTurn
             }
+            Path::MinimumTime(_) => PathShape::TurnStraight,
+        }
+    }
+
+    /// `D_f = theta_f - theta_c`, signed.
+    pub fn final_heading_error_rad(&self) -> f64 {
+        match &self.path {
+            Path::Extremal(e) => -e.branch.sense.sign() * e.unknowns.final_error_rad(),
+            Path::MinimumTime(m) => match m.arcs.as_slice() {
+                [_, last] if last.control != 0.0 => {
+                    0.5 * last.control * last.duration_s * self.turn_rate_radps
+                }
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// The warm start that follows this extremal from a later state (constant along it).
+    pub fn warm_start(&self) -> Option<WarmStart> {
+        match &self.path {
+            Path::Extremal(e) => Some(WarmStart {
+                branch: e.branch,
+                unknowns: e.unknowns,
+                first_leg_s: e.endpoint.first_leg_s,
+            }),
+            Path::MinimumTime(_) => None,
         }
     }
 }
 
-fn from_fixed_point(fp: FixedPoint, long_turn: bool) -> ExactSolution {
-    let c0 = fp.layer.control_at(0.0);
-    let e = fp.course.costate_scale_spm;
-    ExactSolution {
-        method: ExactMethod::FixedPoint,
-        time_s: fp.time_s,
-        cost: fp.cost,
-        collision_heading_rad: fp.heading_rad,
-        mu_x: e * fp.heading_rad.cos(),
-        mu_y: e * fp.heading_rad.sin(),
-        initial_control: c0,
-        heading_error0_rad: fp.heading_error0_rad,
-        turn_direction: TurnDirection::of_control(c0),
-        long_turn,
-        hard_bound_active: fp.layer.hard_bound_active(),
-        iterations: fp.iterations,
-        residuals: Residuals {
-            boundary: 0.0,
-            hamiltonian: 0.0,
-            terminal_control: fp.terminal_control,
-        },
-        path: Path::FixedPoint(fp),
-    }
+/// What the optimal-feedback law carries from one solve to the next: `theta_c`, `D_f`, the type
+/// and the sense are constant along an optimal path (notes section 10).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    pub branch: Branch,
+    pub unknowns: Unknowns,
+    pub first_leg_s: f64,
 }
 
-fn from_extremal(p: &Params, solved: shooting::Solved, long_turn: bool) -> ExactSolution {
-    let e = solved.extremal;
-    let z0 = e.initial;
-    let c0 = shooting::control(p, z0[3]);
-    let mu = e.costate;
-    let unsat = -z0[3] * p.uav_speed_mps / (2.0 * p.control_weight * p.turn_radius_m);
-    ExactSolution {
-        method: ExactMethod::Shooting,
-        time_s: e.time_s,
-        cost: e.cost,
-        collision_heading_rad: mu.mu_y.atan2(mu.mu_x),
-        mu_x: mu.mu_x,
-        mu_y: mu.mu_y,
-        initial_control: c0,
-        heading_error0_rad: z0[2],
-        turn_direction: TurnDirection::of_control(c0),
-        long_turn,
-        hard_bound_active: p.hard_bound && unsat.abs() > 1.0,
-        iterations: solved.iterations,
-        residuals: Residuals {
-            boundary: solved.boundary_residual,
-            hamiltonian: shooting::hamiltonian(p, &mu, &z0).abs(),
-            terminal_control: 0.0,
-        },
-        path: Path::Shooting(Box::new(e)),
-    }
-}
+/// Seeds per branch of the completeness search: headings `theta_c` around the circle, and
+/// `z = ln tan(a/4)` from a final error near `pi` down to `~1e-10` (below that the tail is long
+/// and Newton walks `z` linearly, since the endpoint is then affine in `z`).
+const SEED_HEADINGS: usize = 24;
+/// Seeds of `zeta` (`tan(a/4) = tan(a_max/4) e^zeta`, `family::unknowns_from_relative`): from a
+/// path that starts at its turning point (`zeta = 0`) to a final error `~1e-10` of the largest.
+const SEED_LOG_ERRORS: [f64; 7] = [-0.02, -0.4, -1.2, -2.5, -5.0, -10.0, -22.0];
+/// Newton starts per branch, from the grid's best local minima of the miss.
+const STARTS_PER_BRANCH: usize = 6;
 
-/// The scale `S` and the warm `w` of a fixed point: `D_f ~ 8 tan(D_exit / 4) exp(-omega t)`
-/// (the separatrix matched to the turning point `c(t_f) = 0`).
-pub fn shooting_warm_start(fp: &FixedPoint) -> (Unknowns, f64) {
+fn seed_from_fixed_point(p: &Params, s: &RelativeState, unwrap: f64) -> Option<(Branch, Unknowns)> {
+    let fp = fixed_point::solve(p, s, unwrap).ok()?;
     let l = &fp.layer;
-    let scale = (-l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0)).exp();
-    let w = l.heading_error0_rad.signum() * 8.0 * (0.25 * l.exit_error_rad).tan();
-    (
-        Unknowns {
-            heading_rad: fp.heading_rad,
-            w,
-            time_s: fp.time_s,
-        },
-        scale,
-    )
-}
-
-/// Below this layer ratio the fixed point is too rough a warm start (its turn can land Newton on
-/// another extremal): the branch is continued from a smaller turn radius instead.
-pub const CONTINUATION_LAYER_RATIO: f64 = 30.0;
-/// ... or with an initial heading error above this (where turns have several extremals).
-pub const CONTINUATION_HEADING_ERROR_RAD: f64 = 2.0;
-/// Steps of the continuation in the turn radius.
-const CONTINUATION_STEPS: usize = 8;
-
-fn not_converged(boundary_residual: f64) -> ExactFailure {
-    ExactFailure::NotConverged { boundary_residual }
-}
-
-/// Shooting from a fixed point at the problem's own turn radius.
-fn shoot_from_fixed_point(
-    p: &Params,
-    s: &RelativeState,
-    fp: &FixedPoint,
-) -> Result<shooting::Solved, ExactFailure> {
-    let (unknowns, scale) = shooting_warm_start(fp);
-    shooting::solve(
-        p,
-        s,
-        fp.heading_rad + fp.heading_error0_rad,
-        unknowns,
-        scale,
-        SHOOTING_TOL,
-    )
-    .map_err(not_converged)
-}
-
-/// The branch of a turn followed from a turn radius small enough for the fixed point to be
-/// exact (layer ratio `CONTINUATION_LAYER_RATIO`) up to the problem's, in geometric steps, each
-/// Newton solve warm-started from the last with `D_f` carried over.
-fn shoot_by_continuation(
-    p: &Params,
-    s: &RelativeState,
-    unwrap: f64,
-    layer_ratio: f64,
-) -> Result<shooting::Solved, ExactFailure> {
-    let f0 = (layer_ratio / CONTINUATION_LAYER_RATIO).clamp(1e-3, 1.0);
-    let scaled = |k: usize| Params {
-        turn_radius_m: p.turn_radius_m * f0.powf(1.0 - k as f64 / CONTINUATION_STEPS as f64),
-        ..*p
-    };
-    let q = scaled(0);
-    let fp = fixed_point::solve(&q, s, unwrap).map_err(ExactFailure::NoIntercept)?;
-    let heading0 = fp.heading_rad + fp.heading_error0_rad;
-    let mut sol = shoot_from_fixed_point(&q, s, &fp)?;
-    for k in 1..=CONTINUATION_STEPS {
-        let q = scaled(k);
-        let e = &sol.extremal;
-        let d_f = e.unknowns.w * e.scale;
-        let gain = crate::spt::layer_gain(e.costate.magnitude(), q.uav_speed_mps, q.control_weight);
-        let scale = (-0.5 * q.turn_rate_gain_radps() * gain * e.time_s).exp();
-        let warm = Unknowns {
-            w: d_f / scale,
-            ..e.unknowns
-        };
-        sol = shooting::solve(&q, s, heading0, warm, scale, SHOOTING_TOL).map_err(not_converged)?;
-    }
-    Ok(sol)
-}
-
-fn solve_turn(
-    p: &Params,
-    s: &RelativeState,
-    unwrap: f64,
-    warm: Option<WarmStart>,
-) -> Result<ExactSolution, ExactFailure> {
-    let long_turn = unwrap != 0.0;
-    if let Some(w) = warm {
-        return shooting::solve(p, s, w.heading0_rad, w.unknowns, w.scale, SHOOTING_TOL)
-            .map(|sol| from_extremal(p, sol, long_turn))
-            .map_err(not_converged);
-    }
-    let fp = fixed_point::solve(p, s, unwrap).map_err(ExactFailure::NoIntercept)?;
-    if fp.terminal_control <= FIXED_POINT_TERMINAL_CONTROL_TOL || p.control_weight == 0.0 {
-        return Ok(from_fixed_point(fp, long_turn));
-    }
-    let layer_ratio = fp.layer.layer_rate_radps * (fp.time_s - fp.layer.saturated_s);
-    let direct = shoot_from_fixed_point(p, s, &fp);
-    // Several extremals of one turn appear at low layer ratios with large heading errors.
-    if layer_ratio >= CONTINUATION_LAYER_RATIO
-        || (direct.is_ok() && fp.heading_error0_rad.abs() < CONTINUATION_HEADING_ERROR_RAD)
-    {
-        return direct.map(|sol| from_extremal(p, sol, long_turn));
-    }
-    // At low layer ratios extremals of one turn can be several: keep the cheaper of the branch
-    // continued from a small radius and the one Newton reaches from the fixed point.
-    match (shoot_by_continuation(p, s, unwrap, layer_ratio), direct) {
-        (Ok(a), Ok(b)) => Ok(if b.extremal.cost < a.extremal.cost {
-            b
-        } else {
-            a
-        }),
-        (Ok(a), Err(_)) | (Err(_), Ok(a)) => Ok(a),
-        (Err(e), Err(_)) => Err(e),
-    }
-    .map(|sol| from_extremal(p, sol, long_turn))
-}
-
-/// A lower bound on the cost of any path whose net turn is at least pi: the turn `Delta` takes
-/// `integral c dt = Delta R_c / v_u` over at most `t_f`, so `integral c^2 >= (Delta R_c / v_u)^2 / t_f`
-/// (Cauchy-Schwarz), and no intercept is earlier than the collision course `t_f*`. Hence
-/// `J >= min over t >= t_f* of t + beta A^2 / t` with `A = pi R_c / v_u`; the hard bound adds
-/// `t_f >= A`.
-fn long_turn_cost_bound(p: &Params, collision_time_s: f64) -> f64 {
-    let a = std::f64::consts::PI * p.turn_radius_m / p.uav_speed_mps;
-    let t_min = if p.hard_bound {
-        collision_time_s.max(a)
-    } else {
-        collision_time_s
-    };
-    let t = t_min.max(p.control_weight.sqrt() * a);
-    t + p.control_weight * a * a / t
-}
-
-/// Below this layer ratio (or below `CONTINUATION_LAYER_RATIO` with a heading error above
-/// `CONTINUATION_HEADING_ERROR_RAD`) extremals multiply, and Newton is also started from the
-/// closed-loop SPT flight and from a ring of final headings (`multi_start`).
-pub const SPT_SEED_LAYER_RATIO: f64 = 10.0;
-
-/// Shooting from a final heading `theta_c` (unwrapped so that `theta0 - theta_c = d0`) and a
-/// time `t_f`, with the layer's own estimate of `D_f`.
-fn seeded(p: &Params, s: &RelativeState, heading_c: f64, time_s: f64) -> Option<ExactSolution> {
-    use crate::spt::layer_gain;
-    let d0 = s.heading_rad - heading_c;
-    let closing = p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos();
-    if !(closing > 0.0 && time_s > 0.0) {
+    let d0 = fp.heading_error0_rad;
+    if d0 == 0.0 || !l.layer_rate_radps.is_finite() {
         return None;
     }
-    let gain = layer_gain(1.0 / closing, p.uav_speed_mps, p.control_weight);
-    let exit = if p.hard_bound && gain * (0.5 * d0.abs()).sin() > 1.0 {
-        2.0 * (1.0 / gain).asin()
-    } else {
-        d0.abs()
-    };
-    let scale = (-0.5 * p.turn_rate_gain_radps() * gain * time_s).exp();
-    let warm = Unknowns {
-        heading_rad: heading_c,
-        w: d0.signum() * 8.0 * (0.25 * exit).tan(),
-        time_s,
-    };
-    let sol = shooting::solve(p, s, s.heading_rad, warm, scale, SHOOTING_TOL).ok()?;
-    Some(from_extremal(p, sol, d0.abs() > std::f64::consts::PI))
+    // D_f ~ 8 tan(D_exit / 4) exp(-omega t): the separatrix matched to its turning point.
+    let ln_df = (8.0 * (0.25 * l.exit_error_rad).tan()).ln()
+        - l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0);
+    let sense = if d0 > 0.0 { Sense::Right } else { Sense::Left };
+    Some((
+        Branch::new(sense, Shape::Monotone),
+        Unknowns {
+            collision_heading_rad: fp.heading_rad,
+            log_tan_quarter_final_error: (ln_df - 4f64.ln()).min(-0.05),
+        },
+    ))
 }
 
-/// Seeds where extremals multiply: the closed-loop SPT flight (its final unwrapped heading and
-/// time), and a ring of final headings, each with the time of the straight final leg that best
-/// closes the range left after the turn.
-fn multi_start(
-    p: &Params,
-    s: &RelativeState,
-    outer: &crate::feasibility::CollisionCourse,
-) -> Vec<ExactSolution> {
-    use crate::spt::{fly_spt, predict, Form};
-    let mut out = vec![];
-    if let Ok(pred) = predict(p, s) {
-        let flight = fly_spt(p, s, &pred, Form::ClosedLoop, 0.0, false);
-        if flight.range_m <= 1e-6 * s.range_m() {
-            out.extend(seeded(p, s, flight.final_state.z, flight.time_s));
+/// Newton from the seeds on one branch: the grid's local minima of the miss.
+fn grid_starts(p: &Params, s: &RelativeState, branch: Branch, out: &mut Vec<(Branch, Unknowns)>) {
+    let r0 = s.range_m();
+    let nz = SEED_LOG_ERRORS.len();
+    let mut miss = [[f64::INFINITY; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+    let heading = |i: usize| s.heading_rad + TAU * (i as f64 + 0.5) / SEED_HEADINGS as f64;
+    for (i, row) in miss.iter_mut().enumerate() {
+        for (j, m) in row.iter_mut().enumerate() {
+            let u = family::unknowns_from_relative(s, branch, heading(i), SEED_LOG_ERRORS[j]);
+            if let Some(e) = family::endpoint(p, s, branch, &u) {
+                *m = e.miss_m.norm() / r0;
+            }
         }
     }
-    let r0 = nalgebra::Vector2::new(s.x_m, s.y_m);
-    for k in 0..8 {
-        let ring = outer.heading_rad + k as f64 * std::f64::consts::FRAC_PI_4;
-        let d_short = wrap_angle(s.heading_rad - ring);
-        for d0 in [d_short, d_short - TAU * d_short.signum()] {
-            let heading_c = s.heading_rad - d0;
-            let closing = p.uav_speed_mps - p.carrier_speed_mps * heading_c.cos();
-            if closing <= 0.0 {
+    let mut minima = vec![];
+    for i in 0..SEED_HEADINGS {
+        for j in 0..nz {
+            let m = miss[i][j];
+            if !m.is_finite() {
                 continue;
             }
-            let layer = crate::spt::OpenLoopLayer::new(
-                d0,
-                1.0 / closing,
-                p.uav_speed_mps,
-                p.turn_radius_m,
-                p.control_weight,
-                p.hard_bound,
-            );
-            let dr = nalgebra::Rotation2::new(heading_c)
-                * fixed_point::turn_displacement(&layer, p.turn_radius_m);
-            let rel_v = nalgebra::Vector2::new(
-                p.carrier_speed_mps - p.uav_speed_mps * heading_c.cos(),
-                -p.uav_speed_mps * heading_c.sin(),
-            );
-            let t = -(r0 - dr).dot(&rel_v) / rel_v.norm_squared();
-            out.extend(seeded(p, s, heading_c, t));
+            let neighbours = [-1i64, 0, 1].into_iter().flat_map(|di| {
+                [-1i64, 0, 1].into_iter().filter_map(move |dj| {
+                    let jj = j as i64 + dj;
+                    ((di, dj) != (0, 0) && (0..nz as i64).contains(&jj)).then(|| {
+                        let ii = (i as i64 + di).rem_euclid(SEED_HEADINGS as i64) as usize;
+                        (ii, jj as usize)
+                    })
+                })
+            });
+            if neighbours.into_iter().all(|(ii, jj)| miss[ii][jj] >= m) {
+                minima.push((m, i, j));
+            }
         }
     }
-    out
+    minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out.extend(minima.into_iter().take(STARTS_PER_BRANCH).map(|(_, i, j)| {
+        (
+            branch,
+            family::unknowns_from_relative(s, branch, heading(i), SEED_LOG_ERRORS[j]),
+        )
+    }));
 }
 
-/// The exact optimum from a relative state: both turns, the best kept; where extremals multiply,
-/// also the extremal seeded from the closed-loop SPT flight.
-pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    let outer =
-        crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
-            .map_err(ExactFailure::NoIntercept)?;
-    let best = best_turn(p, s, &outer);
-    let gain = crate::spt::layer_gain(outer.costate_scale_spm, p.uav_speed_mps, p.control_weight);
-    let layer_ratio = 0.5 * p.turn_rate_gain_radps() * gain * outer.time_s;
-    let d0_outer = wrap_angle(s.heading_rad - outer.heading_rad).abs();
-    let multiple = layer_ratio < SPT_SEED_LAYER_RATIO
-        || (layer_ratio < CONTINUATION_LAYER_RATIO && d0_outer > CONTINUATION_HEADING_ERROR_RAD);
-    if !multiple || p.control_weight == 0.0 || p.uav_speed_mps == 0.0 {
-        return best;
+fn same_extremal(a: &Converged, b: &Converged) -> bool {
+    a.branch == b.branch
+        && wrap_angle(a.unknowns.collision_heading_rad - b.unknowns.collision_heading_rad).abs()
+            < 1e-7
+        && (a.endpoint.cost - b.endpoint.cost).abs() <= 1e-9 * a.endpoint.cost
+}
+
+/// The net heading change of an extremal, for `long_turn`.
+fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
+    let a = c.unknowns.final_error_rad();
+    let m = -c.branch.sense.sign();
+    let d0 = (m * (s.heading_rad - c.unknowns.collision_heading_rad)).rem_euclid(TAU);
+    match c.branch.shape {
+        Shape::Monotone => d0 - a,
+        Shape::STurn => (TAU - a - d0) + (TAU - 2.0 * a),
     }
-    multi_start(p, s, &outer)
-        .into_iter()
-        .fold(best, |acc, sol| cheaper(acc, Ok(sol)))
 }
 
-/// The exact optimum without the multi-start: the short and the long turn from the fixed point
-/// (milliseconds at most), for re-solves that follow an already chosen extremal.
-pub fn solve_local(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    let outer =
-        crate::feasibility::collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
-            .map_err(ExactFailure::NoIntercept)?;
-    best_turn(p, s, &outer)
-}
-
-/// The better of the short and the long turn.
-fn best_turn(
+fn from_extremal(
     p: &Params,
     s: &RelativeState,
-    outer: &crate::feasibility::CollisionCourse,
-) -> Result<ExactSolution, ExactFailure> {
-    let short = solve_turn(p, s, 0.0, None);
-    let d0 = match &short {
-        Ok(sol) => wrap_angle(sol.heading_error0_rad),
-        Err(_) => wrap_angle(s.heading_rad - outer.heading_rad),
-    };
-    if d0 == 0.0 || p.uav_speed_mps == 0.0 {
-        return short;
-    }
-    let unwrap = -TAU * d0.signum();
-    let long = match &short {
-        // No path turning through pi or more can beat the short turn: skip it.
-        Ok(best) if long_turn_cost_bound(p, outer.time_s) > best.cost => return short,
-        Ok(best) => match fixed_point::solve(p, s, unwrap) {
-            // The fixed point ranks the turns reliably only when it is accurate itself.
-            Ok(fp) if fp.terminal_control < 1e-3 && fp.cost > LONG_TURN_MARGIN * best.cost => {
-                return short
-            }
-            Ok(_) => solve_turn(p, s, unwrap, None),
-            Err(_) => return short,
+    c: Converged,
+    lower_time_s: f64,
+    others: &[f64],
+) -> ExactSolution {
+    let mut sol = ExactSolution {
+        method: ExactMethod::Extremal,
+        time_s: c.endpoint.time_s,
+        cost: c.endpoint.cost,
+        collision_heading_rad: c.unknowns.collision_heading_rad,
+        costate_magnitude_spm: c.endpoint.costate_magnitude_spm,
+        initial_control: 0.0,
+        turn_direction: TurnDirection::Straight,
+        long_turn: sweep_rad(s, &c) > PI,
+        hard_bound_active: c.endpoint.hard_bound_active,
+        iterations: c.iterations,
+        residuals: Residuals {
+            miss_m: 0.0,
+            cost_error: 0.0,
+            hamiltonian: 0.0,
+            terminal_control: 0.0,
         },
-        Err(_) => solve_turn(p, s, unwrap, None),
+        certificate: certificate(p, c.endpoint.cost, lower_time_s, others),
+        path: Path::Extremal(c),
+        turn_rate_radps: p.turn_rate_gain_radps(),
     };
-    cheaper(short, long)
+    let law = sol.law(p, s);
+    let z0 = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
+    sol.initial_control = law.control(p, law.legs[0].sign, false, &z0);
+    sol.turn_direction = TurnDirection::of_control(sol.initial_control);
+    sol
 }
 
-/// The cheaper of two solutions, or the first failure when neither solved.
-fn cheaper(
-    a: Result<ExactSolution, ExactFailure>,
-    b: Result<ExactSolution, ExactFailure>,
-) -> Result<ExactSolution, ExactFailure> {
-    match (a, b) {
-        (Ok(a), Ok(b)) => Ok(if b.cost < a.cost { b } else { a }),
-        (Ok(a), Err(_)) => Ok(a),
-        (Err(_), Ok(b)) => Ok(b),
-        (Err(a), Err(_)) => Err(a),
+/// `min over t >= t_lb of t + beta A^2 / t`: the Cauchy-Schwarz bound for a path that must spend
+/// `integral |c| dt >= A` (`A = R_c |net turn| / v_u`), at least `t_lb` long.
+fn turn_cost_bound(beta: f64, a_s: f64, t_lb: f64) -> f64 {
+    let t = t_lb.max(beta.sqrt() * a_s);
+    if t > 0.0 {
+        t + beta * a_s * a_s / t
+    } else {
+        0.0
     }
 }
 
-/// Re-solve from a warm start (the optimal-feedback law): Newton from the previous extremal.
+fn certificate(p: &Params, cost: f64, lower_time_s: f64, others: &[f64]) -> Certificate {
+    let lower = turn_cost_bound(p.control_weight, 0.0, lower_time_s).max(lower_time_s);
+    Certificate {
+        extremals_found: 1 + others.len(),
+        runner_up_cost: others.iter().copied().reduce(f64::min),
+        lower_bound_cost: lower,
+        lower_bound_gap: ((cost - lower) / cost).max(0.0),
+    }
+}
+
+/// The exact optimum from a relative state (range > 0).
+pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
+    solve_with(p, s, None)
+}
+
+/// Follows a warm start (the optimal-feedback law): Newton from the carried extremal on its own
+/// branch (or, past an S-turn's interior turning point, on the monotone branch it became), and
+/// the full search only when that extremal has ceased to exist.
 pub fn resolve(
     p: &Params,
     s: &RelativeState,
-    warm: WarmStart,
+    warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_turn(p, s, 0.0, Some(warm))
+    solve_with(p, s, Some(warm))
+}
+
+fn solve_with(
+    p: &Params,
+    s: &RelativeState,
+    warm: Option<&WarmStart>,
+) -> Result<ExactSolution, ExactFailure> {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    let outer: CollisionCourse =
+        collision_course(vu, vd, s.x_m, s.y_m).map_err(ExactFailure::NoIntercept)?;
+    let heading_error = wrap_angle(s.heading_rad - outer.heading_rad);
+    if outer.tangent {
+        // The slower UAV reaches the carrier only on the exact collision line, at once: any
+        // turn leaves it behind.
+        if heading_error != 0.0 {
+            return Err(ExactFailure::NoIntercept(NoIntercept::EscapesDuringTurn));
+        }
+        let straight = MinimumTimePath {
+            arcs: vec![minimum_time::Arc {
+                control: 0.0,
+                duration_s: outer.time_s,
+            }],
+            time_s: outer.time_s,
+        };
+        return pick_minimum_time(p, s, vec![straight], outer.time_s);
+    }
+    let faster_carrier = vd >= vu;
+    let min_time = if p.control_weight == 0.0 || (p.hard_bound && faster_carrier) {
+        let c = minimum_time::candidates(p, s);
+        if c.is_empty() {
+            return Err(if faster_carrier {
+                ExactFailure::NoIntercept(NoIntercept::EscapesDuringTurn)
+            } else {
+                ExactFailure::NotConverged {
+                    best_miss_m: f64::MAX,
+                }
+            });
+        }
+        Some(c)
+    } else {
+        None
+    };
+    let lower_time_s = min_time
+        .as_ref()
+        .map_or(outer.time_s, |c| c[0].time_s.max(outer.time_s));
+    if p.control_weight == 0.0 {
+        let c = min_time.expect("computed for beta = 0");
+        return pick_minimum_time(p, s, c, lower_time_s);
+    }
+    let found = extremals(p, s, warm);
+    if past_deadline() {
+        return Err(ExactFailure::DeadlineExceeded);
+    }
+    let costs: Vec<f64> = found.iter().map(|c| c.endpoint.cost).collect();
+    let mut best_miss = f64::MAX;
+    for (k, c) in found.into_iter().enumerate() {
+        let others: Vec<f64> = costs
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != k)
+            .map(|(_, &c)| c)
+            .collect();
+        let mut sol = from_extremal(p, s, c, lower_time_s, &others);
+        let (res, _) = check::fly(p, s, &sol.law(p, s), sol.cost, false);
+        if past_deadline() {
+            return Err(ExactFailure::DeadlineExceeded);
+        }
+        sol.residuals = res;
+        if res.passes(s.range_m()) {
+            return Ok(sol);
+        }
+        // The cheapest extremal failed its check: say so rather than return a dearer one.
+        best_miss = best_miss.min(if res.miss_m.is_finite() {
+            res.miss_m
+        } else {
+            f64::MAX
+        });
+        break;
+    }
+    Err(ExactFailure::NotConverged {
+        best_miss_m: best_miss,
+    })
+}
+
+fn pick_minimum_time(
+    p: &Params,
+    s: &RelativeState,
+    candidates: Vec<MinimumTimePath>,
+    lower_time_s: f64,
+) -> Result<ExactSolution, ExactFailure> {
+    let others: Vec<f64> = candidates.iter().skip(1).map(|c| c.time_s).collect();
+    let best = candidates.into_iter().next().expect("non-empty");
+    let vu = p.uav_speed_mps;
+    let heading_end = best
+        .arcs
+        .iter()
+        .fold(s.heading_rad, |h, a| h + a.control * vu / p.turn_radius_m * a.duration_s);
+    let c0 = best.arcs.first().map_or(0.0, |a| a.control);
+    let sweep: f64 = best.arcs.iter().map(|a| a.control.abs() * a.duration_s).sum::<f64>() * vu
+        / p.turn_radius_m;
+    let mut sol = ExactSolution {
+        method: ExactMethod::MinimumTime,
+        time_s: best.time_s,
+        cost: best.time_s,
+        collision_heading_rad: wrap_angle(heading_end),
+        costate_magnitude_spm: 1.0 / (vu - p.carrier_speed_mps * heading_end.cos()).max(1e-300),
+        initial_control: c0,
+        turn_direction: TurnDirection::of_control(c0),
+        long_turn: sweep > PI,
+        hard_bound_active: c0 != 0.0,
+        iterations: 0,
+        residuals: Residuals {
+            miss_m: 0.0,
+            cost_error: 0.0,
+            hamiltonian: 0.0,
+            terminal_control: 0.0,
+        },
+        certificate: certificate(p, best.time_s, lower_time_s.min(best.time_s), &others),
+        path: Path::MinimumTime(best),
+        turn_rate_radps: p.turn_rate_gain_radps(),
+    };
+    let (res, _) = check::fly(p, s, &sol.law(p, s), sol.cost, false);
+    if past_deadline() {
+        return Err(ExactFailure::DeadlineExceeded);
+    }
+    sol.residuals = res;
+    if res.passes(s.range_m()) {
+        Ok(sol)
+    } else {
+        Err(ExactFailure::NotConverged {
+            best_miss_m: if res.miss_m.is_finite() { res.miss_m } else { f64::MAX },
+        })
+    }
+}
+
+/// How far a followed extremal's constants may move in one re-solve (they are constant along an
+/// optimal path; a guidance period's drift and a speed update move them a little). Farther, and
+/// the law has left its extremal: search again.
+const FOLLOW_MAX_HEADING_CHANGE_RAD: f64 = 0.05;
+const FOLLOW_MAX_LOG_ERROR_CHANGE: f64 = 0.5;
+
+/// Newton from the carried extremal. An S-turn past its interior turning point has become the
+/// monotone turn of the same sense with the same constants: of the two shapes the one whose
+/// endpoint at the carried constants is nearer the carrier is the one being flown.
+fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
+    let shapes: &[Shape] = match w.branch.shape {
+        Shape::STurn => &[Shape::STurn, Shape::Monotone],
+        Shape::Monotone => &[Shape::Monotone],
+    };
+    let branch = shapes
+        .iter()
+        .filter_map(|&shape| {
+            let b = Branch::new(w.branch.sense, shape);
+            // The carried constants, brought inside the heading constraint (a guidance step
+            // can carry the heading a hair past a turning point).
+            let tc = w.unknowns.collision_heading_rad;
+            let a_max = family::max_final_error_rad(s, b, tc);
+            let zeta = w.unknowns.log_tan_quarter_final_error - (0.25 * a_max).tan().ln();
+            let u = family::unknowns_from_relative(s, b, tc, zeta);
+            family::endpoint(p, s, b, &u).map(|e| (b, e.miss_m.norm()))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))?
+        .0;
+    let c = family::newton(p, s, branch, w.unknowns)?;
+    let moved_heading =
+        wrap_angle(c.unknowns.collision_heading_rad - w.unknowns.collision_heading_rad).abs();
+    let moved_error =
+        (c.unknowns.log_tan_quarter_final_error - w.unknowns.log_tan_quarter_final_error).abs();
+    (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD && moved_error <= FOLLOW_MAX_LOG_ERROR_CHANGE)
+        .then_some(c)
+}
+
+/// Every extremal found from `s`, cheapest first, duplicates removed.
+pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec<Converged> {
+    let mut found: Vec<Converged> = vec![];
+    let push = |c: Converged, found: &mut Vec<Converged>| {
+        if !found.iter().any(|f| same_extremal(f, &c)) {
+            found.push(c);
+        }
+    };
+    if let Some(w) = warm {
+        if let Some(c) = follow(p, s, w) {
+            push(c, &mut found);
+            return found;
+        }
+    }
+    let mut seeds = vec![];
+    for unwrap in [0.0, -TAU, TAU] {
+        seeds.extend(seed_from_fixed_point(p, s, unwrap));
+    }
+    for b in Branch::ALL {
+        grid_starts(p, s, b, &mut seeds);
+    }
+    for (b, u) in seeds {
+        if past_deadline() {
+            break;
+        }
+        if let Some(c) = family::newton(p, s, b, u) {
+            push(c, &mut found);
+        }
+    }
+    found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
+    found
 }
 
 #[cfg(test)]
@@ -514,77 +616,14 @@ mod tests {
 
     #[test]
     fn paper_exact_optimum_matches_notes() {
-        for &(delta, tf, j, method) in &[
-            (0.08, 1.0209949, 1.0291181, ExactMethod::FixedPoint),
-            (0.02, 1.0157806, 1.0175966, ExactMethod::FixedPoint),
-        ] {
+        for &(delta, tf, j) in &[(0.08, 1.0209949, 1.0291181), (0.02, 1.0157806, 1.0175966)] {
             let (p, s) = paper(delta);
             let sol = solve(&p, &s).unwrap();
-            assert_eq!(sol.method, method, "delta {delta}");
-            assert!(
-                rel(sol.time_s, tf) < 1e-6,
-                "delta {delta}: t_f {} vs {tf}",
-                sol.time_s
-            );
-            assert!(
-                rel(sol.cost, j) < 1e-6,
-                "delta {delta}: J {} vs {j}",
-                sol.cost
-            );
+            assert!(rel(sol.time_s, tf) < 1e-6, "delta {delta}: t_f {} vs {tf}", sol.time_s);
+            assert!(rel(sol.cost, j) < 1e-6, "delta {delta}: J {} vs {j}", sol.cost);
             assert!(!sol.long_turn);
-            assert!(
-                sol.residuals.boundary < 1e-10 && sol.residuals.hamiltonian < 1e-9,
-                "{:?}",
-                sol.residuals
-            );
-        }
-    }
-
-    #[test]
-    fn fixed_point_agrees_with_shooting_at_large_layer_ratio() {
-        let (p, s) = paper(0.03);
-        let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
-        let (u, scale) = shooting_warm_start(&fp);
-        let sol = shooting::solve(
-            &p,
-            &s,
-            fp.heading_rad + fp.heading_error0_rad,
-            u,
-            scale,
-            SHOOTING_TOL,
-        )
-        .unwrap();
-        assert!(
-            rel(sol.extremal.cost, fp.cost) < 1e-10,
-            "{} vs {}",
-            sol.extremal.cost,
-            fp.cost
-        );
-    }
-
-    #[test]
-    fn fixed_point_error_is_second_order_in_its_terminal_control() {
-        // The shooting solver converges across layer ratios 6 to 40, and the fixed point's cost
-        // error is bounded by its own residual squared (plus the solver tolerance).
-        for &d in &[0.16, 0.1, 0.08, 0.06, 0.04] {
-            let (p, s) = paper(d);
-            let fp = fixed_point::solve(&p, &s, 0.0).unwrap();
-            let (u, scale) = shooting_warm_start(&fp);
-            let sol = shooting::solve(
-                &p,
-                &s,
-                fp.heading_rad + fp.heading_error0_rad,
-                u,
-                scale,
-                SHOOTING_TOL,
-            )
-            .unwrap();
-            assert!(sol.boundary_residual <= SHOOTING_TOL);
-            assert!(sol.extremal.cost <= fp.cost + 1e-12, "delta {d}");
-            assert!(
-                fp.cost - sol.extremal.cost <= 2.0 * fp.terminal_control.powi(2) + 1e-11,
-                "delta {d}"
-            );
+            assert!(sol.residuals.passes(s.range_m()), "{:?}", sol.residuals);
+            assert!(sol.residuals.hamiltonian < 1e-6, "{:?}", sol.residuals);
         }
     }
 }

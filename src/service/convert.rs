@@ -5,7 +5,7 @@ use super::pb;
 use crate::frames::{CarrierState, UavState};
 use crate::guidance::session::{SessionSetup, WorldCommand};
 use crate::guidance::{Command, LawKind, Phase};
-use crate::optimal::ExactMethod;
+use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, Plan, PlanRequest, Sample};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
 use crate::sim::point_mass::Vehicle;
@@ -182,10 +182,19 @@ fn sample(s: &Sample) -> pb::TrajectorySample {
     }
 }
 
+fn shape_to_pb(s: PathShape) -> pb::ExtremalShape {
+    match s {
+        PathShape::MonotoneTurn => pb::ExtremalShape::MonotoneTurn,
+        PathShape::STurn => pb::ExtremalShape::STurn,
+        PathShape::TurnStraight => pb::ExtremalShape::TurnStraight,
+        PathShape::TurnTurn => pb::ExtremalShape::TurnTurn,
+    }
+}
+
 pub fn solver_name(m: ExactMethod) -> &'static str {
     match m {
-        ExactMethod::FixedPoint => "fixed_point",
-        ExactMethod::Shooting => "shooting",
+        ExactMethod::Extremal => "extremal",
+        ExactMethod::MinimumTime => "minimum_time",
     }
 }
 
@@ -220,9 +229,17 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
             solver: solver_name(o.method).into(),
             iterations: o.iterations as u32,
             long_turn: o.long_turn,
-            boundary_residual: o.residuals.boundary,
+            boundary_residual: o.residuals.miss_m / o.initial_range_m,
             hamiltonian_residual: o.residuals.hamiltonian,
             terminal_control_residual: o.residuals.terminal_control,
+            miss_m: o.residuals.miss_m,
+            cost_error: o.residuals.cost_error,
+            extremals_found: o.certificate.extremals_found as u32,
+            runner_up_cost: o.certificate.runner_up_cost,
+            lower_bound_cost: o.certificate.lower_bound_cost,
+            lower_bound_gap: o.certificate.lower_bound_gap,
+            shape: shape_to_pb(o.shape) as i32,
+            final_heading_error_rad: o.final_heading_error_rad,
         }),
     }
 }

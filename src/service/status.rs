@@ -61,7 +61,7 @@ impl From<ServiceError> for Status {
         match e {
             ServiceError::Invalid(e) | ServiceError::Plan(PlanError::Invalid(e)) => invalid(&e),
             ServiceError::Plan(PlanError::NoIntercept(n)) => infeasible(&n),
-            ServiceError::Plan(e @ PlanError::NotConverged { boundary_residual }) => {
+            ServiceError::Plan(e @ PlanError::NotConverged { best_miss_m }) => {
                 Status::with_error_details(
                     Code::Internal,
                     e.to_string(),
@@ -69,11 +69,14 @@ impl From<ServiceError> for Status {
                         REASON_NOT_CONVERGED,
                         DOMAIN,
                         HashMap::from([(
-                            "boundary_residual".to_string(),
-                            format!("{boundary_residual:e}"),
+                            "best_miss_m".to_string(),
+                            format!("{best_miss_m:e}"),
                         )]),
                     ),
                 )
+            }
+            ServiceError::Plan(PlanError::Deadline) => {
+                Status::deadline_exceeded("the solve ran past its deadline")
             }
             ServiceError::Deadline { budget: false } => {
                 Status::deadline_exceeded("the request's deadline passed before the solve finished")

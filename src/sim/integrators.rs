@@ -23,7 +23,7 @@ pub fn with_deadline<T>(deadline: Option<Instant>, f: impl FnOnce() -> T) -> T {
     out
 }
 
-fn past_deadline() -> bool {
+pub fn past_deadline() -> bool {
     DEADLINE
         .with(|d| d.get())
         .is_some_and(|d| Instant::now() >= d)

@@ -1,0 +1,306 @@
+//! The independent check of every exact answer (notes section 9, last point): the returned
+//! control is flown forward from the true initial state through eqs 8-10 with the adaptive
+//! Dormand-Prince integrator (no elliptic integral, no Newton), and the residuals a plan reports
+//! are read off that flight: where it ends against the carrier, and the Pontryagin conditions
+//! with `mu_theta` integrated as its own state (`mu_theta' = -M v_u sin D`), not derived from the
+//! control.
+//!
+//! The control is flown as the extremal's law in the flown heading,
+//! `c = sigma lambda sqrt(cos a - cos D)` (saturated), leg by leg at the returned leg durations:
+//! that law is stable in the flight (it contracts onto the extremal), where integrating the
+//! state-costate system forward would amplify rounding like `exp(layer ratio)`. At a turning
+//! point that law has a second solution (stay there: `sqrt(0) = 0`), so each leg starts with a
+//! short lead flown by the costate law `c = -mu_theta v_u / (2 beta R_c)`, which leaves the
+//! turning point as the pendulum does; the lead is at most `1 / (lambda v_u / R_c)`, the layer's
+//! own time scale, so the costate law's instability grows rounding by at most `e` there.
+
+use super::minimum_time::MinimumTimePath;
+use crate::frames::RelativeState;
+use crate::problem::Params;
+use crate::sim::integrators::{dopri5, State, StopReason, Tolerances, Trajectory};
+use nalgebra::Vector5;
+
+/// The check's acceptance: the flown end within this fraction of the initial range of the
+/// carrier, and the flown cost within this fraction of the claimed one. The flight integrates to
+/// `FLIGHT_RTOL`, so an honest answer ends ~1e-9 R0 away; a wrong extremal misses by far more
+/// than 1e-6 R0 (a turn radius, typically).
+pub const CHECK_REL_TOL: f64 = 1e-6;
+const FLIGHT_RTOL: f64 = 1e-10;
+
+/// What the flight found. Every number comes from the flight, none from the solver.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Residuals {
+    /// Range to the carrier at the claimed `t_f`, metres.
+    pub miss_m: f64,
+    /// `|J_flown - J_claimed| / J_claimed`.
+    pub cost_error: f64,
+    /// `max |H|` over the flight's nodes, `H` with the integrated `mu_theta`. For `beta = 0`
+    /// `H(0) = 0` fixes `mu_theta(0)`, and `H` jumps at a switch unless `mu_theta` is zero there.
+    pub hamiltonian: f64,
+    /// `|c(t_f)|` from the integrated `mu_theta` (`mu_theta(t_f) = 0` by transversality); for
+    /// `beta = 0` the switching function `|mu_theta| v_u / R_c` at the end.
+    pub terminal_control: f64,
+}
+
+impl Residuals {
+    pub fn passes(&self, initial_range_m: f64) -> bool {
+        self.miss_m <= CHECK_REL_TOL * initial_range_m && self.cost_error <= CHECK_REL_TOL
+    }
+}
+
+/// The control of one leg: the extremal's law in the heading error, or a constant (a full-rate
+/// arc or a straight of a minimum-time path).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Control {
+    /// `sigma lambda sqrt(cos a - cos D)`, saturated at 1 when `hard`.
+    Extremal {
+        lambda: f64,
+        final_error_rad: f64,
+        hard: bool,
+    },
+    /// `c = sigma`.
+    Constant,
+}
+
+/// A leg: the sign `sigma` of its control and its duration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Leg {
+    pub sign: f64,
+    pub duration_s: f64,
+}
+
+/// The flown law: `theta_c`, `M`, `mu_theta(0)`, and its legs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Law {
+    pub collision_heading_rad: f64,
+    pub costate_magnitude_spm: f64,
+    pub initial_costate: f64,
+    pub control: Control,
+    pub legs: Vec<Leg>,
+}
+
+/// A stretch of a flight under one rule: from `start_s`, the leg's `sign`, and whether the
+/// control comes from the integrated costate (a leg's lead) or from the heading.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub start_s: f64,
+    pub sign: f64,
+    pub from_costate: bool,
+    pub trajectory: Trajectory<5>,
+}
+
+impl Law {
+    /// The unsaturated control of a leg of sign `sign` at heading error `d`.
+    pub fn unsaturated(&self, sign: f64, d: f64) -> f64 {
+        match self.control {
+            Control::Extremal {
+                lambda,
+                final_error_rad: a,
+                ..
+            } => {
+                let gap = (2.0 * (0.5 * (d - a)).sin() * (0.5 * (d + a)).sin()).max(0.0);
+                sign * lambda * gap.sqrt()
+            }
+            Control::Constant => sign,
+        }
+    }
+
+    /// `mu_theta` at heading error `d` on a leg of sign `sign`: `-2 beta R_c c_u / v_u` with
+    /// `c_u` the unsaturated control. On a saturated arc `H = 0` gives
+    /// `beta (2 |c_u| - 1) = M v_u (cos a - cos D)`, so there `|c_u| = (1 + c^2) / 2` with `c`
+    /// the law's unsaturated value.
+    pub fn costate_at(&self, p: &Params, sign: f64, d: f64) -> f64 {
+        let c = self.unsaturated(sign, d);
+        let c_u = match self.control {
+            Control::Extremal { hard: true, .. } if c.abs() > 1.0 => 0.5 * (1.0 + c * c) * c.signum(),
+            _ => c,
+        };
+        -2.0 * p.control_weight * p.turn_radius_m * c_u / p.uav_speed_mps
+    }
+
+    fn saturate(&self, c: f64) -> f64 {
+        match self.control {
+            Control::Extremal { hard: true, .. } => c.clamp(-1.0, 1.0),
+            _ => c,
+        }
+    }
+
+    /// The control flown on a segment, from the state `z` (`z[2]` the heading, `z[4]` the
+    /// integrated `mu_theta`).
+    pub fn control(&self, p: &Params, sign: f64, from_costate: bool, z: &State<5>) -> f64 {
+        if from_costate {
+            let beta = p.control_weight;
+            self.saturate(-z[4] * p.uav_speed_mps / (2.0 * beta * p.turn_radius_m))
+        } else {
+            self.saturate(self.unsaturated(sign, z[2] - self.collision_heading_rad))
+        }
+    }
+
+    /// Each leg split into its costate-flown lead and the rest.
+    fn segments(&self, p: &Params) -> Vec<(f64, f64, bool)> {
+        let lead = match self.control {
+            Control::Extremal { lambda, .. } if p.control_weight > 0.0 => {
+                p.turn_radius_m / (lambda * p.uav_speed_mps)
+            }
+            _ => 0.0,
+        };
+        self.legs
+            .iter()
+            .flat_map(|l| {
+                let lead = lead.min(0.05 * l.duration_s);
+                [(l.sign, lead, true), (l.sign, l.duration_s - lead, false)]
+            })
+            .filter(|&(_, d, _)| d > 0.0)
+            .collect()
+    }
+}
+
+/// Eqs 8-10 with `[x, y, theta, t + beta integral c^2, mu_theta]` on one segment.
+pub fn rhs<'a>(
+    p: &'a Params,
+    law: &'a Law,
+    sign: f64,
+    from_costate: bool,
+) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    let gain = vu / p.turn_radius_m;
+    let (mu_m, tc) = (law.costate_magnitude_spm, law.collision_heading_rad);
+    let (sin_c, cos_c) = tc.sin_cos();
+    move |_t: f64, z: &State<5>| {
+        let c = law.control(p, sign, from_costate, z);
+        let (sn, cs) = z[2].sin_cos();
+        // sin D = sin(theta - theta_c)
+        let sin_d = sn * cos_c - cs * sin_c;
+        Vector5::new(
+            vd - vu * cs,
+            -vu * sn,
+            gain * c,
+            1.0 + p.control_weight * c * c,
+            -mu_m * vu * sin_d,
+        )
+    }
+}
+
+/// Flies `law` from `s`; returns the flight's residuals against `claimed_cost`, and the
+/// flight's segments when `keep` (for sampling).
+pub fn fly(
+    p: &Params,
+    s: &RelativeState,
+    law: &Law,
+    claimed_cost: f64,
+    keep: bool,
+) -> (Residuals, Vec<Segment>) {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    let gain = vu / p.turn_radius_m;
+    let (mu_m, tc) = (law.costate_magnitude_spm, law.collision_heading_rad);
+    let (sin_c, cos_c) = tc.sin_cos();
+    let a = 1e-10 * s.range_m();
+    let mut y = Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
+    let mut t0 = 0.0;
+    let mut h_max: f64 = 0.0;
+    let mut out = Vec::new();
+    for (sign, duration_s, from_costate) in law.segments(p) {
+        let f = rhs(p, law, sign, from_costate);
+        let hamiltonian = |z: &State<5>| {
+            let c = law.control(p, sign, from_costate, z);
+            let (sn, cs) = z[2].sin_cos();
+            let h = 1.0
+                + p.control_weight * c * c
+                + mu_m * (cos_c * (vd - vu * cs) - sin_c * vu * sn)
+                + z[4] * gain * c;
+            h.abs()
+        };
+        let tol = Tolerances {
+            rtol: FLIGHT_RTOL,
+            atol: Vector5::new(a, a, 1e-12, 1e-12, 1e-14 * (1.0 + law.initial_costate.abs())),
+            max_step: duration_s / 4.0,
+            max_steps: 100_000,
+        };
+        let tr = dopri5(&f, t0, y, t0 + duration_s, &tol, &[], true);
+        if tr.stop != StopReason::End {
+            let bad = Residuals {
+                miss_m: f64::MAX,
+                cost_error: f64::MAX,
+                hamiltonian: f64::MAX,
+                terminal_control: f64::MAX,
+            };
+            return (bad, out);
+        }
+        h_max = tr.nodes.iter().map(|(_, z)| hamiltonian(z)).fold(h_max, f64::max);
+        y = tr.last().1;
+        if keep {
+            out.push(Segment {
+                start_s: t0,
+                sign,
+                from_costate,
+                trajectory: tr,
+            });
+        }
+        t0 += duration_s;
+    }
+    let beta = p.control_weight;
+    let terminal = if beta > 0.0 {
+        (y[4] * vu / (2.0 * beta * p.turn_radius_m)).abs()
+    } else {
+        // The switching function `mu_theta v_u / R_c`: zero where the straight leg starts (it
+        // stays constant along the straight) and at the end of a CC path.
+        (y[4] * gain).abs()
+    };
+    let res = Residuals {
+        miss_m: y[0].hypot(y[1]),
+        cost_error: (y[3] - claimed_cost).abs() / claimed_cost.abs().max(1e-300),
+        hamiltonian: h_max,
+        terminal_control: terminal,
+    };
+    (res, out)
+}
+
+/// The state and control at `t_s` from a kept flight.
+pub fn sample(p: &Params, law: &Law, flight: &[Segment], t_s: f64) -> Option<(State<5>, f64)> {
+    let k = flight.iter().rposition(|g| g.start_s <= t_s).unwrap_or(0);
+    let g = flight.get(k)?;
+    let f = rhs(p, law, g.sign, g.from_costate);
+    let tr = &g.trajectory;
+    let z = crate::sim::integrators::sample_at(&f, tr, t_s.clamp(tr.nodes[0].0, tr.last().0));
+    Some((z, law.control(p, g.sign, g.from_costate, &z)))
+}
+
+/// The law of a minimum-time path; `mu_theta(0)` from `H(0) = 0` (`|mu_theta| = (1 + M v_d
+/// cos theta_c - M v_u cos D0) R_c / v_u`, sign against the first turn) and `M`, `theta_c` from
+/// the final straight leg, so the switching function at the start of the straight leg is a real
+/// residual.
+pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -> Law {
+    let vu = p.uav_speed_mps;
+    let heading_end = path
+        .arcs
+        .iter()
+        .fold(s.heading_rad, |h, a| h + a.control * vu / p.turn_radius_m * a.duration_s);
+    // CS: the straight leg is the singular arc D = 0, so theta_c is its heading. CC: mu_theta
+    // vanishes at the switch and at the end, so cos D is equal there and theta_c bisects them.
+    let heading_c = match path.arcs.as_slice() {
+        [_, last] if last.control != 0.0 => {
+            heading_end - 0.5 * last.control * vu / p.turn_radius_m * last.duration_s
+        }
+        _ => heading_end,
+    };
+    let d_f = heading_end - heading_c;
+    let closing = vu * d_f.cos() - p.carrier_speed_mps * heading_c.cos();
+    let mu_m = if closing > 0.0 { 1.0 / closing } else { 0.0 };
+    let d0 = s.heading_rad - heading_c;
+    let h0 = 1.0 + mu_m * (p.carrier_speed_mps * heading_c.cos() - vu * d0.cos());
+    let first = path.arcs.first().map_or(0.0, |a| a.control);
+    Law {
+        collision_heading_rad: heading_c,
+        costate_magnitude_spm: mu_m,
+        initial_costate: -first * h0 * p.turn_radius_m / vu,
+        control: Control::Constant,
+        legs: path
+            .arcs
+            .iter()
+            .map(|a| Leg {
+                sign: a.control,
+                duration_s: a.duration_s,
+            })
+            .collect(),
+    }
+}

@@ -1,0 +1,517 @@
+//! Every extremal of the soft-bound problem (`beta > 0`, with or without `|c| <= 1`) in closed
+//! form, by the first integral of notes section 10.
+//!
+//! With `(mu_x, mu_y) = M (cos theta_c, sin theta_c)` and `D = theta - theta_c`, `H = 0` gives
+//! `beta c^2 = M v_u (cos a - cos D)` on unsaturated arcs, `a = |D_f|`,
+//! `M = 1 / (v_u cos a - v_d cos theta_c) > 0`. `D` swings like a pendulum between the turning
+//! points `a` and `2 pi - a` and the path ends at one of them (`c = 0`). Unfolded onto
+//! `[a, 2 pi - a]`, with `dt = R_c dD / (v_u |c|)` and `|c| = lambda sqrt(cos a - cos D)`,
+//! `lambda = sqrt(M v_u / beta)`, the time and `integral cos D dt` are incomplete elliptic
+//! integrals of the first and second kind, `integral sin D dt` is elementary, and a saturated arc
+//! (where `lambda^2 (cos a - cos D) > 1` under the hard bound) is a circle. So the endpoint of
+//! any extremal is a closed-form function of two unknowns, `(theta_c, z)` with
+//! `z = ln tan(a / 4)` (which keeps `a` down to `e^-700` and below without underflow: the tail of
+//! a path that ends almost exactly on its collision course), per branch: the sense of the last
+//! leg and the shape (a monotone turn, or an S-turn through the other turning point first).
+//!
+//! A `Right` branch ends at `D = a` with `D` falling (the last leg turns clockwise); `Left` is its
+//! mirror image (`y -> -y`, angles negated), evaluated as such.
+
+use super::elliptic::legendre_fe;
+use crate::frames::RelativeState;
+use crate::problem::Params;
+use nalgebra::{Matrix2, Vector2};
+use std::f64::consts::{PI, SQRT_2, TAU};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Sense {
+    /// The last leg turns clockwise (`c <= 0`), ending at `D = +a`.
+    Right,
+    /// The last leg turns counter-clockwise, ending at `D = -a`.
+    Left,
+}
+
+impl Sense {
+    pub fn sign(self) -> f64 {
+        match self {
+            Self::Right => -1.0,
+            Self::Left => 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Shape {
+    /// One leg: `D0 -> D_f`.
+    Monotone,
+    /// Two legs: to the other turning point first (the control changes sign there), then back.
+    STurn,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct Branch {
+    pub sense: Sense,
+    pub shape: Shape,
+}
+
+impl Branch {
+    pub const ALL: [Branch; 4] = [
+        Branch::new(Sense::Right, Shape::Monotone),
+        Branch::new(Sense::Left, Shape::Monotone),
+        Branch::new(Sense::Right, Shape::STurn),
+        Branch::new(Sense::Left, Shape::STurn),
+    ];
+
+    pub const fn new(sense: Sense, shape: Shape) -> Self {
+        Self { sense, shape }
+    }
+}
+
+/// The two unknowns of an extremal of a given branch.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Unknowns {
+    /// `theta_c = atan2(mu_y, mu_x)`, relative frame.
+    pub collision_heading_rad: f64,
+    /// `z = ln tan(a / 4)`, `a = |D_f|` in `(0, pi]`.
+    pub log_tan_quarter_final_error: f64,
+}
+
+impl Unknowns {
+    /// `a = |D_f| = 4 atan(e^z)`.
+    pub fn final_error_rad(&self) -> f64 {
+        4.0 * self.log_tan_quarter_final_error.exp().atan()
+    }
+}
+
+/// What a candidate extremal does: where it ends (carrier minus UAV, relative frame, should be
+/// zero), when, at what cost, and the constants of its control law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Endpoint {
+    pub miss_m: Vector2<f64>,
+    pub time_s: f64,
+    pub cost: f64,
+    /// Duration of the first leg (the whole path for a monotone turn).
+    pub first_leg_s: f64,
+    pub costate_magnitude_spm: f64,
+    pub hard_bound_active: bool,
+}
+
+/// The pendulum of one `(a, lambda)`: its turning points, saturation, and the elliptic
+/// integrals `Q(D) = integral_a^D (1, cos D, sin D, beta c^2) dt` along the unfolded leg.
+struct Pendulum {
+    /// `a` and `cos(a/2)`.
+    a: f64,
+    ca: f64,
+    /// `cos a`.
+    cos_a: f64,
+    lambda: f64,
+    /// `R_c / v_u`, seconds per radian at `|c| = 1`.
+    s_per_rad: f64,
+    m_vu: f64,
+    beta: f64,
+    /// Start of the saturated arc (`pi` when the bound is never reached).
+    d_sat: f64,
+    /// `sqrt(2) K(cos(a/2))` and `sqrt(2) (K - 2 E)`: the unsaturated kernel's integrals
+    /// `integral_a^pi (1, cos D) dD / sqrt(cos a - cos D)`.
+    full: (f64, f64),
+}
+
+/// Below this `sin(a/2)` the complete integrals take their asymptotic forms
+/// `K = ln(4 / sin(a/2))`, `E = 1`, exact to `O(sin^2(a/2) ln)`, < 1e-17 here.
+const ASYMPTOTIC_SIN_HALF: f64 = 1e-9;
+
+impl Pendulum {
+    fn new(z: f64, m_vu: f64, beta: f64, s_per_rad: f64, hard_bound: bool) -> Self {
+        let t = z.exp();
+        let t2 = t * t;
+        let sa = 2.0 * t / (1.0 + t2);
+        let ca = (1.0 - t2) / (1.0 + t2);
+        let a = 4.0 * t.atan();
+        let lambda = (m_vu / beta).sqrt();
+        let (k, e) = if sa < ASYMPTOTIC_SIN_HALF {
+            // ln sin(a/2) from z itself: sin(a/2) = 2 e^z / (1 + e^2z).
+            let ln_sa = std::f64::consts::LN_2 + z - t2.ln_1p();
+            (2.0 * std::f64::consts::LN_2 - ln_sa, 1.0)
+        } else {
+            let (k, e) = legendre_fe(1.0, 0.0, sa * sa, ca * ca);
+            (k, e)
+        };
+        let sat2 = sa * sa + 0.5 / (lambda * lambda);
+        let d_sat = if hard_bound && sat2 < 1.0 {
+            2.0 * sat2.sqrt().asin()
+        } else {
+            PI
+        };
+        Self {
+            a,
+            ca,
+            cos_a: ca * ca - sa * sa,
+            lambda,
+            s_per_rad,
+            m_vu,
+            beta,
+            d_sat,
+            full: (SQRT_2 * k, SQRT_2 * (k - 2.0 * e)),
+        }
+    }
+
+    /// `cos a - cos D` without cancellation.
+    fn gap(&self, d: f64) -> f64 {
+        (2.0 * (0.5 * (d - self.a)).sin() * (0.5 * (d + self.a)).sin()).max(0.0)
+    }
+
+    /// `integral_d^pi (1, cos D) dD / sqrt(cos a - cos D)` for `d` in `[a, pi]`: with
+    /// `cos(D/2) = cos(a/2) sin(phi)` it is `sqrt(2) (F, F - 2E)(phi_d | cos^2(a/2))`.
+    fn tail(&self, d: f64) -> (f64, f64) {
+        let sin_phi = ((0.5 * d).cos() / self.ca).clamp(0.0, 1.0);
+        let ca2 = self.ca * self.ca;
+        let cos2_phi = (0.5 * self.gap(d) / ca2).min(1.0);
+        let half = (0.5 * d).sin();
+        let (f, e) = legendre_fe(sin_phi, cos2_phi, half * half, ca2);
+        (SQRT_2 * f, SQRT_2 * (f - 2.0 * e))
+    }
+
+    /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
+    fn from_turning_point(&self, d: f64) -> [f64; 4] {
+        let u = d.min(self.d_sat);
+        let (t0, t1) = self.tail(u);
+        let scale = self.s_per_rad / self.lambda;
+        let time = scale * (self.full.0 - t0);
+        let cos = scale * (self.full.1 - t1);
+        let sin = scale * 2.0 * self.gap(u).sqrt();
+        let mut q = [time, cos, sin, self.m_vu * (self.cos_a * time - cos)];
+        if d > self.d_sat {
+            // The saturated arc from d_sat to d, flown at |c| = 1.
+            let (s1, c1) = d.sin_cos();
+            let (s0, c0) = self.d_sat.sin_cos();
+            let dt = self.s_per_rad * (d - self.d_sat);
+            q[0] += dt;
+            q[1] += self.s_per_rad * (s1 - s0);
+            q[2] += self.s_per_rad * (c0 - c1);
+            q[3] += self.beta * dt;
+        }
+        q
+    }
+
+    /// `Q(D)` anywhere on `[a, 2 pi - a]`, by the symmetry `D -> 2 pi - D`.
+    fn cumulative(&self, d: f64, q_pi: &[f64; 4]) -> [f64; 4] {
+        if d <= PI {
+            self.from_turning_point(d)
+        } else {
+            let m = self.from_turning_point(TAU - d);
+            [
+                2.0 * q_pi[0] - m[0],
+                2.0 * q_pi[1] - m[1],
+                m[2],
+                2.0 * q_pi[3] - m[3],
+            ]
+        }
+    }
+}
+
+/// The endpoint of the extremal `(branch, u)` from `s`; `None` when it does not exist (`M <= 0`,
+/// or the initial heading outside the motion's range `cos D0 <= cos a`).
+pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> Option<Endpoint> {
+    // Left is the mirror image of Right.
+    let m = -branch.sense.sign(); // +1 for Right, -1 for Left
+    let (y0, theta0, theta_c) = (m * s.y_m, m * s.heading_rad, m * u.collision_heading_rad);
+    let z = u.log_tan_quarter_final_error;
+    if !(z <= 0.0 && theta_c.is_finite()) {
+        return None;
+    }
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    let (sin_c, cos_c) = theta_c.sin_cos();
+    let t = z.exp();
+    let cos_a = {
+        let t2 = t * t;
+        let sa = 2.0 * t / (1.0 + t2);
+        1.0 - 2.0 * sa * sa
+    };
+    let closing = vu * cos_a - vd * cos_c;
+    if !(closing > 0.0) {
+        return None;
+    }
+    let costate = 1.0 / closing;
+    let pend = Pendulum::new(z, costate * vu, p.control_weight, p.turn_radius_m / vu, p.hard_bound);
+    let d0 = (theta0 - theta_c).rem_euclid(TAU);
+    if !(d0 >= pend.a && d0 <= TAU - pend.a) {
+        return None;
+    }
+    let q_pi = pend.from_turning_point(PI);
+    let q0 = pend.cumulative(d0, &q_pi);
+    // Q(2 pi - a): the whole swing between the turning points (its sin integral is zero).
+    let swing = [2.0 * q_pi[0], 2.0 * q_pi[1], 0.0, 2.0 * q_pi[3]];
+    let (q, first_leg_s) = match branch.shape {
+        Shape::Monotone => (q0, q0[0]),
+        Shape::STurn => (
+            [
+                2.0 * swing[0] - q0[0],
+                2.0 * swing[1] - q0[1],
+                -q0[2],
+                2.0 * swing[3] - q0[3],
+            ],
+            swing[0] - q0[0],
+        ),
+    };
+    let [time, int_cos, int_sin, control_cost] = q;
+    // theta = theta_c + D: cos theta = cos_c cos D - sin_c sin D, sin theta = sin_c cos D + cos_c sin D.
+    let x = s.x_m + vd * time - vu * (cos_c * int_cos - sin_c * int_sin);
+    let y = y0 - vu * (sin_c * int_cos + cos_c * int_sin);
+    // The saturated arc is [d_sat, 2 pi - d_sat]: the swing crosses it, a monotone leg from d0.
+    let touches_bound = pend.d_sat < PI && (branch.shape == Shape::STurn || d0 > pend.d_sat);
+    Some(Endpoint {
+        miss_m: Vector2::new(x, m * y),
+        time_s: time,
+        cost: time + control_cost,
+        first_leg_s,
+        costate_magnitude_spm: costate,
+        hard_bound_active: touches_bound,
+    })
+}
+
+/// Newton's tolerance on the miss, relative to the initial range: far below what the flight
+/// check can resolve (1e-9), and reached in one or two steps from 1e-6 (the Jacobian is good to
+/// ~1e-7).
+pub const NEWTON_TOL: f64 = 1e-13;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Converged {
+    pub branch: Branch,
+    pub unknowns: Unknowns,
+    pub endpoint: Endpoint,
+    pub iterations: usize,
+}
+
+/// The largest final error `a` the branch allows at `theta_c`: the initial heading error must lie
+/// in the motion's range, `a <= min(D0, 2 pi - D0)` (`D0` mirrored for `Left`).
+pub fn max_final_error_rad(s: &RelativeState, branch: Branch, collision_heading_rad: f64) -> f64 {
+    let m = -branch.sense.sign();
+    let d0 = (m * (s.heading_rad - collision_heading_rad)).rem_euclid(TAU);
+    d0.min(TAU - d0)
+}
+
+/// `z` for a final error `a` given relative to its largest allowed value:
+/// `tan(a / 4) = tan(a_max / 4) e^zeta`, `zeta <= 0`. Newton works in `(theta_c, zeta)`, where
+/// every point with `zeta <= 0` satisfies the heading constraint (an optimum that starts at a
+/// turning point, `c(0) = 0`, sits at `zeta = 0` instead of on a boundary that moves with
+/// `theta_c`).
+pub fn unknowns_from_relative(
+    s: &RelativeState,
+    branch: Branch,
+    collision_heading_rad: f64,
+    zeta: f64,
+) -> Unknowns {
+    let a_max = max_final_error_rad(s, branch, collision_heading_rad).max(1e-300);
+    Unknowns {
+        collision_heading_rad,
+        log_tan_quarter_final_error: zeta.min(0.0) + (0.25 * a_max).tan().ln(),
+    }
+}
+
+fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
+    let a_max = max_final_error_rad(s, branch, u.collision_heading_rad).max(1e-300);
+    (u.log_tan_quarter_final_error - (0.25 * a_max).tan().ln()).min(0.0)
+}
+
+/// Newton's method on the two endpoint equations in `(theta_c, zeta)`, with a forward-difference
+/// Jacobian, a step bound and backtracking (`M > 0` may not hold across the whole step). A seed
+/// outside the heading constraint is first brought inside it.
+pub fn newton(
+    p: &Params,
+    s: &RelativeState,
+    branch: Branch,
+    seed: Unknowns,
+) -> Option<Converged> {
+    let scale = 1.0 / s.range_m();
+    let eval = |tc: f64, zeta: f64| {
+        let u = unknowns_from_relative(s, branch, tc, zeta);
+        endpoint(p, s, branch, &u).map(|e| (e.miss_m * scale, e, u))
+    };
+    let (mut tc, mut zeta) = (seed.collision_heading_rad, relative_of(s, branch, &seed));
+    let (mut r, mut e, mut u) = eval(tc, zeta)?;
+    for it in 0..40 {
+        if r.amax() <= NEWTON_TOL {
+            return Some(Converged {
+                branch,
+                unknowns: u,
+                endpoint: e,
+                iterations: it,
+            });
+        }
+        let ht = 1e-7;
+        let hz = 1e-7 * (1.0 + zeta.abs());
+        let (rt, _, _) = eval(tc + ht, zeta)?;
+        // Step inwards: zeta <= 0.
+        let (rz, _, _) = eval(tc, zeta - hz)?;
+        let jac = Matrix2::from_columns(&[(rt - r) / ht, (r - rz) / hz]);
+        let step = jac.lu().solve(&(-r))?;
+        let bound = (0.5 / step.x.abs()).min(2.0 / step.y.abs()).min(1.0);
+        let mut accepted = false;
+        let mut f = bound;
+        for _ in 0..30 {
+            let (tc_c, zeta_c) = (tc + f * step.x, (zeta + f * step.y).min(0.0));
+            if let Some((rc, ec, uc)) = eval(tc_c, zeta_c) {
+                if rc.norm() < r.norm() {
+                    (tc, zeta, r, e, u) = (tc_c, zeta_c, rc, ec, uc);
+                    accepted = true;
+                    break;
+                }
+            }
+            f *= 0.5;
+        }
+        if !accepted {
+            return None;
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(beta: f64, hard: bool) -> Params {
+        Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 12.0,
+            turn_radius_m: 40.0,
+            control_weight: beta,
+            hard_bound: hard,
+        }
+    }
+
+    /// Flies the extremal's control law with the flight check's integrator, for the leg
+    /// durations the closed form gives, and returns the relative position and cost at the end:
+    /// an independent evaluation of `endpoint`.
+    fn fly(p: &Params, s: &RelativeState, b: Branch, u: &Unknowns) -> (Vector2<f64>, f64) {
+        use crate::optimal::check::{self, Control, Law, Leg};
+        let e = endpoint(p, s, b, u).unwrap();
+        let last = b.sense.sign();
+        let legs = match b.shape {
+            Shape::Monotone => vec![Leg {
+                sign: last,
+                duration_s: e.time_s,
+            }],
+            Shape::STurn => vec![
+                Leg {
+                    sign: -last,
+                    duration_s: e.first_leg_s,
+                },
+                Leg {
+                    sign: last,
+                    duration_s: e.time_s - e.first_leg_s,
+                },
+            ],
+        };
+        let mut law = Law {
+            collision_heading_rad: u.collision_heading_rad,
+            costate_magnitude_spm: e.costate_magnitude_spm,
+            initial_costate: 0.0,
+            control: Control::Extremal {
+                lambda: (e.costate_magnitude_spm * p.uav_speed_mps / p.control_weight).sqrt(),
+                final_error_rad: u.final_error_rad(),
+                hard: p.hard_bound,
+            },
+            legs,
+        };
+        law.initial_costate = law.costate_at(p, law.legs[0].sign, s.heading_rad - u.collision_heading_rad);
+        let (_, flight) = check::fly(p, s, &law, e.cost, true);
+        let (z, _) = check::sample(p, &law, &flight, e.time_s).unwrap();
+        (Vector2::new(z[0], z[1]), z[3])
+    }
+
+    #[test]
+    fn closed_form_matches_a_flight_on_every_branch() {
+        let s = RelativeState {
+            x_m: 300.0,
+            y_m: -200.0,
+            heading_rad: 2.0,
+        };
+        for &(beta, hard) in &[(2.0, false), (0.3, true), (5.0, true)] {
+            let p = params(beta, hard);
+            for b in Branch::ALL {
+                for &(tc, z) in &[(0.3, -2.0), (-1.0, -0.4), (1.2, -6.0)] {
+                    let u = Unknowns {
+                        collision_heading_rad: tc,
+                        log_tan_quarter_final_error: z,
+                    };
+                    let Some(e) = endpoint(&p, &s, b, &u) else {
+                        continue;
+                    };
+                    let (pos, cost) = fly(&p, &s, b, &u);
+                    // The flight integrates to rtol 1e-10 but the law is a square root at the
+                    // turning points, where it keeps ~4e-9 of the range (measured; 3e-9 at rtol
+                    // 1e-13): 1e-8 R0 bounds the flight's error, not the closed form's.
+                    let err = (pos - e.miss_m).norm();
+                    assert!(err < 1e-8 * s.range_m(), "{b:?} beta {beta} hard {hard} u {u:?}: {err}");
+                    assert!((cost - e.cost).abs() < 1e-8 * cost, "{b:?}: {cost} vs {}", e.cost);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn mirror_branches_are_mirror_images() {
+        let p = params(1.5, false);
+        let s = RelativeState {
+            x_m: 250.0,
+            y_m: 120.0,
+            heading_rad: -0.7,
+        };
+        let ms = RelativeState {
+            y_m: -s.y_m,
+            heading_rad: -s.heading_rad,
+            ..s
+        };
+        let u = Unknowns {
+            collision_heading_rad: 0.4,
+            log_tan_quarter_final_error: -3.0,
+        };
+        let mu = Unknowns {
+            collision_heading_rad: -0.4,
+            ..u
+        };
+        for shape in [Shape::Monotone, Shape::STurn] {
+            let r = endpoint(&p, &s, Branch::new(Sense::Left, shape), &u);
+            let l = endpoint(&p, &ms, Branch::new(Sense::Right, shape), &mu);
+            match (r, l) {
+                (Some(r), Some(l)) => {
+                    assert!((r.miss_m.x - l.miss_m.x).abs() < 1e-9);
+                    assert!((r.miss_m.y + l.miss_m.y).abs() < 1e-9);
+                    assert!((r.cost - l.cost).abs() < 1e-12);
+                }
+                (None, None) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn tiny_final_errors_do_not_underflow() {
+        // a = 4 e^-800: the path ends on its collision course; the integrals grow like -z.
+        let p = params(1.0, false);
+        let s = RelativeState {
+            x_m: 500.0,
+            y_m: 100.0,
+            heading_rad: 1.0,
+        };
+        let b = Branch::new(Sense::Right, Shape::Monotone);
+        let at = |z: f64| {
+            endpoint(
+                &p,
+                &s,
+                b,
+                &Unknowns {
+                    collision_heading_rad: 0.2,
+                    log_tan_quarter_final_error: z,
+                },
+            )
+            .unwrap()
+        };
+        let (e1, e2, e3) = (at(-800.0), at(-801.0), at(-802.0));
+        assert!(e1.time_s.is_finite() && e1.time_s > 0.0);
+        // Equal steps in z add equal time in the tail.
+        let (d1, d2) = (e2.time_s - e1.time_s, e3.time_s - e2.time_s);
+        assert!((d1 - d2).abs() < 1e-9 * d1, "{d1} {d2}");
+    }
+}

@@ -41,22 +41,22 @@ fn benches(c: &mut Criterion) {
     for (name, delta) in [
         ("exact/paper delta 0.08", 0.08),
         ("exact/paper delta 0.02", 0.02),
-        ("exact/low layer ratio, delta 0.16 (shooting)", 0.16),
+        ("exact/low layer ratio, delta 0.16", 0.16),
     ] {
         let (p, s) = paper(delta);
         c.bench_function(name, |b| {
             b.iter(|| optimal::solve(black_box(&p), black_box(&s)).unwrap())
         });
     }
-    // The shooting solver alone on the paper case, from the fixed point's warm start.
+    // The same answer without its flight check, and the check alone: what the check costs.
     {
-        let fp = optimal::fixed_point::solve(&p, &s, 0.0).unwrap();
-        let (u, scale) = optimal::shooting_warm_start(&fp);
-        let h0 = fp.heading_rad + fp.heading_error0_rad;
-        c.bench_function("exact/paper delta 0.08, shooting forced", |b| {
-            b.iter(|| {
-                optimal::shooting::solve(&p, &s, h0, u, scale, optimal::SHOOTING_TOL).unwrap()
-            })
+        c.bench_function("exact/paper delta 0.08, search only (no check)", |b| {
+            b.iter(|| optimal::extremals(black_box(&p), black_box(&s), None))
+        });
+        let sol = optimal::solve(&p, &s).unwrap();
+        let law = sol.law(&p, &s);
+        c.bench_function("exact/paper delta 0.08, flight check only", |b| {
+            b.iter(|| optimal::check::fly(black_box(&p), black_box(&s), &law, sol.cost, false))
         });
     }
     let mid = RelativeState {

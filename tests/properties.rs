@@ -99,11 +99,11 @@ proptest! {
         prop_assume!(sol.is_some());
         let sol = sol.unwrap();
         // Residuals: Newton's tolerance on the boundary, integration drift in H, transversality.
-        prop_assert!(sol.residuals.boundary <= 1e-10, "{:?}", sol.residuals);
+        prop_assert!(sol.residuals.passes(R0), "{:?}", sol.residuals);
         // H drifts where the hard bound's kink makes the right-hand side non-smooth (seen:
         // 8.8e-8 on a long saturated arc at integration tolerance 1e-11).
         prop_assert!(sol.residuals.hamiltonian <= 1e-6, "{:?}", sol.residuals);
-        prop_assert!(sol.residuals.terminal_control <= optimal::FIXED_POINT_TERMINAL_CONTROL_TOL, "{:?}", sol.residuals);
+        prop_assert!(sol.residuals.terminal_control <= 1e-6, "{:?}", sol.residuals);
         prop_assert!(sol.cost.is_finite() && sol.time_s > 0.0);
         // No SPT flight that reaches the carrier is cheaper. Integration and Newton tolerances
         // are 1e-11; a flight that stops at a closest approach m short of zero range saves at
@@ -194,7 +194,7 @@ proptest! {
         let slack = radius / (V_U - c.p.carrier_speed_mps).abs() + 1e-6 * sol.cost;
         prop_assert!(r.cost >= sol.cost - slack, "{} vs {}", r.cost, sol.cost);
         let pred = predict(&c.p, &c.s).unwrap();
-        if pred.layer_ratio >= intercept_planner::planner::AUTO_MIN_LAYER_RATIO {
+        if pred.layer_ratio >= 20.0 {
             let mut spt = SptClosedLoop { params: c.p, capture_radius_m: radius };
             let r = run(&c.p, &c.s, &mut spt, radius, period, t_max, false);
             prop_assert_eq!(r.end, RunEnd::Captured, "SPT closed loop (layer ratio {}): min range {}", pred.layer_ratio, r.min_range_m);

@@ -14,11 +14,13 @@
 //! turning point as the pendulum does; the lead is at most `1 / (lambda v_u / R_c)`, the layer's
 //! own time scale, so the costate law's instability grows rounding by at most `e` there.
 
+use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
 use crate::frames::RelativeState;
 use crate::problem::Params;
 use crate::sim::integrators::{dopri5, State, StopReason, Tolerances, Trajectory};
 use nalgebra::Vector5;
+use std::f64::consts::TAU;
 
 /// The check's acceptance: the flown end within this fraction of the initial range of the
 /// carrier, and the flown cost within this fraction of the claimed one. The flight integrates to
@@ -62,11 +64,16 @@ pub enum Control {
     Constant,
 }
 
-/// A leg: the sign `sigma` of its control and its duration.
+/// A leg: the sign `sigma` of its control, its duration, and the heading error `D` of the
+/// turning point it ends at (in the law's representation of `theta_c`, so that the flown `D`
+/// moves continuously towards it). Flown past that point (rounding, when the turning points `a`
+/// and `-a` are closer than the heading's last bit) the law holds `c = 0`: the leg has ended;
+/// without the hold `sqrt(cos a - cos D)` would turn it on round the circle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Leg {
     pub sign: f64,
     pub duration_s: f64,
+    pub end_error_rad: f64,
 }
 
 /// The flown law: `theta_c`, `M`, `mu_theta(0)`, and its legs.
@@ -84,7 +91,7 @@ pub struct Law {
 #[derive(Debug, Clone)]
 pub struct Segment {
     pub start_s: f64,
-    pub sign: f64,
+    pub leg: Leg,
     pub from_costate: bool,
     pub trajectory: Trajectory<5>,
 }
@@ -127,17 +134,20 @@ impl Law {
 
     /// The control flown on a segment, from the state `z` (`z[2]` the heading, `z[4]` the
     /// integrated `mu_theta`).
-    pub fn control(&self, p: &Params, sign: f64, from_costate: bool, z: &State<5>) -> f64 {
+    pub fn control(&self, p: &Params, leg: &Leg, from_costate: bool, z: &State<5>) -> f64 {
+        let d = z[2] - self.collision_heading_rad;
         if from_costate {
             let beta = p.control_weight;
             self.saturate(-z[4] * p.uav_speed_mps / (2.0 * beta * p.turn_radius_m))
+        } else if self.control != Control::Constant && leg.sign * (d - leg.end_error_rad) >= 0.0 {
+            0.0
         } else {
-            self.saturate(self.unsaturated(sign, z[2] - self.collision_heading_rad))
+            self.saturate(self.unsaturated(leg.sign, d))
         }
     }
 
     /// Each leg split into its costate-flown lead and the rest.
-    fn segments(&self, p: &Params) -> Vec<(f64, f64, bool)> {
+    fn segments(&self, p: &Params) -> Vec<(Leg, f64, bool)> {
         let lead = match self.control {
             Control::Extremal { lambda, .. } if p.control_weight > 0.0 => {
                 p.turn_radius_m / (lambda * p.uav_speed_mps)
@@ -148,7 +158,7 @@ impl Law {
             .iter()
             .flat_map(|l| {
                 let lead = lead.min(0.05 * l.duration_s);
-                [(l.sign, lead, true), (l.sign, l.duration_s - lead, false)]
+                [(*l, lead, true), (*l, l.duration_s - lead, false)]
             })
             .filter(|&(_, d, _)| d > 0.0)
             .collect()
@@ -159,7 +169,7 @@ impl Law {
 pub fn rhs<'a>(
     p: &'a Params,
     law: &'a Law,
-    sign: f64,
+    leg: Leg,
     from_costate: bool,
 ) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
@@ -167,7 +177,7 @@ pub fn rhs<'a>(
     let (mu_m, tc) = (law.costate_magnitude_spm, law.collision_heading_rad);
     let (sin_c, cos_c) = tc.sin_cos();
     move |_t: f64, z: &State<5>| {
-        let c = law.control(p, sign, from_costate, z);
+        let c = law.control(p, &leg, from_costate, z);
         let (sn, cs) = z[2].sin_cos();
         // sin D = sin(theta - theta_c)
         let sin_d = sn * cos_c - cs * sin_c;
@@ -199,10 +209,10 @@ pub fn fly(
     let mut t0 = 0.0;
     let mut h_max: f64 = 0.0;
     let mut out = Vec::new();
-    for (sign, duration_s, from_costate) in law.segments(p) {
-        let f = rhs(p, law, sign, from_costate);
+    for (leg, duration_s, from_costate) in law.segments(p) {
+        let f = rhs(p, law, leg, from_costate);
         let hamiltonian = |z: &State<5>| {
-            let c = law.control(p, sign, from_costate, z);
+            let c = law.control(p, &leg, from_costate, z);
             let (sn, cs) = z[2].sin_cos();
             let h = 1.0
                 + p.control_weight * c * c
@@ -231,7 +241,7 @@ pub fn fly(
         if keep {
             out.push(Segment {
                 start_s: t0,
-                sign,
+                leg,
                 from_costate,
                 trajectory: tr,
             });
@@ -259,10 +269,53 @@ pub fn fly(
 pub fn sample(p: &Params, law: &Law, flight: &[Segment], t_s: f64) -> Option<(State<5>, f64)> {
     let k = flight.iter().rposition(|g| g.start_s <= t_s).unwrap_or(0);
     let g = flight.get(k)?;
-    let f = rhs(p, law, g.sign, g.from_costate);
+    let f = rhs(p, law, g.leg, g.from_costate);
     let tr = &g.trajectory;
     let z = crate::sim::integrators::sample_at(&f, tr, t_s.clamp(tr.nodes[0].0, tr.last().0));
-    Some((z, law.control(p, g.sign, g.from_costate, &z)))
+    Some((z, law.control(p, &g.leg, g.from_costate, &z)))
+}
+
+/// The law of an extremal: its legs with their signs and durations, `mu_theta(0)`, and `theta_c`
+/// represented so that `D0` lies in the branch's range (`[a, 2 pi - a]` for Right, its mirror
+/// `[-(2 pi - a), -a]` for Left): the flown `D` then moves continuously between the turning
+/// points.
+pub fn extremal_law(
+    p: &Params,
+    s: &RelativeState,
+    branch: Branch,
+    u: &Unknowns,
+    e: &Endpoint,
+) -> Law {
+    let m = -branch.sense.sign();
+    let a = u.final_error_rad();
+    let d0 = m * (m * (s.heading_rad - u.collision_heading_rad)).rem_euclid(TAU);
+    let (near, far) = (m * a, m * (TAU - a));
+    let last = branch.sense.sign();
+    let leg = |sign: f64, duration_s: f64| Leg {
+        sign,
+        duration_s,
+        end_error_rad: if sign == last { near } else { far },
+    };
+    let legs = match branch.shape {
+        Shape::Monotone => vec![leg(last, e.time_s)],
+        Shape::STurn => vec![
+            leg(-last, e.first_leg_s),
+            leg(last, e.time_s - e.first_leg_s),
+        ],
+    };
+    let mut law = Law {
+        collision_heading_rad: s.heading_rad - d0,
+        costate_magnitude_spm: e.costate_magnitude_spm,
+        initial_costate: 0.0,
+        control: Control::Extremal {
+            lambda: (e.costate_magnitude_spm * p.uav_speed_mps / p.control_weight).sqrt(),
+            final_error_rad: a,
+            hard: p.hard_bound,
+        },
+        legs,
+    };
+    law.initial_costate = law.costate_at(p, law.legs[0].sign, d0);
+    law
 }
 
 /// The law of a minimum-time path; `mu_theta(0)` from `H(0) = 0` (`|mu_theta| = (1 + M v_d
@@ -300,6 +353,7 @@ pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -
             .map(|a| Leg {
                 sign: a.control,
                 duration_s: a.duration_s,
+                end_error_rad: 0.0,
             })
             .collect(),
     }

@@ -384,37 +384,9 @@ mod tests {
     /// durations the closed form gives, and returns the relative position and cost at the end:
     /// an independent evaluation of `endpoint`.
     fn fly(p: &Params, s: &RelativeState, b: Branch, u: &Unknowns) -> (Vector2<f64>, f64) {
-        use crate::optimal::check::{self, Control, Law, Leg};
+        use crate::optimal::check;
         let e = endpoint(p, s, b, u).unwrap();
-        let last = b.sense.sign();
-        let legs = match b.shape {
-            Shape::Monotone => vec![Leg {
-                sign: last,
-                duration_s: e.time_s,
-            }],
-            Shape::STurn => vec![
-                Leg {
-                    sign: -last,
-                    duration_s: e.first_leg_s,
-                },
-                Leg {
-                    sign: last,
-                    duration_s: e.time_s - e.first_leg_s,
-                },
-            ],
-        };
-        let mut law = Law {
-            collision_heading_rad: u.collision_heading_rad,
-            costate_magnitude_spm: e.costate_magnitude_spm,
-            initial_costate: 0.0,
-            control: Control::Extremal {
-                lambda: (e.costate_magnitude_spm * p.uav_speed_mps / p.control_weight).sqrt(),
-                final_error_rad: u.final_error_rad(),
-                hard: p.hard_bound,
-            },
-            legs,
-        };
-        law.initial_costate = law.costate_at(p, law.legs[0].sign, s.heading_rad - u.collision_heading_rad);
+        let law = check::extremal_law(p, s, b, u, &e);
         let (_, flight) = check::fly(p, s, &law, e.cost, true);
         let (z, _) = check::sample(p, &law, &flight, e.time_s).unwrap();
         (Vector2::new(z[0], z[1]), z[3])

@@ -23,7 +23,7 @@ use crate::problem::Params;
 use crate::sim::integrators::past_deadline;
 use crate::spt::TurnDirection;
 pub use check::Residuals;
-use check::{Control, Law, Leg};
+use check::Law;
 use family::{Branch, Converged, Sense, Shape, Unknowns};
 use minimum_time::MinimumTimePath;
 use std::f64::consts::{PI, TAU};
@@ -121,43 +121,7 @@ impl ExactSolution {
     /// The returned control as the flight check flies it.
     pub fn law(&self, p: &Params, s: &RelativeState) -> Law {
         match &self.path {
-            Path::Extremal(e) => {
-                let last = e.branch.sense.sign();
-                let legs = match e.branch.shape {
-                    Shape::Monotone => vec![Leg {
-                        sign: last,
-                        duration_s: e.endpoint.time_s,
-                    }],
-                    Shape::STurn => vec![
-                        Leg {
-                            sign: -last,
-                            duration_s: e.endpoint.first_leg_s,
-                        },
-                        Leg {
-                            sign: last,
-                            duration_s: e.endpoint.time_s - e.endpoint.first_leg_s,
-                        },
-                    ],
-                };
-                let mut law = Law {
-                    collision_heading_rad: self.collision_heading_rad,
-                    costate_magnitude_spm: self.costate_magnitude_spm,
-                    initial_costate: 0.0,
-                    control: Control::Extremal {
-                        lambda: (self.costate_magnitude_spm * p.uav_speed_mps / p.control_weight)
-                            .sqrt(),
-                        final_error_rad: e.unknowns.final_error_rad(),
-                        hard: p.hard_bound,
-                    },
-                    legs,
-                };
-                law.initial_costate = law.costate_at(
-                    p,
-                    law.legs[0].sign,
-                    s.heading_rad - self.collision_heading_rad,
-                );
-                law
-            }
+            Path::Extremal(e) => check::extremal_law(p, s, e.branch, &e.unknowns, &e.endpoint),
             Path::MinimumTime(m) => check::minimum_time_law(p, s, m),
         }
     }
@@ -360,7 +324,7 @@ fn from_extremal(
     };
     let law = sol.law(p, s);
     let z0 = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
-    sol.initial_control = law.control(p, law.legs[0].sign, false, &z0);
+    sol.initial_control = law.control(p, &law.legs[0], false, &z0);
     sol.turn_direction = TurnDirection::of_control(sol.initial_control);
     sol
 }
@@ -626,4 +590,9 @@ mod tests {
             assert!(sol.residuals.hamiltonian < 1e-6, "{:?}", sol.residuals);
         }
     }
+}
+
+#[doc(hidden)]
+pub fn solve_unchecked_for_debug(p: &Params, s: &RelativeState, c: Converged) -> ExactSolution {
+    from_extremal(p, s, c, 0.0, &[])
 }

@@ -330,7 +330,7 @@ pub mod smooth {
     /// Cumulative quantities along the backward path in universal time s:
     /// s itself, W = int e^{iD} ds, P = int (dD/ds)^2 ds (P gives the control cost).
     #[derive(Debug, Clone, Copy)]
-    pub(super) struct Q {
+    pub struct Q {
         pub s: f64,
         pub w: Cx,
         pub p: f64,
@@ -451,7 +451,7 @@ pub mod smooth {
             // Step from the last two coefficients (relative to the size of D: in the tail
             // D grows like e^s and only its relative error matters).
             let scale = d0.abs().max(p0.abs());
-            let mut h: f64 = 1.5;
+            let mut h: f64 = f64::from_bits(HCAP.load(std::sync::atomic::Ordering::Relaxed));
             for m in [ORD - 1, ORD] {
                 if d[m] != 0.0 {
                     h = h.min((1e-16 * scale / d[m].abs()).powf(1.0 / m as f64));
@@ -520,6 +520,16 @@ pub mod smooth {
             Some(sw)
         }
 
+        pub fn nsteps(&self) -> usize {
+            self.steps.len()
+        }
+        pub fn dump(&self) {
+            for st in &self.steps {
+                let (d1, p1) = horner_d(&st.d, st.h);
+                eprintln!("step s0={} h={} d0={} p0={} -> d1={} p1={} d[2..6]={:?}", st.s0, st.h, st.d[0], st.d[1], d1, p1, &st.d[2..6]);
+            }
+        }
+
         /// (s, W, P) where D first reaches `d` (a <= d <= pi): Newton on the step's series.
         fn lookup(&self, d: f64) -> Q {
             if d <= self.a {
@@ -535,18 +545,21 @@ pub mod smooth {
             for _ in 0..80 {
                 let (f, df) = horner_d(&st.d, h);
                 let f = f - d;
+                if f == 0.0 {
+                    break;
+                }
                 if f > 0.0 {
                     hi = h;
                 } else {
                     lo = h;
                 }
                 let mut hn = h - f / df;
-                if !(df > 0.0 && hn > lo && hn < hi) {
+                if !(df > 0.0 && hn >= lo && hn <= hi) {
                     hn = 0.5 * (lo + hi);
                 }
                 let dh = (hn - h).abs();
                 h = hn;
-                if dh <= 1e-15 * st.h || f == 0.0 {
+                if dh <= 1e-15 * st.h {
                     break;
                 }
             }
@@ -555,37 +568,42 @@ pub mod smooth {
     }
 
     /// q = ln tan(a/4)  ->  (A = sin(a/2) = sech q, a, cos a).
-    pub(super) fn a_of_q(q: f64) -> (f64, f64, f64) {
+    pub fn a_of_q(q: f64) -> (f64, f64, f64) {
         let big_a = 1.0 / q.cosh();
         let a = 4.0 * q.exp().atan();
         (big_a, a, 1.0 - 2.0 * big_a * big_a)
     }
 
-    /// The half swing: numeric, or the separatrix (a -> 0) in closed form shifted by the
-    /// tail length l = ln(4/A): s = l + ln tan(D/4), W = s - 4 sin^2(D/4) + 2i sin(D/2),
-    /// P = 8 sin^2(D/4). Its relative error is O(A^2 ln(1/A)).
+    /// The half swing: numeric, or for small a in closed form: the separatrix D = 4 atan(e^u)
+    /// (outer solution) shifted by the tail length l = ln(4/A), A = sin(a/2):
+    /// s = l + ln tan(D/4), W = s - 4 sin^2(D/4) + 2i sin(D/2), P = 8 sin^2(D/4),
+    /// plus the correction from the linear tail D = a cosh s near the turning point (inner
+    /// solution, composite expansion): error O(A^2 ln(1/A)) uniformly in D.
     pub enum Swing {
         Num(NumSwing),
-        Sep { l: f64 },
+        Sep { l: f64, a: f64 },
     }
 
     impl Swing {
         fn a(&self) -> f64 {
             match self {
                 Swing::Num(n) => n.a,
-                Swing::Sep { .. } => 0.0,
+                Swing::Sep { a, .. } => *a,
             }
         }
         fn big_a(&self) -> f64 {
             match self {
                 Swing::Num(n) => n.big_a,
-                Swing::Sep { .. } => 0.0,
+                Swing::Sep { a, .. } => (0.5 * a).sin(),
             }
         }
         fn cos_a(&self) -> f64 {
             match self {
                 Swing::Num(n) => n.cos_a,
-                Swing::Sep { .. } => 1.0,
+                Swing::Sep { a, .. } => {
+                    let big_a = (0.5 * a).sin();
+                    1.0 - 2.0 * big_a * big_a
+                }
             }
         }
         pub fn at(&self, d: f64) -> Q {
@@ -597,13 +615,25 @@ pub mod smooth {
                         n.lookup(d)
                     }
                 }
-                Swing::Sep { l } => {
+                &Swing::Sep { l, a } => {
+                    if d <= a {
+                        return Q::ZERO;
+                    }
                     let s4 = (0.25 * d).sin();
-                    let s = l + (0.25 * d).tan().ln();
+                    // Inner minus overlap: acosh(d/a) - ln(2d/a), sqrt(d^2-a^2) - d, ...
+                    let r = a / d;
+                    let sq = (1.0 - r * r).sqrt();
+                    let ds = (0.5 * (1.0 + sq)).ln();
+                    let dp = if a > 0.0 {
+                        0.5 * d * d * (sq - 1.0) - 0.5 * a * a * ((2.0 * d).ln() - a.ln() + ds)
+                    } else {
+                        0.0
+                    };
+                    let s = l + (0.25 * d).tan().ln() + ds;
                     Q {
                         s,
-                        w: Cx::new(s - 4.0 * s4 * s4, 2.0 * (0.5 * d).sin()),
-                        p: 8.0 * s4 * s4,
+                        w: Cx::new(s - 4.0 * s4 * s4, 2.0 * (0.5 * d).sin() + d * (sq - 1.0)),
+                        p: 8.0 * s4 * s4 + dp,
                     }
                 }
             }
@@ -772,7 +802,7 @@ pub mod smooth {
         if std::env::var("REFDBG").is_ok() {
             eprintln!("accept n={n} sense={sense} d0={d0:.15} a={a:.15e} miss={miss:e} cost={:.15}", e.cost);
         }
-        if miss < 1e-10 && e.cost.is_finite() {
+        if miss < 1e-10 && e.cost.is_finite() && e.tf > 0.0 {
             out.push(Found {
                 cost: e.cost,
                 tf: e.tf,
@@ -786,20 +816,38 @@ pub mod smooth {
     }
 
     /// Largest A (= sin(a/2)) the separatrix regime accepts.
-    const SEP_MAX_A: f64 = 1e-6;
+    const SEP_MAX_A: f64 = 2e-7;
 
     /// a below ~1e-6: z_pred = L (2n+1) V + Z(d0) with V = (v_u e^{i theta_c} - v_d)/sqrt(k):
     /// the cross product of V with z0 - Z is a function of d0 alone; its roots give L.
     fn separatrix_regime(pbs: &[Pb; 2], dens: usize, out: &mut Vec<Found>) {
-        let sw0 = Swing::Sep { l: 0.0 };
         let l_min = (4.0 / SEP_MAX_A).ln();
         let nn = 1024 * dens;
         for (sense, pb) in pbs.iter().enumerate() {
+            // Grid in d0: uniform, plus clusters at the window's ends (initial heading
+            // nearly on the collision course) and at M -> infinity (where 1/M ~ d0 offset).
+            let mut d0s: Vec<f64> = (0..nn).map(|j| TAU * (j as f64 + 0.5) / nn as f64).collect();
+            for k in 3..=16 {
+                let e = 10f64.powi(-k);
+                d0s.extend([e, TAU - e]);
+            }
+            if pb.vd > pb.vu {
+                let phi = (pb.vu / pb.vd).acos();
+                for b in [phi, -phi] {
+                    let d0b = (pb.th0 - b).rem_euclid(TAU);
+                    for k in 2..=12 {
+                        let e = 10f64.powi(-k);
+                        d0s.extend([d0b - e, d0b + e].map(|d| d.rem_euclid(TAU)));
+                    }
+                }
+            }
+            d0s.sort_by(f64::total_cmp);
             for n in 0..TYPES {
                 let c = (2 * n + 1) as f64;
-                // g(d0) and the tail length it implies.
-                let g = |d0: f64| -> Option<(f64, f64)> {
-                    let e = eval(pb, &sw0, d0, n, None)?;
+                // g(d0) (cross product of V with z0 - Z) and the tail length it implies, with
+                // the inner correction evaluated at a fixed a.
+                let g = |d0: f64, a: f64| -> Option<(f64, f64)> {
+                    let e = eval(pb, &Swing::Sep { l: 0.0, a }, d0, n, None)?;
                     let v = (Cx::expi(e.theta_c) * pb.vu - Cx::new(pb.vd, 0.0)) * (1.0 / e.rk);
                     let vn = v.abs();
                     if vn == 0.0 {
@@ -808,41 +856,52 @@ pub mod smooth {
                     let rhs = pb.z0 - e.z;
                     Some((v.cross(rhs) / (vn * pb.r0), v.dot(rhs) / (c * vn * vn)))
                 };
-                let grid: Vec<(f64, Option<(f64, f64)>)> = (0..nn)
-                    .map(|j| {
-                        let d0 = TAU * (j as f64 + 0.5) / nn as f64;
-                        (d0, g(d0))
-                    })
-                    .collect();
-                for w in grid.windows(2) {
-                    let ((d1, Some((g1, _))), (d2, Some((g2, _)))) = (w[0], w[1]) else {
+                let bisect = |mut lo: f64, mut hi: f64, a: f64| -> Option<f64> {
+                    let mut glo = g(lo, a)?.0;
+                    if glo * g(hi, a)?.0 > 0.0 {
+                        return None;
+                    }
+                    for _ in 0..64 {
+                        let mid = 0.5 * (lo + hi);
+                        let gm = g(mid, a)?.0;
+                        if gm * glo > 0.0 {
+                            lo = mid;
+                            glo = gm;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    Some(0.5 * (lo + hi))
+                };
+                let gs: Vec<Option<f64>> = d0s.iter().map(|&d| g(d, 0.0).map(|x| x.0)).collect();
+                for k in 0..d0s.len() - 1 {
+                    let (Some(g1), Some(g2)) = (gs[k], gs[k + 1]) else {
                         continue;
                     };
                     if g1 * g2 > 0.0 {
                         continue;
                     }
-                    // Bisection (g is smooth; 60 halvings reach round-off).
-                    let (mut lo, mut hi, mut glo) = (d1, d2, g1);
-                    for _ in 0..60 {
-                        let mid = 0.5 * (lo + hi);
-                        match g(mid) {
-                            Some((gm, _)) if gm * glo > 0.0 => {
-                                lo = mid;
-                                glo = gm;
-                            }
-                            Some(_) => hi = mid,
-                            None => break,
+                    // Root with a = 0, then a few fixed-point passes for the inner correction
+                    // (a = 2 asin(4 e^{-L}) from the tail length; it may underflow to 0).
+                    let (d1, d2) = (d0s[k], d0s[k + 1]);
+                    let mut a = 0.0;
+                    let mut sol = None;
+                    for _ in 0..6 {
+                        let Some(d0) = bisect(d1, d2, a) else { break };
+                        let Some((_, l)) = g(d0, a) else { break };
+                        let na = 2.0 * (4.0 * (-l).exp()).min(1.0).asin();
+                        if (na - a).abs() <= 1e-6 * na {
+                            sol = Some((d0, l, na));
+                            break;
                         }
+                        a = na;
                     }
-                    let d0 = 0.5 * (lo + hi);
-                    let Some((_, l)) = g(d0) else { continue };
+                    let Some((d0, l, a)) = sol else { continue };
                     if !(l >= l_min) {
                         continue;
                     }
-                    let sw = Swing::Sep { l };
-                    if let Some(e) = eval(pb, &sw, d0, n, None) {
-                        // a = 2 asin(A), A = 4 e^{-L} (may underflow to 0: exactly on course).
-                        let a = 2.0 * (4.0 * (-l).exp()).asin();
+                    // Final evaluation with the a that belongs to this tail length.
+                    if let Some(e) = eval(pb, &Swing::Sep { l, a }, d0, n, None) {
                         accept(pb, &e, n, sense, d0, a, out);
                     }
                 }
@@ -855,7 +914,7 @@ pub mod smooth {
 
     /// Lowest grid row (a ~ 2e-7, inside the separatrix regime's range). Newton gives up below
     /// Q_LOW - 1.5: the separatrix regime finds those extremals by a 1-D root.
-    const Q_LOW: f64 = -15.5;
+    const Q_LOW: f64 = -16.5;
 
     /// Coordinates of the middle regime's unknowns besides q.
     /// `Main`: u in (-1, 5) runs along the whole backward path: D0 = pi + (pi - a) sin(pi u / 2)
@@ -1003,8 +1062,10 @@ pub mod smooth {
                 charts.push((ch, &grid_strip[sense][k], (0..=nj).map(strip_t).collect()));
             }
             for (ch, g, us) in charts {
-                // Seeds that converged: their neighbours would only find the same root.
-                let mut done: Vec<(usize, usize)> = Vec::new();
+                // Roots found (chart coordinates): a cell holding one, or next to it, is
+                // explained. Seeds that ran into the separatrix regime mark their column.
+                let mut roots: Vec<(f64, f64)> = Vec::new();
+                let mut low: Vec<(usize, usize)> = Vec::new();
                 for ri in 0..rows.len() - 1 {
                     for ci in 0..us.len() - 1 {
                         let corners = [
@@ -1022,19 +1083,25 @@ pub mod smooth {
                         if !(mixed(|c| c.re) && mixed(|c| c.im)) {
                             continue;
                         }
-                        if done
-                            .iter()
-                            .any(|&(r, c)| r.abs_diff(ri) <= 2 && c.abs_diff(ci) <= 2)
-                        {
+                        let (u0, u1) = (us[ci], us[ci + 1]);
+                        let (q0, q1) = (rows[ri], rows[ri + 1]);
+                        let (wu, wq) = (u1 - u0, q1 - q0);
+                        let explained = roots.iter().any(|&(ru, rq)| {
+                            ru >= u0 - wu && ru <= u1 + wu && rq >= q0 - wq && rq <= q1 + wq
+                        }) || low.iter().any(|&(r, c)| c == ci && r.abs_diff(ri) <= 1);
+                        if explained {
                             continue;
                         }
-                        let u = 0.5 * (us[ci] + us[ci + 1]);
-                        let q = 0.5 * (rows[ri] + rows[ri + 1]);
-                        let (res, went_low) = newton(pb, ch, u, q);
-                        if went_low || res.is_some() {
-                            done.push((ri, ci));
+                        let nsw0 = NSW.load(std::sync::atomic::Ordering::Relaxed);
+                        let (res, went_low) = newton(pb, ch, 0.5 * (u0 + u1), 0.5 * (q0 + q1));
+                        if std::env::var("REFDBG2").is_ok() {
+                            eprintln!("seed {ch:?} sense={sense} u={} q={} -> {:?} low={went_low} nsw={}", 0.5 * (u0 + u1), 0.5 * (q0 + q1), res.as_ref().map(|r| (r.u, r.q, r.ev.cost)), NSW.load(std::sync::atomic::Ordering::Relaxed) - nsw0);
+                        }
+                        if went_low {
+                            low.push((ri, ci));
                         }
                         if let Some(r) = res {
+                            roots.push((r.u, r.q));
                             accept(pb, &r.ev, r.n, sense, r.d0, r.a, out);
                         }
                     }
@@ -1052,6 +1119,8 @@ pub mod smooth {
         d0: f64,
         n: usize,
         a: f64,
+        u: f64,
+        q: f64,
     }
 
     /// Damped Newton on (u, q) in a chart, Jacobian by finite differences. Returns the root if
@@ -1063,7 +1132,8 @@ pub mod smooth {
             let (d0, n) = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
             let ev = eval(pb, sw, d0, n, None)?;
             let f = (ev.z - pb.z0) * (1.0 / pb.r0);
-            Some((f, Root { ev, d0, n, a: sw.a() }))
+            let (a, q) = (sw.a(), 0.0);
+            Some((f, Root { ev, d0, n, a, u, q }))
         };
         let resid = |q: f64, u: f64| -> Option<(Cx, Root, Swing)> {
             if !(q > q_floor && q <= Q_MAX) {
@@ -1117,6 +1187,7 @@ pub mod smooth {
             }
         }
         let ok = f.abs() < 1e-10;
+        root.q = q;
         (ok.then_some(root), !ok && q <= q_floor + 0.5)
     }
 }
@@ -1295,4 +1366,20 @@ pub fn debug_eval(p: &RefProblem, d0: f64, a: f64, n: usize, sense: usize) -> Op
     let sw = smooth::Swing::Num(smooth::NumSwing::new(q)?);
     let e = smooth::eval(&pb, &sw, d0, n, None)?;
     Some(((e.z.re - pb.z0.re) / pb.r0, (e.z.im - pb.z0.im) / pb.r0, e.cost, e.tf))
+}
+pub static HCAP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0x3FF8000000000000);
+/// DEV ONLY
+pub fn debug_swing(q: f64, d: f64) -> (f64, f64, f64, f64, usize) {
+    let sw = smooth::NumSwing::new(q).unwrap();
+    if std::env::var("REFDBG").is_ok() { sw.dump(); }
+    let n = sw.nsteps();
+    let qq = smooth::Swing::Num(sw).at(d);
+    (qq.s, qq.w.re, qq.w.im, qq.p, n)
+}
+/// DEV ONLY
+pub fn debug_sep(q: f64, d: f64) -> (f64, f64, f64, f64) {
+    let (big_a, _, _) = smooth::a_of_q(q);
+    let (_, a, _) = smooth::a_of_q(q);
+    let qq = smooth::Swing::Sep { l: (4.0 / big_a).ln(), a }.at(d);
+    (qq.s, qq.w.re, qq.w.im, qq.p)
 }

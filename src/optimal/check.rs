@@ -9,16 +9,17 @@
 //! `c = sigma lambda sqrt(cos a - cos D)` (saturated), leg by leg at the returned leg durations:
 //! that law is stable in the flight (it contracts onto the extremal), where integrating the
 //! state-costate system forward would amplify rounding like `exp(layer ratio)`. At a turning
-//! point that law has a second solution (stay there: `sqrt(0) = 0`), so each leg starts with a
-//! short lead flown by the costate law `c = -mu_theta v_u / (2 beta R_c)`, which leaves the
-//! turning point as the pendulum does; the lead is at most `1 / (lambda v_u / R_c)`, the layer's
-//! own time scale, so the costate law's instability grows rounding by at most `e` there.
+//! point that law has a second solution (stay there: `sqrt(0) = 0`) and is not smooth, so each
+//! leg starts and ends with a short stretch flown by the costate law
+//! `c = -mu_theta v_u / (2 beta R_c)`, smooth through a turning point; each stretch is at most
+//! `1 / (lambda v_u / R_c)`, the layer's own time scale, so the costate law's instability grows
+//! rounding by at most `e` there.
 
 use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
 use crate::frames::RelativeState;
 use crate::problem::Params;
-use crate::sim::integrators::{dopri5, State, StopReason, Tolerances, Trajectory};
+use crate::sim::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
 use nalgebra::Vector5;
 use std::f64::consts::TAU;
 
@@ -27,7 +28,7 @@ use std::f64::consts::TAU;
 /// `FLIGHT_RTOL`, so an honest answer ends ~1e-9 R0 away; a wrong extremal misses by far more
 /// than 1e-6 R0 (a turn radius, typically).
 pub const CHECK_REL_TOL: f64 = 1e-6;
-const FLIGHT_RTOL: f64 = 1e-10;
+const FLIGHT_RTOL: f64 = 1e-9;
 
 /// What the flight found. Every number comes from the flight, none from the solver.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -125,6 +126,11 @@ impl Law {
         -2.0 * p.control_weight * p.turn_radius_m * c_u / p.uav_speed_mps
     }
 
+    /// The law can meet the hard bound.
+    pub fn saturates(&self) -> bool {
+        matches!(self.control, Control::Extremal { hard: true, .. })
+    }
+
     fn saturate(&self, c: f64) -> f64 {
         match self.control {
             Control::Extremal { hard: true, .. } => c.clamp(-1.0, 1.0),
@@ -146,7 +152,8 @@ impl Law {
         }
     }
 
-    /// Each leg split into its costate-flown lead and the rest.
+    /// Each leg split into a costate-flown lead, the heading law, and a costate-flown tail (both
+    /// turning points are where the heading law is a square root).
     fn segments(&self, p: &Params) -> Vec<(Leg, f64, bool)> {
         let lead = match self.control {
             Control::Extremal { lambda, .. } if p.control_weight > 0.0 => {
@@ -158,7 +165,11 @@ impl Law {
             .iter()
             .flat_map(|l| {
                 let lead = lead.min(0.05 * l.duration_s);
-                [(*l, lead, true), (*l, l.duration_s - lead, false)]
+                [
+                    (*l, lead, true),
+                    (*l, l.duration_s - 2.0 * lead, false),
+                    (*l, lead, true),
+                ]
             })
             .filter(|&(_, d, _)| d > 0.0)
             .collect()
@@ -206,6 +217,8 @@ pub fn fly(
     let (sin_c, cos_c) = tc.sin_cos();
     let a = 1e-10 * s.range_m();
     let mut y = Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
+    // The costate's scale: mu_theta at |c| = 1.
+    let mu_scale = 2.0 * p.control_weight.max(1e-300) * p.turn_radius_m / vu;
     let mut t0 = 0.0;
     let mut h_max: f64 = 0.0;
     let mut out = Vec::new();
@@ -222,29 +235,56 @@ pub fn fly(
         };
         let tol = Tolerances {
             rtol: FLIGHT_RTOL,
-            atol: Vector5::new(a, a, 1e-12, 1e-12, 1e-14 * (1.0 + law.initial_costate.abs())),
+            // mu_theta decays with the control: resolve it to FLIGHT_RTOL of its initial size,
+            // not relative to its own vanishing value (that would set the step in the tail).
+            atol: Vector5::new(a, a, FLIGHT_RTOL, 1e-12, FLIGHT_RTOL * mu_scale),
             max_step: duration_s / 4.0,
             max_steps: 100_000,
         };
-        let tr = dopri5(&f, t0, y, t0 + duration_s, &tol, &[], true);
-        if tr.stop != StopReason::End {
-            let bad = Residuals {
-                miss_m: f64::MAX,
-                cost_error: f64::MAX,
-                hamiltonian: f64::MAX,
-                terminal_control: f64::MAX,
-            };
-            return (bad, out);
-        }
-        h_max = tr.nodes.iter().map(|(_, z)| hamiltonian(z)).fold(h_max, f64::max);
-        y = tr.last().1;
-        if keep {
-            out.push(Segment {
-                start_s: t0,
-                leg,
-                from_costate,
-                trajectory: tr,
-            });
+        // Where the control leaves or meets the bound its derivative jumps: stop there and
+        // start a fresh step, rather than let one step straddle the kink.
+        let unsat = |z: &State<5>| {
+            if from_costate {
+                (z[4] * vu / (2.0 * p.control_weight * p.turn_radius_m)).abs()
+            } else {
+                law.unsaturated(leg.sign, z[2] - tc).abs()
+            }
+        };
+        let saturation = |_t: f64, z: &State<5>, _dz: &State<5>| unsat(z) - 1.0;
+        let kinks = [
+            Event {
+                g: &saturation,
+                direction: 1.0,
+            },
+            Event {
+                g: &saturation,
+                direction: -1.0,
+            },
+        ];
+        let events: &[Event<5>] = if law.saturates() { &kinks } else { &[] };
+        let (t_end, mut t) = (t0 + duration_s, t0);
+        while t < t_end {
+            let tr = dopri5(&f, t, y, t_end, &tol, events, true);
+            let stuck = tr.last().0 <= t;
+            if stuck || !matches!(tr.stop, StopReason::End | StopReason::Event(_)) {
+                let bad = Residuals {
+                    miss_m: f64::MAX,
+                    cost_error: f64::MAX,
+                    hamiltonian: f64::MAX,
+                    terminal_control: f64::MAX,
+                };
+                return (bad, out);
+            }
+            h_max = tr.nodes.iter().map(|(_, z)| hamiltonian(z)).fold(h_max, f64::max);
+            (t, y) = tr.last();
+            if keep {
+                out.push(Segment {
+                    start_s: tr.nodes[0].0,
+                    leg,
+                    from_costate,
+                    trajectory: tr,
+                });
+            }
         }
         t0 += duration_s;
     }

@@ -68,6 +68,52 @@ pub fn carlson_rd(x: f64, y: f64, z: f64) -> f64 {
     }
 }
 
+/// `(R_F(x, y, z), R_D(x, y, z))` from one duplication sequence: both use the same `lambda`
+/// steps, so the pair costs one `R_D`. Stops when both truncations are within their tolerance.
+pub fn carlson_rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
+    const C1: f64 = 3.0 / 14.0;
+    const C2: f64 = 1.0 / 6.0;
+    const C3: f64 = 9.0 / 22.0;
+    const C4: f64 = 3.0 / 26.0;
+    const C5: f64 = 0.25 * C3;
+    const C6: f64 = 1.5 * C4;
+    let (mut x, mut y, mut z) = (x, y, z);
+    let (mut sum, mut fac) = (0.0, 1.0);
+    loop {
+        let (sx, sy, sz) = (x.sqrt(), y.sqrt(), z.sqrt());
+        let lambda = sx * (sy + sz) + sy * sz;
+        sum += fac / (sz * (z + lambda));
+        fac *= 0.25;
+        x = 0.25 * (x + lambda);
+        y = 0.25 * (y + lambda);
+        z = 0.25 * (z + lambda);
+        let mf = (x + y + z) / 3.0;
+        let md = 0.2 * (x + y + 3.0 * z);
+        let (fx, fy, fz) = ((mf - x) / mf, (mf - y) / mf, (mf - z) / mf);
+        let (dx, dy, dz) = ((md - x) / md, (md - y) / md, (md - z) / md);
+        let done = (fx.abs().max(fy.abs()).max(fz.abs()) <= RF_ERRTOL
+            && dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL)
+            || !md.is_finite();
+        if done {
+            let e2 = fx * fy - fz * fz;
+            let e3 = fx * fy * fz;
+            let rf = (1.0 + (e2 / 24.0 - 0.1 - 3.0 / 44.0 * e3) * e2 + e3 / 14.0) / mf.sqrt();
+            let ea = dx * dy;
+            let eb = dz * dz;
+            let ec = ea - eb;
+            let ed = ea - 6.0 * eb;
+            let ee = ed + ec + ec;
+            let rd = 3.0 * sum
+                + fac
+                    * (1.0
+                        + ed * (-C1 + C5 * ed - C6 * dz * ee)
+                        + dz * (C2 * ee + dz * (-C3 * ec + dz * C4 * ea)))
+                    / (md * md.sqrt());
+            return (rf, rd);
+        }
+    }
+}
+
 /// Incomplete Legendre integrals `F(phi, k)` and `E(phi, k)` for `phi` in `[0, pi/2]`, given as
 /// `sin phi`, `cos^2 phi` and `Delta^2 = 1 - k^2 sin^2 phi` (the callers know these without
 /// cancellation), and `k^2`.
@@ -75,8 +121,7 @@ pub fn legendre_fe(sin_phi: f64, cos2_phi: f64, delta2: f64, k2: f64) -> (f64, f
     if sin_phi == 0.0 {
         return (0.0, 0.0);
     }
-    let rf = carlson_rf(cos2_phi, delta2, 1.0);
-    let rd = carlson_rd(cos2_phi, delta2, 1.0);
+    let (rf, rd) = carlson_rf_rd(cos2_phi, delta2, 1.0);
     let s3 = sin_phi * sin_phi * sin_phi;
     (sin_phi * rf, sin_phi * rf - k2 / 3.0 * s3 * rd)
 }
@@ -123,6 +168,15 @@ mod tests {
         // R_F(x, x, x) = x^(-1/2), R_D(x, x, x) = x^(-3/2).
         assert!((carlson_rf(4.0, 4.0, 4.0) - 0.5).abs() < 1e-16);
         assert!((carlson_rd(4.0, 4.0, 4.0) - 0.125).abs() < 1e-16);
+    }
+
+    #[test]
+    fn the_pair_matches_the_single_integrals() {
+        for &(x, y, z) in &[(0.0, 0.3, 1.0), (0.2, 1e-12, 1.0), (1.0, 2.0, 3.0), (0.0, 1e-30, 1.0)] {
+            let (f, d) = carlson_rf_rd(x, y, z);
+            assert!((f - carlson_rf(x, y, z)).abs() <= 1e-15 * f, "{x} {y} {z}");
+            assert!((d - carlson_rd(x, y, z)).abs() <= 1e-15 * d, "{x} {y} {z}");
+        }
     }
 
     #[test]

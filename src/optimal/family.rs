@@ -416,7 +416,7 @@ mod tests {
                     // 1e-13): 1e-8 R0 bounds the flight's error, not the closed form's.
                     let err = (pos - e.miss_m).norm();
                     assert!(err < 1e-8 * s.range_m(), "{b:?} beta {beta} hard {hard} u {u:?}: {err}");
-                    assert!((cost - e.cost).abs() < 1e-8 * cost, "{b:?}: {cost} vs {}", e.cost);
+                    assert!((cost - e.cost).abs() < 1e-8 * cost, "{b:?} beta {beta} hard {hard} u {u:?}: {cost} vs {}", e.cost);
                 }
             }
         }

@@ -36,8 +36,10 @@
 //! range), so the minimum over candidates can only err by missing an extremal.
 #![allow(dead_code)]
 
+use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 use std::ops::{Add, Mul, Sub};
+use std::rc::Rc;
 
 /// A problem in the relative frame (x-axis along the carrier velocity, origin at the UAV).
 #[derive(Debug, Clone, Copy)]
@@ -1012,9 +1014,11 @@ pub mod smooth {
         // grid_main[sense][row][col], grid_strip[sense][strip][row][j]: scaled residuals.
         let mut grid_main = vec![vec![vec![None; ncol]; rows.len()]; 2];
         let mut grid_strip = vec![vec![vec![vec![None; nj + 1]; rows.len()]; strips.len()]; 2];
+        let mut swings: SwingCache = HashMap::new();
         for (ri, &q) in rows.iter().enumerate() {
-            let Some(ns) = NumSwing::new(q) else { continue };
-            let sw = Swing::Num(ns);
+            let Some(sw) = swing_at(&mut swings, q) else {
+                continue;
+            };
             let (a, cos_a) = (sw.a(), sw.cos_a());
             // The half swing at min(D0, 2pi - D0): xi_i and xi_{nn-1-i} share it.
             let half: Vec<Q> = (0..nn / 2)
@@ -1062,10 +1066,7 @@ pub mod smooth {
                 charts.push((ch, &grid_strip[sense][k], (0..=nj).map(strip_t).collect()));
             }
             for (ch, g, us) in charts {
-                // Roots found (chart coordinates): a cell holding one, or next to it, is
-                // explained. Seeds that ran into the separatrix regime mark their column.
-                let mut roots: Vec<(f64, f64)> = Vec::new();
-                let mut low: Vec<(usize, usize)> = Vec::new();
+                let mut seeds: Vec<Seed> = Vec::new();
                 for ri in 0..rows.len() - 1 {
                     for ci in 0..us.len() - 1 {
                         let corners = [
@@ -1077,39 +1078,169 @@ pub mod smooth {
                         let Some(cs) = corners.into_iter().collect::<Option<Vec<Cx>>>() else {
                             continue;
                         };
-                        let mixed = |f: fn(&Cx) -> f64| {
-                            cs.iter().any(|c| f(c) <= 0.0) && cs.iter().any(|c| f(c) >= 0.0)
-                        };
-                        if !(mixed(|c| c.re) && mixed(|c| c.im)) {
-                            continue;
-                        }
-                        let (u0, u1) = (us[ci], us[ci + 1]);
-                        let (q0, q1) = (rows[ri], rows[ri + 1]);
-                        let (wu, wq) = (u1 - u0, q1 - q0);
-                        let explained = roots.iter().any(|&(ru, rq)| {
-                            ru >= u0 - wu && ru <= u1 + wu && rq >= q0 - wq && rq <= q1 + wq
-                        }) || low.iter().any(|&(r, c)| c == ci && r.abs_diff(ri) <= 1);
-                        if explained {
-                            continue;
-                        }
-                        let nsw0 = NSW.load(std::sync::atomic::Ordering::Relaxed);
-                        let (res, went_low) = newton(pb, ch, 0.5 * (u0 + u1), 0.5 * (q0 + q1));
-                        if std::env::var("REFDBG2").is_ok() {
-                            eprintln!("seed {ch:?} sense={sense} u={} q={} -> {:?} low={went_low} nsw={}", 0.5 * (u0 + u1), 0.5 * (q0 + q1), res.as_ref().map(|r| (r.u, r.q, r.ev.cost)), NSW.load(std::sync::atomic::Ordering::Relaxed) - nsw0);
-                        }
-                        if went_low {
-                            low.push((ri, ci));
-                        }
-                        if let Some(r) = res {
-                            roots.push((r.u, r.q));
-                            accept(pb, &r.ev, r.n, sense, r.d0, r.a, out);
-                        }
+                        let cell = [us[ci], us[ci + 1], rows[ri], rows[ri + 1]];
+                        let c4 = [cs[0], cs[1], cs[2], cs[3]];
+                        refine(pb, ch, cell, c4, 0, &mut swings, &mut seeds);
+                    }
+                }
+                // Newton from each seed, unless a root already found lies in or next to its
+                // cell. Seeds that ran into the separatrix regime mark their column.
+                let mut roots: Vec<(f64, f64)> = Vec::new();
+                let mut low: Vec<[f64; 4]> = Vec::new();
+                for sd in seeds {
+                    let [u0, u1, q0, q1] = sd.cell;
+                    let (wu, wq) = (u1 - u0, q1 - q0);
+                    let explained = roots.iter().any(|&(ru, rq)| {
+                        ru >= u0 - wu && ru <= u1 + wu && rq >= q0 - wq && rq <= q1 + wq
+                    }) || low.iter().any(|l| {
+                        sd.u >= l[0] && sd.u <= l[1] && sd.q >= l[2] - wq && sd.q <= l[3] + wq
+                    });
+                    if explained || sd.iters == 0 {
+                        continue;
+                    }
+                    let nsw0 = NSW.load(std::sync::atomic::Ordering::Relaxed);
+                    let (res, went_low) = newton(pb, ch, sd.u, sd.q, sd.iters);
+                    if std::env::var("REFDBG2").is_ok() {
+                        eprintln!("seed {ch:?} sense={sense} u={} q={} it={} -> {:?} low={went_low} nsw={}", sd.u, sd.q, sd.iters, res.as_ref().map(|r| (r.u, r.q, r.ev.cost)), NSW.load(std::sync::atomic::Ordering::Relaxed) - nsw0);
+                    }
+                    if went_low {
+                        low.push(sd.cell);
+                    }
+                    if let Some(r) = res {
+                        roots.push((r.u, r.q));
+                        accept(pb, &r.ev, r.n, sense, r.d0, r.a, out);
                     }
                 }
             }
         }
     }
 
+    /// A Newton start: chart point, iteration budget, and the grid cell it came from.
+    struct Seed {
+        u: f64,
+        q: f64,
+        iters: usize,
+        cell: [f64; 4],
+    }
+
+    /// Swings by row (q's bit pattern), shared by the grid, its refinement and both senses.
+    type SwingCache = HashMap<u64, Option<Rc<Swing>>>;
+
+    fn swing_at(cache: &mut SwingCache, q: f64) -> Option<Rc<Swing>> {
+        cache
+            .entry(q.to_bits())
+            .or_insert_with(|| NumSwing::new(q).map(|n| Rc::new(Swing::Num(n))))
+            .clone()
+    }
+
+    /// Scaled residual at one chart point.
+    fn resid_at(pb: &Pb, ch: Chart, u: f64, q: f64, cache: &mut SwingCache) -> Option<Cx> {
+        let sw = swing_at(cache, q)?;
+        let (d0, n) = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
+        let e = eval(pb, &sw, d0, n, None)?;
+        Some((e.z - pb.z0) * (1.0 / pb.r0))
+    }
+
+    /// Largest spread of corner residuals (in units of the range) a cell may have and still be
+    /// trusted to its bilinear model; coarser cells are split, up to MAX_DEPTH times.
+    const SPREAD: f64 = 0.3;
+    const MAX_DEPTH: usize = 3;
+
+    /// Seeds from one cell [u0, u1, q0, q1] with corner residuals [F00, F10, F01, F11]:
+    /// quadtree refinement where the residual varies too much for a bilinear model.
+    fn refine(
+        pb: &Pb,
+        ch: Chart,
+        cell: [f64; 4],
+        c: [Cx; 4],
+        depth: usize,
+        cache: &mut SwingCache,
+        seeds: &mut Vec<Seed>,
+    ) {
+        if !near_hull(c) {
+            return;
+        }
+        let [u0, u1, q0, q1] = cell;
+        let spread = (0..4)
+            .flat_map(|i| (0..4).map(move |j| (i, j)))
+            .map(|(i, j)| (c[i] - c[j]).abs())
+            .fold(0.0, f64::max);
+        if spread > SPREAD && depth < MAX_DEPTH {
+            let (um, qm) = (0.5 * (u0 + u1), 0.5 * (q0 + q1));
+            let pts = [(um, q0), (u0, qm), (um, qm), (u1, qm), (um, q1)];
+            let v: Vec<Option<Cx>> = pts
+                .iter()
+                .map(|&(u, q)| resid_at(pb, ch, u, q, cache))
+                .collect();
+            if let [Some(b), Some(l), Some(m), Some(r), Some(t)] = v[..] {
+                let kids = [
+                    ([u0, um, q0, qm], [c[0], b, l, m]),
+                    ([um, u1, q0, qm], [b, c[1], m, r]),
+                    ([u0, um, qm, q1], [l, m, c[2], t]),
+                    ([um, u1, qm, q1], [m, r, t, c[3]]),
+                ];
+                for (kc, kv) in kids {
+                    refine(pb, ch, kc, kv, depth + 1, cache, seeds);
+                }
+                return;
+            }
+        }
+        // Seed at the root of the cell's bilinear model if it has one near the cell (full
+        // Newton budget), else at the centre (short budget: the hull may hold 0 only through
+        // curvature).
+        let (wu, wq) = (u1 - u0, q1 - q0);
+        let (u, q, iters) = match bilinear_root(c) {
+            Some((al, be)) => (u0 + al * wu, q0 + be * wq, 25),
+            None => (0.5 * (u0 + u1), 0.5 * (q0 + q1), WEAK.load(std::sync::atomic::Ordering::Relaxed)),
+        };
+        seeds.push(Seed { u, q, iters, cell });
+    }
+
+    /// Whether 0 lies in, or near, the convex hull of a cell's corner residuals: the image of
+    /// a cell under a bilinear map lies in that hull; the margin (a fifth of the corners'
+    /// spread) allows for curvature.
+    fn near_hull(c: [Cx; 4]) -> bool {
+        let mut ang: Vec<f64> = c.iter().map(|p| p.im.atan2(p.re)).collect();
+        ang.sort_by(f64::total_cmp);
+        let gap = (0..4)
+            .map(|i| if i < 3 { ang[i + 1] - ang[i] } else { ang[0] + TAU - ang[3] })
+            .fold(0.0, f64::max);
+        if gap <= PI || c.iter().any(|p| p.abs() == 0.0) {
+            return true;
+        }
+        let mut spread: f64 = 0.0;
+        let mut dist = f64::INFINITY;
+        for i in 0..4 {
+            for j in i + 1..4 {
+                let (p, d) = (c[i], c[j] - c[i]);
+                spread = spread.max(d.abs());
+                let t = if d.norm2() > 0.0 { (-p.dot(d) / d.norm2()).clamp(0.0, 1.0) } else { 0.0 };
+                dist = dist.min((p + d * t).abs());
+            }
+        }
+        dist <= 0.2 * spread
+    }
+
+    /// Root (alpha, beta) in [-0.5, 1.5]^2 of the bilinear interpolant of corner values
+    /// [F00, F10, F01, F11] (alpha along the first index), by a few Newton steps.
+    fn bilinear_root(c: [Cx; 4]) -> Option<(f64, f64)> {
+        let (a, b, cc, d) = (c[0], c[1] - c[0], c[2] - c[0], c[3] - c[2] - c[1] + c[0]);
+        let (mut al, mut be) = (0.5, 0.5);
+        for _ in 0..8 {
+            let f = a + b * al + cc * be + d * (al * be);
+            let ja = b + d * be;
+            let jb = cc + d * al;
+            let [da, db] = solve2(ja.re, jb.re, ja.im, jb.im, [-f.re, -f.im])?;
+            al += da;
+            be += db;
+        }
+        let f = a + b * al + cc * be + d * (al * be);
+        let scale = c.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        (f.abs() <= 1e-6 * scale && (-0.5..=1.5).contains(&al) && (-0.5..=1.5).contains(&be))
+            .then_some((al, be))
+    }
+
+    pub static WEAK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(8);
     pub static NSW: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     pub static NNEWT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     pub static NSTEPS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -1125,7 +1256,7 @@ pub mod smooth {
 
     /// Damped Newton on (u, q) in a chart, Jacobian by finite differences. Returns the root if
     /// it converged, and whether it stopped by heading into the separatrix regime.
-    fn newton(pb: &Pb, ch: Chart, mut u: f64, mut q: f64) -> (Option<Root>, bool) {
+    fn newton(pb: &Pb, ch: Chart, mut u: f64, mut q: f64, iters: usize) -> (Option<Root>, bool) {
         NNEWT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let q_floor = Q_LOW - 1.5;
         let at = |sw: &Swing, u: f64| -> Option<(Cx, Root)> {
@@ -1146,7 +1277,7 @@ pub mod smooth {
         let Some((mut f, mut root, mut sw)) = resid(q, u) else {
             return (None, false);
         };
-        for _ in 0..30 {
+        for _ in 0..iters {
             if f.abs() < 1e-13 {
                 break;
             }
@@ -1167,7 +1298,7 @@ pub mod smooth {
             // Damping: halve until the residual drops (and the point stays valid).
             let mut lam = 1.0;
             let mut next = None;
-            for _ in 0..12 {
+            for _ in 0..8 {
                 let (nu, nq) = (u + lam * du, (q + lam * dq).min(Q_MAX));
                 if let Some(r) = resid(nq, nu) {
                     if r.0.abs() < f.abs() {

@@ -261,9 +261,13 @@ pub fn fly(
                 direction: -1.0,
             },
         ];
-        let events: &[Event<5>] = if law.saturates() { &kinks } else { &[] };
+        // A few restarts cover every kink an extremal has (a saturated arc has two ends); past
+        // that the control is grazing the bound and the steps go on without stopping.
+        let mut restarts = 0;
         let (t_end, mut t) = (t0 + duration_s, t0);
         while t < t_end {
+            let events: &[Event<5>] = if law.saturates() && restarts < 4 { &kinks } else { &[] };
+            restarts += 1;
             let tr = dopri5(&f, t, y, t_end, &tol, events, true);
             let stuck = tr.last().0 <= t;
             if stuck || !matches!(tr.stop, StopReason::End | StopReason::Event(_)) {

@@ -10,12 +10,18 @@
 /// truncated series then errs by about `ERRTOL^6 / 4` (~6e-17 for `R_F`, Carlson 1995 eq 2.2).
 const RF_ERRTOL: f64 = 0.0025;
 const RD_ERRTOL: f64 = 0.0015;
+/// Each duplication quarters the arguments' spread relative to their mean once they are of one
+/// order, and takes the square root of their ratio before: 60 cover every ratio a double holds
+/// (two zero arguments, where the integrals diverge, would otherwise never stop).
+const MAX_DUPLICATIONS: usize = 60;
 
 /// `R_F(x, y, z) = 1/2 integral_0^inf dt / sqrt((t+x)(t+y)(t+z))`, for `x, y, z >= 0` with at
 /// most one of them zero.
 pub fn carlson_rf(x: f64, y: f64, z: f64) -> f64 {
     let (mut x, mut y, mut z) = (x, y, z);
+    let mut n = 0;
     loop {
+        n += 1;
         let (sx, sy, sz) = (x.sqrt(), y.sqrt(), z.sqrt());
         let lambda = sx * (sy + sz) + sy * sz;
         x = 0.25 * (x + lambda);
@@ -23,7 +29,7 @@ pub fn carlson_rf(x: f64, y: f64, z: f64) -> f64 {
         z = 0.25 * (z + lambda);
         let mean = (x + y + z) / 3.0;
         let (dx, dy, dz) = ((mean - x) / mean, (mean - y) / mean, (mean - z) / mean);
-        if dx.abs().max(dy.abs()).max(dz.abs()) <= RF_ERRTOL || !mean.is_finite() {
+        if dx.abs().max(dy.abs()).max(dz.abs()) <= RF_ERRTOL || !mean.is_finite() || n >= MAX_DUPLICATIONS {
             let e2 = dx * dy - dz * dz;
             let e3 = dx * dy * dz;
             return (1.0 + (e2 / 24.0 - 0.1 - 3.0 / 44.0 * e3) * e2 + e3 / 14.0) / mean.sqrt();
@@ -42,7 +48,9 @@ pub fn carlson_rd(x: f64, y: f64, z: f64) -> f64 {
     const C6: f64 = 1.5 * C4;
     let (mut x, mut y, mut z) = (x, y, z);
     let (mut sum, mut fac) = (0.0, 1.0);
+    let mut n = 0;
     loop {
+        n += 1;
         let (sx, sy, sz) = (x.sqrt(), y.sqrt(), z.sqrt());
         let lambda = sx * (sy + sz) + sy * sz;
         sum += fac / (sz * (z + lambda));
@@ -52,7 +60,7 @@ pub fn carlson_rd(x: f64, y: f64, z: f64) -> f64 {
         z = 0.25 * (z + lambda);
         let mean = 0.2 * (x + y + 3.0 * z);
         let (dx, dy, dz) = ((mean - x) / mean, (mean - y) / mean, (mean - z) / mean);
-        if dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL || !mean.is_finite() {
+        if dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL || !mean.is_finite() || n >= MAX_DUPLICATIONS {
             let ea = dx * dy;
             let eb = dz * dz;
             let ec = ea - eb;
@@ -79,7 +87,9 @@ pub fn carlson_rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
     const C6: f64 = 1.5 * C4;
     let (mut x, mut y, mut z) = (x, y, z);
     let (mut sum, mut fac) = (0.0, 1.0);
+    let mut n = 0;
     loop {
+        n += 1;
         let (sx, sy, sz) = (x.sqrt(), y.sqrt(), z.sqrt());
         let lambda = sx * (sy + sz) + sy * sz;
         sum += fac / (sz * (z + lambda));
@@ -93,7 +103,8 @@ pub fn carlson_rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
         let (dx, dy, dz) = ((md - x) / md, (md - y) / md, (md - z) / md);
         let done = (fx.abs().max(fy.abs()).max(fz.abs()) <= RF_ERRTOL
             && dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL)
-            || !md.is_finite();
+            || !md.is_finite()
+            || n >= MAX_DUPLICATIONS;
         if done {
             let e2 = fx * fy - fz * fz;
             let e3 = fx * fy * fz;

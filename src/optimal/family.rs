@@ -99,10 +99,11 @@ pub struct Endpoint {
 /// The pendulum of one `(a, lambda)`: its turning points, saturation, and the elliptic
 /// integrals `Q(D) = integral_a^D (1, cos D, sin D, beta c^2) dt` along the unfolded leg.
 struct Pendulum {
-    /// `a` and `cos(a/2)`.
+    /// `a`, `sin(a/2)`, `cos(a/2)`, `ln sin(a/2)`, `cos a`.
     a: f64,
+    sa: f64,
     ca: f64,
-    /// `cos a`.
+    ln_sa: f64,
     cos_a: f64,
     lambda: f64,
     /// `R_c / v_u`, seconds per radian at `|c| = 1`.
@@ -111,13 +112,13 @@ struct Pendulum {
     beta: f64,
     /// Start of the saturated arc (`pi` when the bound is never reached).
     d_sat: f64,
-    /// `sqrt(2) K(cos(a/2))` and `sqrt(2) (K - 2 E)`: the unsaturated kernel's integrals
-    /// `integral_a^pi (1, cos D) dD / sqrt(cos a - cos D)`.
-    full: (f64, f64),
+    /// `G(pi)`, the kernel's integrals over the half swing (see `from_turning_point`).
+    full: [f64; 3],
 }
 
-/// Below this `sin(a/2)` the complete integrals take their asymptotic forms
-/// `K = ln(4 / sin(a/2))`, `E = 1`, exact to `O(sin^2(a/2) ln)`, < 1e-17 here.
+/// Below this `sin(a/2)` the integrals take their small-`a` forms, exact to
+/// `O(sin^2(a/2) ln sin(a/2))`, below 1e-16 here: the elliptic integrals' logarithmic
+/// divergence as `a -> 0` is then carried by `ln sin(a/2)`, computed from `z` without underflow.
 const ASYMPTOTIC_SIN_HALF: f64 = 1e-9;
 
 impl Pendulum {
@@ -126,33 +127,36 @@ impl Pendulum {
         let t2 = t * t;
         let sa = 2.0 * t / (1.0 + t2);
         let ca = (1.0 - t2) / (1.0 + t2);
-        let a = 4.0 * t.atan();
         let lambda = (m_vu / beta).sqrt();
-        let (k, e) = if sa < ASYMPTOTIC_SIN_HALF {
-            // ln sin(a/2) from z itself: sin(a/2) = 2 e^z / (1 + e^2z).
-            let ln_sa = std::f64::consts::LN_2 + z - t2.ln_1p();
-            (2.0 * std::f64::consts::LN_2 - ln_sa, 1.0)
-        } else {
-            let (k, e) = legendre_fe(1.0, 0.0, sa * sa, ca * ca);
-            (k, e)
-        };
         let sat2 = sa * sa + 0.5 / (lambda * lambda);
         let d_sat = if hard_bound && sat2 < 1.0 {
             2.0 * sat2.sqrt().asin()
         } else {
             PI
         };
-        Self {
-            a,
+        let mut pend = Self {
+            a: 4.0 * t.atan(),
+            sa,
             ca,
+            // sin(a/2) = 2 e^z / (1 + e^2z)
+            ln_sa: std::f64::consts::LN_2 + z - t2.ln_1p(),
             cos_a: ca * ca - sa * sa,
             lambda,
             s_per_rad,
             m_vu,
             beta,
             d_sat,
-            full: (SQRT_2 * k, SQRT_2 * (k - 2.0 * e)),
-        }
+            full: [0.0; 3],
+        };
+        pend.full = if sa < ASYMPTOTIC_SIN_HALF {
+            pend.small_a(PI)
+        } else {
+            // sqrt(2) (K, K - 2E) with modulus cos(a/2).
+            let (k, e) = legendre_fe(1.0, 0.0, sa * sa, ca * ca);
+            let (g0, g1) = (SQRT_2 * k, SQRT_2 * (k - 2.0 * e));
+            [g0, g1, pend.cos_a * g0 - g1]
+        };
+        pend
     }
 
     /// `cos a - cos D` without cancellation.
@@ -160,26 +164,65 @@ impl Pendulum {
         (2.0 * (0.5 * (d - self.a)).sin() * (0.5 * (d + self.a)).sin()).max(0.0)
     }
 
-    /// `integral_d^pi (1, cos D) dD / sqrt(cos a - cos D)` for `d` in `[a, pi]`: with
-    /// `cos(D/2) = cos(a/2) sin(phi)` it is `sqrt(2) (F, F - 2E)(phi_d | cos^2(a/2))`.
-    fn tail(&self, d: f64) -> (f64, f64) {
-        let sin_phi = ((0.5 * d).cos() / self.ca).clamp(0.0, 1.0);
+    /// `G(d)` for `sin(a/2) -> 0`: with `s = sin(D/2)`,
+    /// `G0 = sqrt 2 integral ds / (sqrt(1 - s^2) sqrt(s^2 - sin^2(a/2)))
+    ///     = sqrt 2 (acosh(s / sin(a/2)) + ln(2 / (1 + cos(d/2))))`,
+    /// `G2 = 2 sqrt 2 (1 - cos(d/2))`, `G1 = cos a G0 - G2`.
+    fn small_a(&self, d: f64) -> [f64; 3] {
+        let (sh, ch) = (0.5 * d).sin_cos();
+        let ratio = sh / self.sa;
+        let acosh = if ratio.is_finite() && ratio < 1e150 {
+            ratio.max(1.0).acosh()
+        } else {
+            std::f64::consts::LN_2 + sh.ln() - self.ln_sa
+        };
+        let g0 = SQRT_2 * (acosh + (2.0 / (1.0 + ch)).ln());
+        // 1 - cos(d/2) = 2 sin^2(d/4)
+        let g2 = 4.0 * SQRT_2 * (0.25 * d).sin().powi(2);
+        [g0, self.cos_a * g0 - g2, g2]
+    }
+
+    /// `G(d) = integral_a^d (1, cos D, sqrt(cos a - cos D)) dD / sqrt(cos a - cos D)` for `d` in
+    /// `[a, pi]`. With `cos(D/2) = cos(a/2) sin(phi)` the first two are
+    /// `sqrt 2 (K - F(phi), K - F(phi) - 2 (E - E(phi)))` (modulus `cos(a/2)`); near the turning
+    /// point (`phi > pi/4`) they are taken at the complementary amplitude `psi`,
+    /// `tan phi tan psi = 1 / sin(a/2)`, where `K - F(phi) = F(psi)` and
+    /// `E - E(phi) = E(psi) - cos^2(a/2) sin phi sin psi`, free of cancellation.
+    fn from_a(&self, d: f64) -> [f64; 3] {
+        if self.sa < ASYMPTOTIC_SIN_HALF {
+            return self.small_a(d);
+        }
         let ca2 = self.ca * self.ca;
+        let sin_phi = ((0.5 * d).cos() / self.ca).clamp(0.0, 1.0);
         let cos2_phi = (0.5 * self.gap(d) / ca2).min(1.0);
-        let half = (0.5 * d).sin();
-        let (f, e) = legendre_fe(sin_phi, cos2_phi, half * half, ca2);
-        (SQRT_2 * f, SQRT_2 * (f - 2.0 * e))
+        let (g0, g1) = if sin_phi * sin_phi >= 0.5 {
+            let sa2 = self.sa * self.sa;
+            let den = cos2_phi + sa2 * sin_phi * sin_phi;
+            let sin_psi = (cos2_phi / den).sqrt();
+            let (f, e) = legendre_fe(sin_psi, sa2 * sin_phi * sin_phi / den, sa2 / den, ca2);
+            (
+                SQRT_2 * f,
+                SQRT_2 * (f - 2.0 * e + 2.0 * ca2 * sin_phi * sin_psi),
+            )
+        } else {
+            let half = (0.5 * d).sin();
+            let (f, e) = legendre_fe(sin_phi, cos2_phi, half * half, ca2);
+            (self.full[0] - SQRT_2 * f, self.full[1] - SQRT_2 * (f - 2.0 * e))
+        };
+        [g0, g1, self.cos_a * g0 - g1]
     }
 
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
     fn from_turning_point(&self, d: f64) -> [f64; 4] {
         let u = d.min(self.d_sat);
-        let (t0, t1) = self.tail(u);
+        let [g0, g1, g2] = self.from_a(u);
         let scale = self.s_per_rad / self.lambda;
-        let time = scale * (self.full.0 - t0);
-        let cos = scale * (self.full.1 - t1);
-        let sin = scale * 2.0 * self.gap(u).sqrt();
-        let mut q = [time, cos, sin, self.m_vu * (self.cos_a * time - cos)];
+        let mut q = [
+            scale * g0,
+            scale * g1,
+            scale * 2.0 * self.gap(u).sqrt(),
+            self.m_vu * scale * g2,
+        ];
         if d > self.d_sat {
             // The saturated arc from d_sat to d, flown at |c| = 1.
             let (s1, c1) = d.sin_cos();
@@ -313,9 +356,10 @@ fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
     (u.log_tan_quarter_final_error - (0.25 * a_max).tan().ln()).min(0.0)
 }
 
-/// Newton's method on the two endpoint equations in `(theta_c, zeta)`, with a forward-difference
-/// Jacobian, a step bound and backtracking (`M > 0` may not hold across the whole step). A seed
-/// outside the heading constraint is first brought inside it.
+/// Newton's method on the two endpoint equations in `(theta_c, zeta)`: a forward-difference
+/// Jacobian, kept up to date by Broyden's rank-one updates while full steps succeed (one
+/// evaluation an iteration instead of three), a step bound and backtracking (`M > 0` may not hold
+/// across the whole step). A seed outside the heading constraint is first brought inside it.
 pub fn newton(
     p: &Params,
     s: &RelativeState,
@@ -323,12 +367,13 @@ pub fn newton(
     seed: Unknowns,
 ) -> Option<Converged> {
     let scale = 1.0 / s.range_m();
-    let eval = |tc: f64, zeta: f64| {
-        let u = unknowns_from_relative(s, branch, tc, zeta);
+    let eval = |x: &Vector2<f64>| {
+        let u = unknowns_from_relative(s, branch, x.x, x.y);
         endpoint(p, s, branch, &u).map(|e| (e.miss_m * scale, e, u))
     };
-    let (mut tc, mut zeta) = (seed.collision_heading_rad, relative_of(s, branch, &seed));
-    let (mut r, mut e, mut u) = eval(tc, zeta)?;
+    let mut x = Vector2::new(seed.collision_heading_rad, relative_of(s, branch, &seed));
+    let (mut r, mut e, mut u) = eval(&x)?;
+    let mut jac: Option<Matrix2<f64>> = None;
     for it in 0..40 {
         if r.amax() <= NEWTON_TOL {
             return Some(Converged {
@@ -338,30 +383,44 @@ pub fn newton(
                 iterations: it,
             });
         }
-        let ht = 1e-7;
-        let hz = 1e-7 * (1.0 + zeta.abs());
-        let (rt, _, _) = eval(tc + ht, zeta)?;
-        // Step inwards: zeta <= 0.
-        let (rz, _, _) = eval(tc, zeta - hz)?;
-        let jac = Matrix2::from_columns(&[(rt - r) / ht, (r - rz) / hz]);
-        let step = jac.lu().solve(&(-r))?;
+        let j = match jac {
+            Some(j) => j,
+            None => {
+                let ht = 1e-7;
+                let hz = 1e-7 * (1.0 + x.y.abs());
+                let (rt, _, _) = eval(&(x + Vector2::new(ht, 0.0)))?;
+                // Step inwards: zeta <= 0.
+                let (rz, _, _) = eval(&(x - Vector2::new(0.0, hz)))?;
+                Matrix2::from_columns(&[(rt - r) / ht, (r - rz) / hz])
+            }
+        };
+        let step = j.lu().solve(&(-r))?;
         let bound = (0.5 / step.x.abs()).min(2.0 / step.y.abs()).min(1.0);
-        let mut accepted = false;
         let mut f = bound;
+        let mut accepted = None;
         for _ in 0..30 {
-            let (tc_c, zeta_c) = (tc + f * step.x, (zeta + f * step.y).min(0.0));
-            if let Some((rc, ec, uc)) = eval(tc_c, zeta_c) {
+            let mut cand = x + step * f;
+            cand.y = cand.y.min(0.0);
+            if let Some((rc, ec, uc)) = eval(&cand) {
                 if rc.norm() < r.norm() {
-                    (tc, zeta, r, e, u) = (tc_c, zeta_c, rc, ec, uc);
-                    accepted = true;
+                    accepted = Some((cand, rc, ec, uc));
                     break;
                 }
             }
             f *= 0.5;
         }
-        if !accepted {
+        let Some((cand, rc, ec, uc)) = accepted else {
+            if jac.is_some() {
+                // The updated Jacobian led nowhere: try again with a fresh one.
+                jac = None;
+                continue;
+            }
             return None;
-        }
+        };
+        let dx = cand - x;
+        jac = (f == bound && dx.norm_squared() > 0.0)
+            .then(|| j + (rc - r - j * dx) * dx.transpose() / dx.norm_squared());
+        (x, r, e, u) = (cand, rc, ec, uc);
     }
     None
 }

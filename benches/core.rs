@@ -8,9 +8,9 @@ use intercept_planner::frames::RelativeState;
 use intercept_planner::guidance::{GuidanceLaw, OptimalFeedback, SptClosedLoop, SptOpenLoop};
 use intercept_planner::optimal;
 use intercept_planner::planner::{plan, Method, PlanRequest};
-use intercept_planner::sim::closed_loop::run;
-use intercept_planner::sim::point_mass::Vehicle;
-use intercept_planner::sim::scenario::{Model, Simulation, SimulationRequest};
+use intercept_planner::simulation::closed_loop::run;
+use intercept_planner::dynamics::point_mass::Vehicle;
+use intercept_planner::simulation::scenario::{Model, Simulation, SimulationRequest};
 use intercept_planner::spt;
 
 use intercept_planner::examples::{paper_relative as paper, paper_scenario as scenario};

@@ -20,6 +20,26 @@ pub fn wrap_angle(a_rad: f64) -> f64 {
     }
 }
 
+/// The sense of the initial turn: left is counter-clockwise (`c > 0`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum TurnDirection {
+    Left,
+    Right,
+    Straight,
+}
+
+impl TurnDirection {
+    pub fn of_control(c: f64) -> Self {
+        if c > 0.0 {
+            Self::Left
+        } else if c < 0.0 {
+            Self::Right
+        } else {
+            Self::Straight
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UavState {
     pub position_m: Vector2<f64>,

@@ -3,15 +3,20 @@
 //! The domain core (frames, validation, feasibility, the SPT and exact planners, the simulator
 //! and the guidance laws) knows nothing of gRPC; `service`, `client` and `cli` are its edges.
 
+// The core, in the order of its imports (each module uses only those above it):
+pub mod frames;
+pub mod problem;
+pub mod feasibility;
+pub mod layer;
+pub mod dynamics;
+pub mod optimal;
+pub mod spt;
+pub mod planner;
+pub mod guidance;
+pub mod simulation;
+// Built-in scenarios and the test domain, for every layer's tests and the edges.
+pub mod examples;
+// The edges.
 pub mod cli;
 pub mod client;
-pub mod examples;
-pub mod feasibility;
-pub mod frames;
-pub mod guidance;
-pub mod optimal;
-pub mod planner;
-pub mod problem;
 pub mod service;
-pub mod sim;
-pub mod spt;

@@ -9,7 +9,7 @@ use crate::optimal::{
 use crate::problem::{
     check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations,
 };
-use crate::sim::kinematic::FlightEnd;
+use crate::dynamics::kinematic::FlightEnd;
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
 
@@ -371,7 +371,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 Form::OpenLoop => flight.state_at(&p, &spt::open_loop_law(&law_pred), t),
                 Form::ClosedLoop => flight.state_at(&p, &spt::closed_loop_law(&p), t),
             };
-            let s = crate::sim::kinematic::relative(&st);
+            let s = crate::dynamics::kinematic::relative(&st);
             let c = match form {
                 Form::OpenLoop => law_pred.layer.control_at(t),
                 Form::ClosedLoop => spt::feedback(&p, &s).control,

@@ -7,7 +7,7 @@ use intercept_planner::guidance::{OptimalFeedback, SptClosedLoop};
 use intercept_planner::optimal::{self, ExactSolution};
 use intercept_planner::planner::{plan, Method, PlanRequest};
 use intercept_planner::problem::{Params, Scenario};
-use intercept_planner::sim::closed_loop::{run, RunEnd};
+use intercept_planner::simulation::closed_loop::{run, RunEnd};
 use intercept_planner::spt::{fly_spt, predict, Form};
 use nalgebra::{Rotation2, Vector2};
 use proptest::prelude::*;

@@ -6,7 +6,7 @@ use intercept_planner::frames::{CarrierState, UavState};
 use intercept_planner::guidance::OptimalFeedback;
 use intercept_planner::planner::{plan, Method, Plan, PlanError, PlanRequest};
 use intercept_planner::problem::Scenario;
-use intercept_planner::sim::closed_loop::{run, RunEnd};
+use intercept_planner::simulation::closed_loop::{run, RunEnd};
 use nalgebra::Vector2;
 use std::f64::consts::{FRAC_PI_2, PI};
 

@@ -85,20 +85,21 @@ async fn plan_matches_the_core_library_for_every_method() {
         assert!((r.optimal_cost.unwrap() - 1.0291181).abs() < 1e-6);
         assert!(r.optimality_gap.unwrap() >= -1e-9);
     }
-    // Layer ratio 12.7 < 20: AUTO takes the exact optimum and says why.
-    let r = c
-        .plan_intercept(paper_request(0.08, pb::Method::Auto))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(r.method_used, pb::Method::Optimal as i32);
-    assert!(r.method_reason.contains("layer ratio"));
-    let r = c
-        .plan_intercept(paper_request(0.02, pb::Method::Auto))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(r.method_used, pb::Method::SptClosedLoop as i32);
+    // AUTO returns the exact optimum at every layer ratio, with its certificate, and says why.
+    for delta in [0.08, 0.02] {
+        let r = c
+            .plan_intercept(paper_request(delta, pb::Method::Auto))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(r.method_used, pb::Method::Optimal as i32);
+        assert!(r.method_reason.contains("exact optimum"));
+        let o = r.optimal.unwrap();
+        assert_eq!(o.solver, "extremal");
+        assert_eq!(o.shape, pb::ExtremalShape::MonotoneTurn as i32);
+        assert!(o.extremals_found >= 1 && o.boundary_residual <= 1e-6 && o.cost_error <= 1e-6);
+        assert!(o.lower_bound_cost <= o.cost && o.lower_bound_gap >= 0.0);
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -5,7 +5,7 @@
 use super::svg::{Plot, Series};
 use crate::frames::RelativeState;
 use crate::optimal;
-use crate::sim::kinematic::relative;
+use crate::dynamics::kinematic::relative;
 use crate::spt::{self, Form};
 use std::path::{Path, PathBuf};
 

@@ -19,7 +19,7 @@ use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
 use crate::frames::RelativeState;
 use crate::problem::Params;
-use crate::sim::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
+use crate::dynamics::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
 use nalgebra::Vector5;
 use std::f64::consts::TAU;
 
@@ -315,7 +315,7 @@ pub fn sample(p: &Params, law: &Law, flight: &[Segment], t_s: f64) -> Option<(St
     let g = flight.get(k)?;
     let f = rhs(p, law, g.leg, g.from_costate);
     let tr = &g.trajectory;
-    let z = crate::sim::integrators::sample_at(&f, tr, t_s.clamp(tr.nodes[0].0, tr.last().0));
+    let z = crate::dynamics::integrators::sample_at(&f, tr, t_s.clamp(tr.nodes[0].0, tr.last().0));
     Some((z, law.control(p, &g.leg, g.from_costate, &z)))
 }
 

@@ -10,7 +10,7 @@
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::RelativeState;
 use crate::problem::Params;
-use crate::spt::OpenLoopLayer;
+use crate::layer::OpenLoopLayer;
 use nalgebra::{Rotation2, Vector2};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

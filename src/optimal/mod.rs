@@ -20,8 +20,8 @@ pub mod minimum_time;
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
-use crate::sim::integrators::past_deadline;
-use crate::spt::TurnDirection;
+use crate::dynamics::integrators::past_deadline;
+use crate::frames::TurnDirection;
 pub use check::Residuals;
 use check::Law;
 use family::{Branch, Converged, Sense, Shape, Unknowns};
@@ -572,7 +572,7 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spt::tests::paper;
+    use crate::examples::paper_relative as paper;
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()

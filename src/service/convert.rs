@@ -8,8 +8,8 @@ use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, Plan, PlanRequest, Sample};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
-use crate::sim::point_mass::Vehicle;
-use crate::sim::scenario::{Model, SimulationEnd, SimulationRequest, SimulationSample};
+use crate::dynamics::point_mass::Vehicle;
+use crate::simulation::scenario::{Model, SimulationEnd, SimulationRequest, SimulationSample};
 use crate::spt::TurnDirection;
 use nalgebra::Vector2;
 

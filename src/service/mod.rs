@@ -17,7 +17,7 @@ pub mod pb {
 use crate::guidance::session::Session;
 use crate::guidance::LawKind;
 use crate::planner::{self, Method};
-use crate::sim::scenario::Simulation;
+use crate::simulation::scenario::Simulation;
 use metrics::Metrics;
 use pb::intercept_planner_server::InterceptPlanner;
 use pb::{
@@ -136,7 +136,7 @@ impl InterceptService {
         let deadline = std::time::Instant::now() + limit;
         let task = tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            crate::sim::integrators::with_deadline(Some(deadline), || planner::plan(&plan_req))
+            crate::dynamics::integrators::with_deadline(Some(deadline), || planner::plan(&plan_req))
         });
         let outcome = match tokio::time::timeout(limit, task).await {
             Err(_) => return Err(ServiceError::Deadline { budget }),

@@ -1,33 +1,13 @@
 //! The singular perturbation technique (the paper's method): the outer collision course plus
 //! the initial boundary layer for the heading turn, in open-loop and closed-loop form.
 
-pub mod layer;
-
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
-use crate::sim::kinematic::{fly, Flight};
-pub use layer::{layer_control, layer_gain, OpenLoopLayer};
+use crate::dynamics::kinematic::{fly, Flight};
+pub use crate::layer::{layer_control, layer_gain, OpenLoopLayer};
 
-/// The sense of the initial turn: left is counter-clockwise (`c > 0`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum TurnDirection {
-    Left,
-    Right,
-    Straight,
-}
-
-impl TurnDirection {
-    pub fn of_control(c: f64) -> Self {
-        if c > 0.0 {
-            Self::Left
-        } else if c < 0.0 {
-            Self::Right
-        } else {
-            Self::Straight
-        }
-    }
-}
+pub use crate::frames::TurnDirection;
 
 /// The fraction of the initial heading error that ends the reported turn.
 pub const TURN_END_FRACTION: f64 = 0.01;
@@ -180,7 +160,7 @@ pub fn fly_spt(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::sim::kinematic::FlightEnd;
+    use crate::dynamics::kinematic::FlightEnd;
 
     pub use crate::examples::paper_relative as paper;
 

@@ -2,7 +2,7 @@
 //! point-mass model) against a constant-velocity carrier, one sample per guidance period.
 
 use super::closed_loop::segment_min_range;
-use super::point_mass::{Actuation, PointMassState, Vehicle};
+use crate::dynamics::point_mass::{Actuation, PointMassState, Vehicle};
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
 use crate::guidance::session::{Session, SessionSetup};
@@ -160,7 +160,7 @@ impl Simulation {
                         self.uav.position_m.y,
                         self.uav.heading_rad,
                     );
-                    let y1 = super::integrators::rk4_step(&f, 0.0, &y0, h);
+                    let y1 = crate::dynamics::integrators::rk4_step(&f, 0.0, &y0, h);
                     self.uav.position_m = Vector2::new(y1.x, y1.y);
                     self.uav.heading_rad = y1.z;
                 }

@@ -1,8 +1,8 @@
 //! A guidance loop: the law is sampled every `period_s`, its control held (zero-order hold) and
 //! the kinematics integrated with fixed-step RK4 in between, as an autopilot would fly it.
 
-use super::integrators::rk4_step;
-use super::kinematic::{derivative, flight_state, relative};
+use crate::dynamics::integrators::rk4_step;
+use crate::dynamics::kinematic::{derivative, flight_state, relative};
 use crate::frames::RelativeState;
 use crate::guidance::{Command, GuidanceLaw, Phase};
 use crate::problem::Params;

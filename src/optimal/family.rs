@@ -215,7 +215,7 @@ impl Pendulum {
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
     fn from_turning_point(&self, d: f64) -> [f64; 4] {
         let u = d.min(self.d_sat);
-        let [g0, g1, g2] = self.from_a(u);
+        let [g0, g1, g2] = if u >= PI { self.full } else { self.from_a(u) };
         let scale = self.s_per_rad / self.lambda;
         let mut q = [
             scale * g0,

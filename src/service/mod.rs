@@ -230,6 +230,7 @@ impl InterceptService {
         let (tx, rx) = mpsc::channel(64);
         let mut shutdown = self.shutdown.clone();
         let metrics = self.metrics.clone();
+        let (solves, budget) = (self.solves.clone(), self.limits.solve_budget);
         tokio::spawn(async move {
             let _guard = guard;
             loop {
@@ -247,19 +248,37 @@ impl InterceptService {
                         let time_s = t.time_s;
                         match convert::telemetry(t) {
                             Err(detail) => convert::rejected(time_s, detail),
-                            Ok((time_s, uav, carrier)) => {
-                                let step = |s: &mut Session| s.step(time_s, &uav, &carrier);
-                                // The optimal law solves a boundary value problem per step.
-                                let r = if heavy {
-                                    tokio::task::block_in_place(|| step(&mut session))
-                                } else {
-                                    step(&mut session)
+                            Ok((time_s, uav, carrier)) if heavy => {
+                                // The optimal law solves the exact problem each step: off the
+                                // executor, under the same solve limit and budget as a plan.
+                                let Ok(permit) = solves.clone().try_acquire_owned() else {
+                                    let detail = "server at capacity: too many solves in flight; no command computed".into();
+                                    if tx.send(Ok(convert::rejected(time_s, detail))).await.is_err() {
+                                        return;
+                                    }
+                                    continue;
                                 };
+                                let deadline = Instant::now() + budget;
+                                let (back, r) = tokio::task::spawn_blocking(move || {
+                                    let _permit = permit;
+                                    let r = crate::dynamics::integrators::with_deadline(
+                                        Some(deadline),
+                                        || session.step(time_s, &uav, &carrier),
+                                    );
+                                    (session, r)
+                                })
+                                .await
+                                .expect("a guidance step does not panic");
+                                session = back;
                                 match r {
                                     Ok(c) => convert::world_command(&c),
                                     Err(detail) => convert::rejected(time_s, detail),
                                 }
                             }
+                            Ok((time_s, uav, carrier)) => match session.step(time_s, &uav, &carrier) {
+                                Ok(c) => convert::world_command(&c),
+                                Err(detail) => convert::rejected(time_s, detail),
+                            },
                         }
                     }
                     Ok(Some(GuidanceRequest {

@@ -3,13 +3,13 @@
 //! solution) runs in the same process as a yardstick for the noise of this machine.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use intercept_planner::dynamics::point_mass::Vehicle;
 use intercept_planner::feasibility::collision_course;
 use intercept_planner::frames::RelativeState;
 use intercept_planner::guidance::{GuidanceLaw, OptimalFeedback, SptClosedLoop, SptOpenLoop};
 use intercept_planner::optimal;
 use intercept_planner::planner::{plan, Method, PlanRequest};
 use intercept_planner::simulation::closed_loop::run;
-use intercept_planner::dynamics::point_mass::Vehicle;
 use intercept_planner::simulation::scenario::{Model, Simulation, SimulationRequest};
 use intercept_planner::spt;
 

@@ -52,7 +52,10 @@ fn main() {
         black_box(optimal::solve(p, s).ok());
     });
     let us = |x: f64| x * 1e6;
-    println!("{n} cases: {solved} solved, {none} no intercept, {} not solved", failed.len());
+    println!(
+        "{n} cases: {solved} solved, {none} no intercept, {} not solved",
+        failed.len()
+    );
     for (i, e) in failed.iter().take(20) {
         println!("  seed {i}: {e}");
     }

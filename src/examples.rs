@@ -63,7 +63,9 @@ pub fn paper_scenario(delta: f64) -> Scenario {
 /// same cases.
 pub fn domain_case(seed: u64) -> (Params, RelativeState) {
     // SplitMix64: a few lines, no dependency, the same stream on every machine.
-    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x2545_F491_4F6C_DD1D);
+    let mut state = seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(0x2545_F491_4F6C_DD1D);
     let mut uniform = || {
         state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = state;
@@ -73,7 +75,11 @@ pub fn domain_case(seed: u64) -> (Params, RelativeState) {
     };
     let log_uniform = |u: f64, lo: f64, hi: f64| (lo.ln() + u * (hi / lo).ln()).exp();
     let (vu, r0) = (20.0, 1000.0);
-    let ratio = if uniform() < 0.2 { 0.0 } else { 1.5 * uniform() };
+    let ratio = if uniform() < 0.2 {
+        0.0
+    } else {
+        1.5 * uniform()
+    };
     let bearing = std::f64::consts::TAU * uniform() - std::f64::consts::PI;
     let heading = if uniform() < 0.25 {
         // Facing away: the line of sight plus pi, within 0.1 rad.

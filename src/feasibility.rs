@@ -90,7 +90,6 @@ impl fmt::Display for NoIntercept {
 
 impl std::error::Error for NoIntercept {}
 
-
 /// The feasibility of a relative state, with a capture radius for the already-captured case and
 /// for a UAV that cannot move.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

@@ -4,16 +4,16 @@
 //! and the guidance laws) knows nothing of gRPC; `service`, `client` and `cli` are its edges.
 
 // The core, in the order of its imports (each module uses only those above it):
-pub mod frames;
-pub mod problem;
-pub mod feasibility;
-pub mod layer;
 pub mod dynamics;
-pub mod optimal;
-pub mod spt;
-pub mod planner;
+pub mod feasibility;
+pub mod frames;
 pub mod guidance;
+pub mod layer;
+pub mod optimal;
+pub mod planner;
+pub mod problem;
 pub mod simulation;
+pub mod spt;
 // Built-in scenarios and the test domain, for every layer's tests and the edges.
 pub mod examples;
 // The edges.

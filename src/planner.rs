@@ -1,6 +1,7 @@
 //! Planning: method selection (AUTO), the SPT flown in the simulator, the exact optimum, and
 //! the plan in the world frame with its diagnostics and a uniformly sampled trajectory.
 
+use crate::dynamics::kinematic::FlightEnd;
 use crate::feasibility::{assess, Feasibility, NoIntercept};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::optimal::{
@@ -9,7 +10,6 @@ use crate::optimal::{
 use crate::problem::{
     check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations,
 };
-use crate::dynamics::kinematic::FlightEnd;
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
 

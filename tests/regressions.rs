@@ -63,9 +63,13 @@ fn assert_ends_at_carrier(p: &Plan, r0: f64) {
 fn assert_finite(v: &serde_json::Value, at: &str) {
     const OPTIONAL: [&str; 3] = ["miss_distance_m", "runner_up_cost", "optimality_gap"];
     match v {
-        serde_json::Value::Null => assert!(OPTIONAL.iter().any(|k| at.ends_with(k)), "null at {at}"),
+        serde_json::Value::Null => {
+            assert!(OPTIONAL.iter().any(|k| at.ends_with(k)), "null at {at}")
+        }
         serde_json::Value::Array(a) => a.iter().for_each(|x| assert_finite(x, at)),
-        serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| assert_finite(x, &format!("{at}.{k}"))),
+        serde_json::Value::Object(o) => o
+            .iter()
+            .for_each(|(k, x)| assert_finite(x, &format!("{at}.{k}"))),
         _ => {}
     }
 }
@@ -85,7 +89,11 @@ fn case1_facing_away_from_a_carrier_at_rest() {
     .unwrap();
     assert_eq!(p.method_used, Method::Optimal);
     assert!(rel(p.cost, 64.642136) < 1e-7, "J = {}", p.cost);
-    assert!(rel(p.time_to_intercept_s, 57.071068) < 1e-7, "t_f = {}", p.time_to_intercept_s);
+    assert!(
+        rel(p.time_to_intercept_s, 57.071068) < 1e-7,
+        "t_f = {}",
+        p.time_to_intercept_s
+    );
     assert_ends_at_carrier(&p, 1000.0);
 }
 
@@ -97,7 +105,11 @@ fn case2_minimum_time_is_not_below_the_physical_minimum() {
         Method::Auto,
     )
     .unwrap();
-    assert!(rel(p.time_to_intercept_s, 90.1786) < 1e-5, "t_f = {}", p.time_to_intercept_s);
+    assert!(
+        rel(p.time_to_intercept_s, 90.1786) < 1e-5,
+        "t_f = {}",
+        p.time_to_intercept_s
+    );
     assert_eq!(p.cost, p.time_to_intercept_s);
     assert_ends_at_carrier(&p, 1000.0);
 }
@@ -106,7 +118,15 @@ fn case2_minimum_time_is_not_below_the_physical_minimum() {
 fn case3_an_intercept_that_was_called_impossible() {
     // The earlier planner: "no intercept: the carrier ... leaves the UAV's reach while the UAV
     // turns". An intercept exists: J = 45.6981.
-    let s = scenario(-2.739, 20.0, (-766.39, -642.37), (29.49, 0.0), 24.72, 7.0, true);
+    let s = scenario(
+        -2.739,
+        20.0,
+        (-766.39, -642.37),
+        (29.49, 0.0),
+        24.72,
+        7.0,
+        true,
+    );
     let r0 = s.carrier.position_m.norm();
     let p = planned(s, Method::Auto).unwrap();
     assert!(rel(p.cost, 45.6981) < 1e-5, "J = {}", p.cost);
@@ -160,16 +180,37 @@ fn case6_optimal_feedback_stays_on_its_extremal() {
     // the plan's optimum is J = 36.874 (t_f 27.17 s); the earlier law jumped to another
     // extremal at t = 0.2 s and flew J = 60.9.
     let r0 = 1400f64.hypot(150.0);
-    let mut s = scenario(0.25, 85.0, (-1400.0, -150.0), (105.0, 0.0), 0.14 * r0, 4.0, false);
+    let mut s = scenario(
+        0.25,
+        85.0,
+        (-1400.0, -150.0),
+        (105.0, 0.0),
+        0.14 * r0,
+        4.0,
+        false,
+    );
     let p = planned(s, Method::Auto).unwrap();
     assert!(rel(p.cost, 36.874) < 1e-4, "J = {}", p.cost);
     s.capture_radius_m = 1e-3 * r0;
     let problem = s.validate().unwrap();
     let mut law = OptimalFeedback::new(problem.params, s.capture_radius_m);
     // Flown at 100 Hz with the command held between samples.
-    let flown = run(&problem.params, &problem.initial, &mut law, s.capture_radius_m, 0.01, 200.0, false);
+    let flown = run(
+        &problem.params,
+        &problem.initial,
+        &mut law,
+        s.capture_radius_m,
+        0.01,
+        200.0,
+        false,
+    );
     assert_eq!(flown.end, RunEnd::Captured);
-    assert!(flown.cost <= p.cost * 1.005, "flown {} vs optimum {}", flown.cost, p.cost);
+    assert!(
+        flown.cost <= p.cost * 1.005,
+        "flown {} vs optimum {}",
+        flown.cost,
+        p.cost
+    );
 }
 
 #[test]
@@ -181,4 +222,3 @@ fn case7_auto_is_the_exact_optimum_where_the_spt_was_chosen() {
     assert_eq!(p.method_used, Method::Optimal);
     assert!(rel(p.cost, 1.0175966) < 1e-7, "J = {}", p.cost);
 }
-

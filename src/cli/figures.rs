@@ -3,9 +3,9 @@
 //! delta sweep of the SPT's cost gap on log-log axes.
 
 use super::svg::{Plot, Series};
+use crate::dynamics::kinematic::relative;
 use crate::frames::RelativeState;
 use crate::optimal;
-use crate::dynamics::kinematic::relative;
 use crate::spt::{self, Form};
 use std::path::{Path, PathBuf};
 

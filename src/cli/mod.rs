@@ -7,6 +7,7 @@ mod svg;
 mod units;
 
 use crate::client::{GuidanceSession, Replicas};
+use crate::dynamics::point_mass::Vehicle;
 use crate::frames::{CarrierState, UavState};
 use crate::guidance::session::SessionSetup;
 use crate::guidance::LawKind;
@@ -15,7 +16,6 @@ use crate::problem::Scenario;
 use crate::service::pb;
 use crate::service::server::{serve, shutdown_signal, ServerConfig};
 use crate::service::Limits;
-use crate::dynamics::point_mass::Vehicle;
 use crate::simulation::scenario::{Model, Simulation, SimulationRequest};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::Vector2;

@@ -3,6 +3,7 @@
 
 use super::{phase_of, Command, GuidanceLaw, Phase};
 use crate::frames::{wrap_angle, RelativeState};
+use crate::optimal::check::Law;
 use crate::optimal::{self, WarmStart};
 use crate::problem::Params;
 use crate::spt::{self, SptPrediction};
@@ -88,10 +89,23 @@ impl GuidanceLaw for SptClosedLoop {
 /// first command searches every extremal; later ones follow the chosen one (`theta_c`, `D_f`, type
 /// and sense are constant along it), and search again only when it has ceased to exist. Where the
 /// exact solver cannot answer the closed-loop SPT command is sent, and said so.
+///
+/// The terminal phase: within `R_c / v_u` (one turn time constant) of the end, a state a hair off
+/// the extremal (the command is held between updates) can make the exact optimum from there a
+/// whole loop, because the carrier is too close to correct the last centimetres cheaply. There the
+/// law keeps flying its extremal's own control in the flown heading, which passes the carrier
+/// within the hold's error; it searches again only once that extremal's time has run out.
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
-    warm: Option<WarmStart>,
+    carried: Option<Carried>,
+}
+
+struct Carried {
+    warm: WarmStart,
+    law: Law,
+    solved_at_s: f64,
+    time_to_go_s: f64,
 }
 
 impl OptimalFeedback {
@@ -99,7 +113,7 @@ impl OptimalFeedback {
         Self {
             params,
             capture_radius_m,
-            warm: None,
+            carried: None,
         }
     }
 
@@ -109,6 +123,30 @@ impl OptimalFeedback {
             capture_radius_m: self.capture_radius_m,
         }
         .command(t_s, s)
+    }
+
+    /// The carried extremal's own control at `s`, `elapsed` after it was solved, if its time has
+    /// not run out and the end is within one turn time constant.
+    fn terminal(&self, t_s: f64, s: &RelativeState) -> Option<Command> {
+        let c = self.carried.as_ref()?;
+        let p = &self.params;
+        let elapsed = t_s - c.solved_at_s;
+        let left = c.time_to_go_s - elapsed;
+        if !(elapsed >= 0.0 && left > 0.0 && left <= p.turn_radius_m / p.uav_speed_mps) {
+            return None;
+        }
+        let (k, _) = c.law.leg_at(elapsed);
+        let z = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, 0.0);
+        let control = c.law.control(p, &c.law.legs[k], false, &z);
+        let d = wrap_angle(s.heading_rad - c.law.collision_heading_rad);
+        Some(Command::new(
+            p,
+            s,
+            control,
+            c.law.collision_heading_rad,
+            left,
+            phase_of(d),
+        ))
     }
 }
 
@@ -124,14 +162,28 @@ impl GuidanceLaw for OptimalFeedback {
         if s.range_m() <= self.capture_radius_m {
             return Command::captured(&p, s);
         }
-        let solved = match &self.warm {
-            Some(w) => optimal::resolve(&p, s, w),
+        let solved = match &self.carried {
+            Some(c) => match optimal::follow_only(&p, s, &c.warm) {
+                Ok(sol) => Ok(sol),
+                Err(optimal::ExactFailure::DeadlineExceeded) => {
+                    Err(optimal::ExactFailure::DeadlineExceeded)
+                }
+                Err(_) => match self.terminal(t_s, s) {
+                    Some(cmd) => return cmd,
+                    None => optimal::solve(&p, s),
+                },
+            },
             None => optimal::solve(&p, s),
         };
         match solved {
             Ok(sol) => {
                 let d = wrap_angle(s.heading_rad - sol.collision_heading_rad);
-                self.warm = sol.warm_start();
+                self.carried = sol.warm_start().map(|warm| Carried {
+                    warm,
+                    law: sol.law(&p, s),
+                    solved_at_s: t_s,
+                    time_to_go_s: sol.time_s,
+                });
                 Command::new(
                     &p,
                     s,
@@ -142,14 +194,14 @@ impl GuidanceLaw for OptimalFeedback {
                 )
             }
             Err(optimal::ExactFailure::NoIntercept(n)) => {
-                self.warm = None;
+                self.carried = None;
                 let mut cmd = self.fallback(t_s, s);
                 cmd.phase = Phase::NoIntercept;
                 cmd.detail = Some(n.to_string());
                 cmd
             }
             Err(e) => {
-                self.warm = None;
+                self.carried = None;
                 let mut cmd = self.fallback(t_s, s);
                 cmd.detail = Some(format!("{e}; sent the closed-loop SPT command"));
                 cmd

@@ -17,9 +17,9 @@
 
 use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
+use crate::dynamics::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
 use crate::frames::RelativeState;
 use crate::problem::Params;
-use crate::dynamics::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
 use nalgebra::Vector5;
 use std::f64::consts::TAU;
 
@@ -120,10 +120,24 @@ impl Law {
     pub fn costate_at(&self, p: &Params, sign: f64, d: f64) -> f64 {
         let c = self.unsaturated(sign, d);
         let c_u = match self.control {
-            Control::Extremal { hard: true, .. } if c.abs() > 1.0 => 0.5 * (1.0 + c * c) * c.signum(),
+            Control::Extremal { hard: true, .. } if c.abs() > 1.0 => {
+                0.5 * (1.0 + c * c) * c.signum()
+            }
             _ => c,
         };
         -2.0 * p.control_weight * p.turn_radius_m * c_u / p.uav_speed_mps
+    }
+
+    /// The leg flown at `t_s`: its index and start time.
+    pub fn leg_at(&self, t_s: f64) -> (usize, f64) {
+        let mut t0 = 0.0;
+        for (k, l) in self.legs.iter().enumerate() {
+            if t_s < t0 + l.duration_s || k + 1 == self.legs.len() {
+                return (k, t0);
+            }
+            t0 += l.duration_s;
+        }
+        (0, 0.0)
     }
 
     /// The law can meet the hard bound.
@@ -266,7 +280,11 @@ pub fn fly(
         let mut restarts = 0;
         let (t_end, mut t) = (t0 + duration_s, t0);
         while t < t_end {
-            let events: &[Event<5>] = if law.saturates() && restarts < 4 { &kinks } else { &[] };
+            let events: &[Event<5>] = if law.saturates() && restarts < 4 {
+                &kinks
+            } else {
+                &[]
+            };
             restarts += 1;
             let tr = dopri5(&f, t, y, t_end, &tol, events, true);
             let stuck = tr.last().0 <= t;
@@ -279,7 +297,11 @@ pub fn fly(
                 };
                 return (bad, out);
             }
-            h_max = tr.nodes.iter().map(|(_, z)| hamiltonian(z)).fold(h_max, f64::max);
+            h_max = tr
+                .nodes
+                .iter()
+                .map(|(_, z)| hamiltonian(z))
+                .fold(h_max, f64::max);
             (t, y) = tr.last();
             if keep {
                 out.push(Segment {
@@ -368,10 +390,9 @@ pub fn extremal_law(
 /// residual.
 pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -> Law {
     let vu = p.uav_speed_mps;
-    let heading_end = path
-        .arcs
-        .iter()
-        .fold(s.heading_rad, |h, a| h + a.control * vu / p.turn_radius_m * a.duration_s);
+    let heading_end = path.arcs.iter().fold(s.heading_rad, |h, a| {
+        h + a.control * vu / p.turn_radius_m * a.duration_s
+    });
     // CS: the straight leg is the singular arc D = 0, so theta_c is its heading. CC: mu_theta
     // vanishes at the switch and at the end, so cos D is equal there and theta_c bisects them.
     let heading_c = match path.arcs.as_slice() {

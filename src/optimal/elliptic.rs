@@ -29,7 +29,10 @@ pub fn carlson_rf(x: f64, y: f64, z: f64) -> f64 {
         z = 0.25 * (z + lambda);
         let mean = (x + y + z) / 3.0;
         let (dx, dy, dz) = ((mean - x) / mean, (mean - y) / mean, (mean - z) / mean);
-        if dx.abs().max(dy.abs()).max(dz.abs()) <= RF_ERRTOL || !mean.is_finite() || n >= MAX_DUPLICATIONS {
+        if dx.abs().max(dy.abs()).max(dz.abs()) <= RF_ERRTOL
+            || !mean.is_finite()
+            || n >= MAX_DUPLICATIONS
+        {
             let e2 = dx * dy - dz * dz;
             let e3 = dx * dy * dz;
             return (1.0 + (e2 / 24.0 - 0.1 - 3.0 / 44.0 * e3) * e2 + e3 / 14.0) / mean.sqrt();
@@ -60,7 +63,10 @@ pub fn carlson_rd(x: f64, y: f64, z: f64) -> f64 {
         z = 0.25 * (z + lambda);
         let mean = 0.2 * (x + y + 3.0 * z);
         let (dx, dy, dz) = ((mean - x) / mean, (mean - y) / mean, (mean - z) / mean);
-        if dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL || !mean.is_finite() || n >= MAX_DUPLICATIONS {
+        if dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL
+            || !mean.is_finite()
+            || n >= MAX_DUPLICATIONS
+        {
             let ea = dx * dy;
             let eb = dz * dz;
             let ec = ea - eb;
@@ -183,7 +189,12 @@ mod tests {
 
     #[test]
     fn the_pair_matches_the_single_integrals() {
-        for &(x, y, z) in &[(0.0, 0.3, 1.0), (0.2, 1e-12, 1.0), (1.0, 2.0, 3.0), (0.0, 1e-30, 1.0)] {
+        for &(x, y, z) in &[
+            (0.0, 0.3, 1.0),
+            (0.2, 1e-12, 1.0),
+            (1.0, 2.0, 3.0),
+            (0.0, 1e-30, 1.0),
+        ] {
             let (f, d) = carlson_rf_rd(x, y, z);
             assert!((f - carlson_rf(x, y, z)).abs() <= 1e-15 * f, "{x} {y} {z}");
             assert!((d - carlson_rd(x, y, z)).abs() <= 1e-15 * d, "{x} {y} {z}");

@@ -207,7 +207,10 @@ impl Pendulum {
         } else {
             let half = (0.5 * d).sin();
             let (f, e) = legendre_fe(sin_phi, cos2_phi, half * half, ca2);
-            (self.full[0] - SQRT_2 * f, self.full[1] - SQRT_2 * (f - 2.0 * e))
+            (
+                self.full[0] - SQRT_2 * f,
+                self.full[1] - SQRT_2 * (f - 2.0 * e),
+            )
         };
         [g0, g1, self.cos_a * g0 - g1]
     }
@@ -255,10 +258,18 @@ impl Pendulum {
 /// The endpoint of the extremal `(branch, u)` from `s`; `None` when it does not exist (`M <= 0`,
 /// or the initial heading outside the motion's range `cos D0 <= cos a`).
 pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> Option<Endpoint> {
+    let m = -branch.sense.sign();
+    let d0 = (m * (s.heading_rad - u.collision_heading_rad)).rem_euclid(TAU);
+    endpoint_at(p, s, branch, d0, u.log_tan_quarter_final_error)
+}
+
+/// `endpoint` with the initial heading error `D0` (mirrored for Left, in `[0, 2 pi)`) given
+/// directly: near the end of a long tail `D0` is far below the rounding of `theta_c`.
+fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -> Option<Endpoint> {
     // Left is the mirror image of Right.
     let m = -branch.sense.sign(); // +1 for Right, -1 for Left
-    let (y0, theta0, theta_c) = (m * s.y_m, m * s.heading_rad, m * u.collision_heading_rad);
-    let z = u.log_tan_quarter_final_error;
+    let (y0, theta0) = (m * s.y_m, m * s.heading_rad);
+    let theta_c = theta0 - d0;
     if !(z <= 0.0 && theta_c.is_finite()) {
         return None;
     }
@@ -275,8 +286,13 @@ pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> 
         return None;
     }
     let costate = 1.0 / closing;
-    let pend = Pendulum::new(z, costate * vu, p.control_weight, p.turn_radius_m / vu, p.hard_bound);
-    let d0 = (theta0 - theta_c).rem_euclid(TAU);
+    let pend = Pendulum::new(
+        z,
+        costate * vu,
+        p.control_weight,
+        p.turn_radius_m / vu,
+        p.hard_bound,
+    );
     if !(d0 >= pend.a && d0 <= TAU - pend.a) {
         return None;
     }
@@ -356,22 +372,35 @@ fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
     (u.log_tan_quarter_final_error - (0.25 * a_max).tan().ln()).min(0.0)
 }
 
-/// Newton's method on the two endpoint equations in `(theta_c, zeta)`: a forward-difference
-/// Jacobian, kept up to date by Broyden's rank-one updates while full steps succeed (one
-/// evaluation an iteration instead of three), a step bound and backtracking (`M > 0` may not hold
-/// across the whole step). A seed outside the heading constraint is first brought inside it.
-pub fn newton(
-    p: &Params,
-    s: &RelativeState,
-    branch: Branch,
-    seed: Unknowns,
-) -> Option<Converged> {
+/// Newton's method on the two endpoint equations in `(D0, zeta)` (`D0` the initial heading error
+/// on the branch, mirrored for Left; `theta_c = theta0 - D0`): a forward-difference Jacobian with
+/// the `D0` step relative to `D0` itself (at the end of a long tail `D0` is tiny and `theta_c`
+/// cannot resolve it), kept up to date by Broyden's rank-one updates while full steps succeed
+/// (one evaluation an iteration instead of three), a step bound that keeps `D0` inside
+/// `(0, 2 pi)`, and backtracking (`M > 0` may not hold across the whole step). A seed outside the
+/// heading constraint is first brought inside it.
+pub fn newton(p: &Params, s: &RelativeState, branch: Branch, seed: Unknowns) -> Option<Converged> {
+    let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
-    let eval = |x: &Vector2<f64>| {
-        let u = unknowns_from_relative(s, branch, x.x, x.y);
-        endpoint(p, s, branch, &u).map(|e| (e.miss_m * scale, e, u))
+    let z_of = |x: &Vector2<f64>| {
+        let a_max = x.x.min(TAU - x.x).max(1e-300);
+        x.y.min(0.0) + (0.25 * a_max).tan().ln()
     };
-    let mut x = Vector2::new(seed.collision_heading_rad, relative_of(s, branch, &seed));
+    let eval = |x: &Vector2<f64>| {
+        if !(x.x > 0.0 && x.x < TAU) {
+            return None;
+        }
+        let z = z_of(x);
+        endpoint_at(p, s, branch, x.x, z).map(|e| {
+            let u = Unknowns {
+                collision_heading_rad: s.heading_rad - m * x.x,
+                log_tan_quarter_final_error: z,
+            };
+            (e.miss_m * scale, e, u)
+        })
+    };
+    let d0 = (m * (s.heading_rad - seed.collision_heading_rad)).rem_euclid(TAU);
+    let mut x = Vector2::new(d0, relative_of(s, branch, &seed));
     let (mut r, mut e, mut u) = eval(&x)?;
     let mut jac: Option<Matrix2<f64>> = None;
     for it in 0..40 {
@@ -383,19 +412,28 @@ pub fn newton(
                 iterations: it,
             });
         }
+        let room = x.x.min(TAU - x.x);
         let j = match jac {
             Some(j) => j,
             None => {
-                let ht = 1e-7;
+                // Not below 1e-8: theta_c = theta0 - D0 must move by more than its rounding,
+                // or the rotation that D0 also is would vanish from the difference.
+                let hd = (1e-7 * room.min(1.0)).max(1e-8);
                 let hz = 1e-7 * (1.0 + x.y.abs());
-                let (rt, _, _) = eval(&(x + Vector2::new(ht, 0.0)))?;
-                // Step inwards: zeta <= 0.
+                // Step towards the middle of (0, 2 pi), and inwards in zeta (<= 0).
+                let sd = if x.x < PI { hd } else { -hd };
+                let (rd, _, _) = eval(&(x + Vector2::new(sd, 0.0)))?;
                 let (rz, _, _) = eval(&(x - Vector2::new(0.0, hz)))?;
-                Matrix2::from_columns(&[(rt - r) / ht, (r - rz) / hz])
+                Matrix2::from_columns(&[(rd - r) / sd, (r - rz) / hz])
             }
         };
         let step = j.lu().solve(&(-r))?;
-        let bound = (0.5 / step.x.abs()).min(2.0 / step.y.abs()).min(1.0);
+        // Towards the nearer end of (0, 2 pi) at most half the room left; away from it freely.
+        let towards_end = (x.x < PI) == (step.x < 0.0);
+        let d_limit = if towards_end { 0.5 * room } else { 0.5 };
+        let bound = (d_limit.max(1e-300) / step.x.abs())
+            .min(2.0 / step.y.abs())
+            .min(1.0);
         let mut f = bound;
         let mut accepted = None;
         for _ in 0..30 {
@@ -474,8 +512,15 @@ mod tests {
                     // turning points, where it keeps ~4e-9 of the range (measured; 3e-9 at rtol
                     // 1e-13): 1e-8 R0 bounds the flight's error, not the closed form's.
                     let err = (pos - e.miss_m).norm();
-                    assert!(err < 1e-8 * s.range_m(), "{b:?} beta {beta} hard {hard} u {u:?}: {err}");
-                    assert!((cost - e.cost).abs() < 1e-8 * cost, "{b:?} beta {beta} hard {hard} u {u:?}: {cost} vs {}", e.cost);
+                    assert!(
+                        err < 1e-8 * s.range_m(),
+                        "{b:?} beta {beta} hard {hard} u {u:?}: {err}"
+                    );
+                    assert!(
+                        (cost - e.cost).abs() < 1e-8 * cost,
+                        "{b:?} beta {beta} hard {hard} u {u:?}: {cost} vs {}",
+                        e.cost
+                    );
                 }
             }
         }

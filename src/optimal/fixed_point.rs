@@ -9,8 +9,8 @@
 
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::RelativeState;
-use crate::problem::Params;
 use crate::layer::OpenLoopLayer;
+use crate::problem::Params;
 use nalgebra::{Rotation2, Vector2};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

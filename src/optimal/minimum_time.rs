@@ -65,7 +65,10 @@ pub fn after_arc(p: &Params, s: &RelativeState, control: f64, tau: f64) -> Relat
 /// ahead on that line (cross product zero, closing).
 fn straight_to_capture(p: &Params, s: &RelativeState) -> (f64, f64) {
     let (sn, cs) = s.heading_rad.sin_cos();
-    let w = Vector2::new(p.carrier_speed_mps - p.uav_speed_mps * cs, -p.uav_speed_mps * sn);
+    let w = Vector2::new(
+        p.carrier_speed_mps - p.uav_speed_mps * cs,
+        -p.uav_speed_mps * sn,
+    );
     let r = Vector2::new(s.x_m, s.y_m);
     // Cross-track miss, scaled to a length, and the time to the closest point.
     let cross = (r.x * w.y - r.y * w.x) / w.norm().max(1e-300);
@@ -263,9 +266,14 @@ mod tests {
             heading_rad: 0.0,
         };
         let d: f64 = 900.0;
-        let expect = ((std::f64::consts::PI - (rc / d).acos()) * rc + (d * d - rc * rc).sqrt()) / 20.0;
+        let expect =
+            ((std::f64::consts::PI - (rc / d).acos()) * rc + (d * d - rc * rc).sqrt()) / 20.0;
         let c = candidates(&p(rc, 0.0), &s);
-        assert!((c[0].time_s - expect).abs() < 1e-8, "{} vs {expect}", c[0].time_s);
+        assert!(
+            (c[0].time_s - expect).abs() < 1e-8,
+            "{} vs {expect}",
+            c[0].time_s
+        );
         assert_eq!(c[0].arcs[0].control, 1.0);
     }
 }

@@ -17,13 +17,13 @@ pub mod family;
 pub mod fixed_point;
 pub mod minimum_time;
 
+use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
+use crate::frames::TurnDirection;
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
-use crate::dynamics::integrators::past_deadline;
-use crate::frames::TurnDirection;
-pub use check::Residuals;
 use check::Law;
+pub use check::Residuals;
 use family::{Branch, Converged, Sense, Shape, Unknowns};
 use minimum_time::MinimumTimePath;
 use std::f64::consts::{PI, TAU};
@@ -205,7 +205,7 @@ pub struct WarmStart {
 /// Seeds per branch of the completeness search: headings `theta_c` around the circle, and
 /// `z = ln tan(a/4)` from a final error near `pi` down to `~1e-10` (below that the tail is long
 /// and Newton walks `z` linearly, since the endpoint is then affine in `z`).
-const SEED_HEADINGS: usize = 24;
+const SEED_HEADINGS: usize = 32;
 /// Seeds of `zeta` (`tan(a/4) = tan(a_max/4) e^zeta`, `family::unknowns_from_relative`): from a
 /// path that starts at its turning point (`zeta = 0`) to a final error `~1e-10` of the largest.
 const SEED_LOG_ERRORS: [f64; 7] = [-0.02, -0.4, -1.2, -2.5, -5.0, -10.0, -22.0];
@@ -352,7 +352,7 @@ fn certificate(p: &Params, cost: f64, lower_time_s: f64, others: &[f64]) -> Cert
 
 /// The exact optimum from a relative state (range > 0).
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, None)
+    solve_with(p, s, None, true)
 }
 
 /// Follows a warm start (the optimal-feedback law): Newton from the carried extremal on its own
@@ -363,13 +363,24 @@ pub fn resolve(
     s: &RelativeState,
     warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, Some(warm))
+    solve_with(p, s, Some(warm), true)
+}
+
+/// As `resolve` without the search: `NotConverged` when the carried extremal has ceased to
+/// exist (the caller decides what to do then).
+pub fn follow_only(
+    p: &Params,
+    s: &RelativeState,
+    warm: &WarmStart,
+) -> Result<ExactSolution, ExactFailure> {
+    solve_with(p, s, Some(warm), false)
 }
 
 fn solve_with(
     p: &Params,
     s: &RelativeState,
     warm: Option<&WarmStart>,
+    search: bool,
 ) -> Result<ExactSolution, ExactFailure> {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let outer: CollisionCourse =
@@ -413,7 +424,10 @@ fn solve_with(
         let c = min_time.expect("computed for beta = 0");
         return pick_minimum_time(p, s, c, lower_time_s);
     }
-    let found = extremals(p, s, warm);
+    let found = match warm {
+        Some(w) if !search => follow(p, s, w).into_iter().collect(),
+        _ => extremals(p, s, warm),
+    };
     if past_deadline() {
         return Err(ExactFailure::DeadlineExceeded);
     }
@@ -457,12 +471,16 @@ fn pick_minimum_time(
     let others: Vec<f64> = candidates.iter().skip(1).map(|c| c.time_s).collect();
     let best = candidates.into_iter().next().expect("non-empty");
     let vu = p.uav_speed_mps;
-    let heading_end = best
+    let heading_end = best.arcs.iter().fold(s.heading_rad, |h, a| {
+        h + a.control * vu / p.turn_radius_m * a.duration_s
+    });
+    let c0 = best.arcs.first().map_or(0.0, |a| a.control);
+    let sweep: f64 = best
         .arcs
         .iter()
-        .fold(s.heading_rad, |h, a| h + a.control * vu / p.turn_radius_m * a.duration_s);
-    let c0 = best.arcs.first().map_or(0.0, |a| a.control);
-    let sweep: f64 = best.arcs.iter().map(|a| a.control.abs() * a.duration_s).sum::<f64>() * vu
+        .map(|a| a.control.abs() * a.duration_s)
+        .sum::<f64>()
+        * vu
         / p.turn_radius_m;
     let mut sol = ExactSolution {
         method: ExactMethod::MinimumTime,
@@ -494,7 +512,11 @@ fn pick_minimum_time(
         Ok(sol)
     } else {
         Err(ExactFailure::NotConverged {
-            best_miss_m: if res.miss_m.is_finite() { res.miss_m } else { f64::MAX },
+            best_miss_m: if res.miss_m.is_finite() {
+                res.miss_m
+            } else {
+                f64::MAX
+            },
         })
     }
 }
@@ -525,15 +547,30 @@ fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
             let u = family::unknowns_from_relative(s, b, tc, zeta);
             family::endpoint(p, s, b, &u).map(|e| (b, e.miss_m.norm()))
         })
-        .min_by(|a, b| a.1.total_cmp(&b.1))?
-        .0;
-    let c = family::newton(p, s, branch, w.unknowns)?;
-    let moved_heading =
-        wrap_angle(c.unknowns.collision_heading_rad - w.unknowns.collision_heading_rad).abs();
-    let moved_error =
-        (c.unknowns.log_tan_quarter_final_error - w.unknowns.log_tan_quarter_final_error).abs();
-    (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD && moved_error <= FOLLOW_MAX_LOG_ERROR_CHANGE)
-        .then_some(c)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(w.branch, |b| b.0);
+    // On the final straight of a long tail the heading error is below what the held command
+    // leaves: the correction that continues the extremal may turn either way.
+    let other = Branch::new(
+        match branch.sense {
+            Sense::Right => Sense::Left,
+            Sense::Left => Sense::Right,
+        },
+        Shape::Monotone,
+    );
+    let tail = branch.shape == Shape::Monotone
+        && family::max_final_error_rad(s, branch, w.unknowns.collision_heading_rad) < 1e-3;
+    let tries: &[Branch] = if tail { &[branch, other] } else { &[branch] };
+    tries.iter().find_map(|&b| {
+        let c = family::newton(p, s, b, w.unknowns)?;
+        let moved_heading =
+            wrap_angle(c.unknowns.collision_heading_rad - w.unknowns.collision_heading_rad).abs();
+        let moved_error =
+            (c.unknowns.log_tan_quarter_final_error - w.unknowns.log_tan_quarter_final_error).abs();
+        (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD
+            && (moved_error <= FOLLOW_MAX_LOG_ERROR_CHANGE || b != branch))
+            .then_some(c)
+    })
 }
 
 /// Every extremal found from `s`, cheapest first, duplicates removed.
@@ -583,16 +620,19 @@ mod tests {
         for &(delta, tf, j) in &[(0.08, 1.0209949, 1.0291181), (0.02, 1.0157806, 1.0175966)] {
             let (p, s) = paper(delta);
             let sol = solve(&p, &s).unwrap();
-            assert!(rel(sol.time_s, tf) < 1e-6, "delta {delta}: t_f {} vs {tf}", sol.time_s);
-            assert!(rel(sol.cost, j) < 1e-6, "delta {delta}: J {} vs {j}", sol.cost);
+            assert!(
+                rel(sol.time_s, tf) < 1e-6,
+                "delta {delta}: t_f {} vs {tf}",
+                sol.time_s
+            );
+            assert!(
+                rel(sol.cost, j) < 1e-6,
+                "delta {delta}: J {} vs {j}",
+                sol.cost
+            );
             assert!(!sol.long_turn);
             assert!(sol.residuals.passes(s.range_m()), "{:?}", sol.residuals);
             assert!(sol.residuals.hamiltonian < 1e-6, "{:?}", sol.residuals);
         }
     }
-}
-
-#[doc(hidden)]
-pub fn solve_unchecked_for_debug(p: &Params, s: &RelativeState, c: Converged) -> ExactSolution {
-    from_extremal(p, s, c, 0.0, &[])
 }

@@ -2,13 +2,13 @@
 //! violations, merged with the domain's own so that one reply lists every bad field.
 
 use super::pb;
+use crate::dynamics::point_mass::Vehicle;
 use crate::frames::{CarrierState, UavState};
 use crate::guidance::session::{SessionSetup, WorldCommand};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, Plan, PlanRequest, Sample};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
-use crate::dynamics::point_mass::Vehicle;
 use crate::simulation::scenario::{Model, SimulationEnd, SimulationRequest, SimulationSample};
 use crate::spt::TurnDirection;
 use nalgebra::Vector2;

@@ -253,7 +253,11 @@ impl InterceptService {
                                 // executor, under the same solve limit and budget as a plan.
                                 let Ok(permit) = solves.clone().try_acquire_owned() else {
                                     let detail = "server at capacity: too many solves in flight; no command computed".into();
-                                    if tx.send(Ok(convert::rejected(time_s, detail))).await.is_err() {
+                                    if tx
+                                        .send(Ok(convert::rejected(time_s, detail)))
+                                        .await
+                                        .is_err()
+                                    {
                                         return;
                                     }
                                     continue;
@@ -275,10 +279,12 @@ impl InterceptService {
                                     Err(detail) => convert::rejected(time_s, detail),
                                 }
                             }
-                            Ok((time_s, uav, carrier)) => match session.step(time_s, &uav, &carrier) {
-                                Ok(c) => convert::world_command(&c),
-                                Err(detail) => convert::rejected(time_s, detail),
-                            },
+                            Ok((time_s, uav, carrier)) => {
+                                match session.step(time_s, &uav, &carrier) {
+                                    Ok(c) => convert::world_command(&c),
+                                    Err(detail) => convert::rejected(time_s, detail),
+                                }
+                            }
                         }
                     }
                     Ok(Some(GuidanceRequest {

@@ -68,10 +68,7 @@ impl From<ServiceError> for Status {
                     ErrorDetails::with_error_info(
                         REASON_NOT_CONVERGED,
                         DOMAIN,
-                        HashMap::from([(
-                            "best_miss_m".to_string(),
-                            format!("{best_miss_m:e}"),
-                        )]),
+                        HashMap::from([("best_miss_m".to_string(), format!("{best_miss_m:e}"))]),
                     ),
                 )
             }

@@ -1,11 +1,11 @@
 //! The singular perturbation technique (the paper's method): the outer collision course plus
 //! the initial boundary layer for the heading turn, in open-loop and closed-loop form.
 
+use crate::dynamics::kinematic::{fly, Flight};
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
 use crate::frames::{wrap_angle, RelativeState};
-use crate::problem::Params;
-use crate::dynamics::kinematic::{fly, Flight};
 pub use crate::layer::{layer_control, layer_gain, OpenLoopLayer};
+use crate::problem::Params;
 
 pub use crate::frames::TurnDirection;
 

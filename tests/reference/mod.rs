@@ -1,31 +1,39 @@
-//! Independent reference solver for the interception problem (notes sections 1-3, 10).
+//! Independent reference solver for the interception problem (notes sections 1-3, 8, 10).
 //!
 //! Used only by tests. It shares no code with the production solver: std only, its own
-//! complex numbers, its own Taylor-series integrator.
+//! complex numbers, its own Taylor-series integrator, its own search.
 //!
 //! Relative frame: `x' = v_d - v_u cos th`, `y' = -v_u sin th`, `th' = (v_u/R) c`,
 //! cost `J = t_f + beta int c^2`, `x(t_f) = y(t_f) = 0`, `th(t_f)` free.
 //!
 //! # Method, beta > 0
-//! An extremal is fixed by `theta_c` (direction of the constant costate `(mu_x, mu_y)`), by the
-//! final heading error `a = D_f` (`D = th - theta_c`), by its turn sense and by the number `n` of
-//! interior turning points it passes (0: monotone turn, 1: S-turn, 2: kept as a check).
-//! Integrated BACKWARD from the terminal point (`mu_th = 0`, `c = 0`), the heading error obeys a
-//! pendulum `D'' = k sin D`, `k = v_u^3 M / (2 beta R^2)`, `M = 1/(v_u cos a - v_d cos theta_c)`.
-//! In the time `s = sqrt(k) tau` that pendulum is universal: it depends on `a` only, and
-//! `z = x + i y` follows by `dz/dtau = -v_d + v_u e^{i(theta_c + D)}`, i.e.
+//! An extremal is fixed by `theta_c` (direction of the constant costate `(mu_x, mu_y)`), by
+//! the final heading error `a = |D_f|` (`D = th - theta_c`), by its turn sense and by the
+//! number `n` of interior turning points it passes (0: monotone turn, 1: S-turn, 2: double S,
+//! kept as a safety net). Integrated BACKWARD from the terminal point (`mu_th = 0`, `c = 0`),
+//! the canonical system gives a pendulum `D'' = k sin D`, `k = v_u^3 M / (2 beta R^2)`,
+//! `M = 1/(v_u cos a - v_d cos theta_c) > 0`, with `c = -mu_th v_u / (2 beta R)` (clipped to
+//! +-1 with the hard bound). In the time `s = sqrt(k) tau` that pendulum depends on `a` only,
+//! and `dz/dtau = -v_d + v_u e^{i(theta_c + D)}` (`z = x + i y`) integrates to
 //! `z = (-v_d s + v_u e^{i theta_c} W(s)) / sqrt(k)`, `W = int e^{iD} ds`. So one integration
-//! of the half swing `D: a -> pi` (a Taylor-series integrator with exact dense output) serves
-//! every `theta_c`, both senses and every type; the rest of the swing follows by the pendulum's
-//! symmetries (mirror about `pi`, time reversal at a turning point) and a hard-bound saturated
-//! arc (`c = +-1`, where `|dD/ds|` would exceed `kappa = v_u / (R sqrt k)`) is a circle in closed
-//! form. Unknowns are `(D0, q)` with `D0 = th0 - theta_c` the initial heading error and
-//! `q = ln tan(a/4)` (= ln sin(a/2) - ln 2 + O(a^2) for small `a`, smooth up to `a = pi`);
-//! the equations are `z_pred = z0`. A seeded grid scan finds sign-change cells, a damped 2-D
-//! Newton polishes them.
-//! When `a` is below ~1e-6 the half swing is the separatrix `D = 4 atan(e^u)` to 1e-13, in
-//! closed form, and `z_pred` is affine in the tail length `L = ln(4 / sin(a/2))`: that regime
-//! (long straight final approach, `a` down to e^-1000 and beyond) is a 1-D root in `D0`.
+//! of the half swing `D: a -> pi` (Taylor series of order 24, exact dense output) serves every
+//! `theta_c`, both senses and every type: the rest of the path follows from the pendulum's
+//! symmetries (mirror about `pi`, time reversal at a turning point), and a hard-bound saturated
+//! arc (`c = +-1` where `|dD/ds|` would exceed `kappa = v_u / (R sqrt k)`) is a circle in closed
+//! form. The clockwise sense is the counter-clockwise one of the mirrored problem.
+//!
+//! Unknowns: `q = ln tan(a/4)` (= ln sin(a/2) - ln 2 + O(a^2), smooth up to `a = pi`) and a
+//! chart coordinate for `theta_c`; equations: predicted start = `(x0, y0)`.
+//! - Middle regime, `a` from ~1e-7 to `pi`: rows of `q` (one half swing each, clustered where
+//!   `1/M -> 0` can happen), columns along the whole backward path (`D0 = pi + (pi - a)
+//!   sin(pi u / 2)`, `u` in (-1, 5), which joins the three types smoothly), plus strips
+//!   parametrised by `sqrt(1/M)` next to `M = infinity` (the path scales like `sqrt(1/M)`
+//!   there). Cells whose corner residuals could hold 0 are split (quadtree) until a bilinear
+//!   model is trustworthy; its root seeds a damped 2-D Newton.
+//! - Separatrix regime, `a` below 2e-7 (down to `e^-1000` and to 0, the straight final
+//!   approach): the half swing is the separatrix `D = 4 atan(e^u)` plus the inner correction
+//!   of the linear tail, in closed form, error `O(a^2 ln a)`, and the prediction is affine in
+//!   the tail length `L = ln(4/sin(a/2))`: a 1-D root in `D0`.
 //!
 //! # Method, beta = 0 (minimum time, hard bound)
 //! Closed-form circle arcs and lines: turn-then-straight (CS, 1-D root in the turn angle, the
@@ -186,7 +194,7 @@ fn straight(t: f64) -> RefExtremal {
 // Small helpers: complex numbers, the problem, the collision course.
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Cx {
+struct Cx {
     re: f64,
     im: f64,
 }
@@ -204,7 +212,7 @@ impl Cx {
         Cx::new(self.re, -self.im)
     }
     fn abs(self) -> f64 {
-        self.re.hypot(self.im)
+        self.norm2().sqrt()
     }
     fn norm2(self) -> f64 {
         self.re * self.re + self.im * self.im
@@ -250,7 +258,7 @@ impl Mul<f64> for Cx {
 /// The problem as the solvers use it; `mirrored` maps the clockwise sense onto the
 /// counter-clockwise one (y -> -y, headings negated), so only one sense is coded.
 #[derive(Debug, Clone, Copy)]
-pub struct Pb {
+struct Pb {
     z0: Cx,
     th0: f64,
     vu: f64,
@@ -326,16 +334,16 @@ fn solve2(a: f64, b: f64, c: f64, d: f64, r: [f64; 2]) -> Option<[f64; 2]> {
 // ---------------------------------------------------------------------------------------------
 // beta > 0: the pendulum family.
 
-pub mod smooth {
+mod smooth {
     use super::*;
 
     /// Cumulative quantities along the backward path in universal time s:
     /// s itself, W = int e^{iD} ds, P = int (dD/ds)^2 ds (P gives the control cost).
     #[derive(Debug, Clone, Copy)]
-    pub struct Q {
-        pub s: f64,
-        pub w: Cx,
-        pub p: f64,
+    struct Q {
+        s: f64,
+        w: Cx,
+        p: f64,
     }
 
     impl Q {
@@ -389,6 +397,8 @@ pub mod smooth {
     struct Step {
         s0: f64,
         h: f64,
+        /// D and dD/ds at the end of the step.
+        end: [f64; 2],
         d: [f64; ORD + 1],
         wr: [f64; ORD + 1],
         wi: [f64; ORD + 1],
@@ -453,15 +463,20 @@ pub mod smooth {
             // Step from the last two coefficients (relative to the size of D: in the tail
             // D grows like e^s and only its relative error matters).
             let scale = d0.abs().max(p0.abs());
-            let mut h: f64 = f64::from_bits(HCAP.load(std::sync::atomic::Ordering::Relaxed));
+            let mut h: f64 = 1.5;
             for m in [ORD - 1, ORD] {
                 if d[m] != 0.0 {
                     h = h.min((1e-16 * scale / d[m].abs()).powf(1.0 / m as f64));
                 }
             }
+            let end = {
+                let (v, dv) = horner_d(&d, h);
+                [v, dv]
+            };
             Step {
                 s0,
                 h,
+                end,
                 d,
                 wr,
                 wi,
@@ -479,7 +494,7 @@ pub mod smooth {
     }
 
     /// The half swing for one final heading error a, numerically.
-    pub struct NumSwing {
+    struct NumSwing {
         a: f64,
         big_a: f64,
         cos_a: f64,
@@ -488,8 +503,7 @@ pub mod smooth {
     }
 
     impl NumSwing {
-        pub fn new(q: f64) -> Option<NumSwing> {
-            NSW.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        fn new(q: f64) -> Option<NumSwing> {
             let (big_a, a, cos_a) = a_of_q(q);
             if !(a > 0.0 && a < PI) {
                 return None;
@@ -498,7 +512,7 @@ pub mod smooth {
             let (mut s, mut d, mut p, mut w, mut pp) = (0.0, a, 0.0, Cx::ZERO, 0.0);
             loop {
                 let st = Step::new(s, d, p, w, pp);
-                let (d1, p1) = horner_d(&st.d, st.h);
+                let [d1, p1] = st.end;
                 let q1 = st.q_at(st.h);
                 steps.push(st);
                 if d1 >= PI || steps.len() > 5000 {
@@ -510,7 +524,6 @@ pub mod smooth {
                 w = q1.w;
                 pp = q1.p;
             }
-            NSTEPS.fetch_add(steps.len(), std::sync::atomic::Ordering::Relaxed);
             let mut sw = NumSwing {
                 a,
                 big_a,
@@ -522,16 +535,6 @@ pub mod smooth {
             Some(sw)
         }
 
-        pub fn nsteps(&self) -> usize {
-            self.steps.len()
-        }
-        pub fn dump(&self) {
-            for st in &self.steps {
-                let (d1, p1) = horner_d(&st.d, st.h);
-                eprintln!("step s0={} h={} d0={} p0={} -> d1={} p1={} d[2..6]={:?}", st.s0, st.h, st.d[0], st.d[1], d1, p1, &st.d[2..6]);
-            }
-        }
-
         /// (s, W, P) where D first reaches `d` (a <= d <= pi): Newton on the step's series.
         fn lookup(&self, d: f64) -> Q {
             if d <= self.a {
@@ -539,9 +542,25 @@ pub mod smooth {
             }
             let j = self.steps.partition_point(|st| st.d[0] <= d).max(1) - 1;
             let st = &self.steps[j];
-            let d_end = self.steps.get(j + 1).map_or_else(|| horner(&st.d, st.h), |n| n.d[0]);
-            let (mut lo, mut hi) = (0.0, st.h);
-            let mut h = st.h * ((d - st.d[0]) / (d_end - st.d[0])).clamp(0.0, 1.0);
+            // First guess from the cubic Hermite interpolant of D over the step (a few Newton
+            // steps on the cubic are cheap), then Newton on the series itself.
+            let (d0, p0, d1, p1, hs) = (st.d[0], st.d[1] * st.h, st.end[0], st.end[1] * st.h, st.h);
+            let mut t = ((d - d0) / (d1 - d0)).clamp(0.0, 1.0);
+            for _ in 0..4 {
+                let (t2, t3) = (t * t, t * t * t);
+                let hv = (2.0 * t3 - 3.0 * t2 + 1.0) * d0
+                    + (t3 - 2.0 * t2 + t) * p0
+                    + (3.0 * t2 - 2.0 * t3) * d1
+                    + (t3 - t2) * p1;
+                let dv = (6.0 * t2 - 6.0 * t) * (d0 - d1)
+                    + (3.0 * t2 - 4.0 * t + 1.0) * p0
+                    + (3.0 * t2 - 2.0 * t) * p1;
+                if dv > 0.0 {
+                    t = (t - (hv - d) / dv).clamp(0.0, 1.0);
+                }
+            }
+            let (mut lo, mut hi) = (0.0, hs);
+            let mut h = t * hs;
             // Newton, safeguarded by bisection (quadratic except on the first step, where
             // D - a ~ h^2 makes it linear).
             for _ in 0..80 {
@@ -561,7 +580,8 @@ pub mod smooth {
                 }
                 let dh = (hn - h).abs();
                 h = hn;
-                if dh <= 1e-15 * st.h {
+                // Quadratic convergence: a step this small leaves an error near round-off.
+                if dh <= 1e-9 * st.h {
                     break;
                 }
             }
@@ -570,7 +590,7 @@ pub mod smooth {
     }
 
     /// q = ln tan(a/4)  ->  (A = sin(a/2) = sech q, a, cos a).
-    pub fn a_of_q(q: f64) -> (f64, f64, f64) {
+    fn a_of_q(q: f64) -> (f64, f64, f64) {
         let big_a = 1.0 / q.cosh();
         let a = 4.0 * q.exp().atan();
         (big_a, a, 1.0 - 2.0 * big_a * big_a)
@@ -581,7 +601,7 @@ pub mod smooth {
     /// s = l + ln tan(D/4), W = s - 4 sin^2(D/4) + 2i sin(D/2), P = 8 sin^2(D/4),
     /// plus the correction from the linear tail D = a cosh s near the turning point (inner
     /// solution, composite expansion): error O(A^2 ln(1/A)) uniformly in D.
-    pub enum Swing {
+    enum Swing {
         Num(NumSwing),
         Sep { l: f64, a: f64 },
     }
@@ -608,7 +628,7 @@ pub mod smooth {
                 }
             }
         }
-        pub fn at(&self, d: f64) -> Q {
+        fn at(&self, d: f64) -> Q {
             match self {
                 Swing::Num(n) => {
                     if d >= PI {
@@ -644,17 +664,17 @@ pub mod smooth {
 
     /// One extremal evaluated backward from the terminal point to D = d0.
     #[derive(Debug, Clone, Copy)]
-    pub struct Ev {
-        pub z: Cx,
-        pub tf: f64,
-        pub cost: f64,
-        pub theta_c: f64,
-        pub rk: f64,
+    struct Ev {
+        z: Cx,
+        tf: f64,
+        cost: f64,
+        theta_c: f64,
+        rk: f64,
     }
 
     /// What all types share at one (d0, a): pass-1 cumulative to d0 and the whole pass.
     #[derive(Debug, Clone, Copy)]
-    pub(super) struct Parts {
+    struct Parts {
         cum: Q,
         full: Q,
         theta_c: f64,
@@ -662,13 +682,15 @@ pub mod smooth {
     }
 
     /// Backward path ending at D = +a, for initial heading error d0 = th0 - theta_c in
-    /// (a, 2 pi - a). `pre` may carry sw.at(min(d0, 2pi - d0)).
-    pub(super) fn parts(pb: &Pb, sw: &Swing, d0: f64, pre: Option<Q>) -> Option<Parts> {
+    /// [a, 2 pi - a]. `pre` may carry sw.at(min(d0, 2pi - d0)). `theta_c` is normally
+    /// th0 - d0; the search grids also use it with d0 clamped to the window (a continuous
+    /// extension that is no extremal).
+    fn parts(pb: &Pb, sw: &Swing, d0: f64, theta_c: f64, pre: Option<Q>) -> Option<Parts> {
         let a = sw.a();
-        if !(d0 > a && d0 < TAU - a) {
+        // The turning points themselves (d0 = a, 2pi - a) are fine: the swing starts there.
+        if !(d0 >= a && d0 <= TAU - a) {
             return None;
         }
-        let theta_c = pb.th0 - d0;
         let den = pb.vu * sw.cos_a() - pb.vd * theta_c.cos();
         if den <= 0.0 {
             return None; // M must be positive
@@ -724,7 +746,7 @@ pub mod smooth {
     }
 
     /// The extremal of type n (interior turning points passed) from its parts.
-    pub(super) fn finish(pb: &Pb, pt: &Parts, n: usize) -> Ev {
+    fn finish(pb: &Pb, pt: &Parts, n: usize) -> Ev {
         // Later passes retrace earlier ones in reverse (time reversal at a turning point).
         let tot = match n {
             0 => pt.cum,
@@ -744,8 +766,8 @@ pub mod smooth {
         }
     }
 
-    pub fn eval(pb: &Pb, sw: &Swing, d0: f64, n: usize, pre: Option<Q>) -> Option<Ev> {
-        parts(pb, sw, d0, pre).map(|pt| finish(pb, &pt, n))
+    fn eval(pb: &Pb, sw: &Swing, d0: f64, n: usize, pre: Option<Q>) -> Option<Ev> {
+        parts(pb, sw, d0, pb.th0 - d0, pre).map(|pt| finish(pb, &pt, n))
     }
 
     /// Types searched: monotone, S-turn (and double-S as a safety net).
@@ -801,9 +823,6 @@ pub mod smooth {
     /// Accept an evaluated extremal if it meets the carrier.
     fn accept(pb: &Pb, e: &Ev, n: usize, sense: usize, d0: f64, a: f64, out: &mut Vec<Found>) {
         let miss = (e.z - pb.z0).abs() / pb.r0;
-        if std::env::var("REFDBG").is_ok() {
-            eprintln!("accept n={n} sense={sense} d0={d0:.15} a={a:.15e} miss={miss:e} cost={:.15}", e.cost);
-        }
         if miss < 1e-10 && e.cost.is_finite() && e.tf > 0.0 {
             out.push(Found {
                 cost: e.cost,
@@ -820,7 +839,7 @@ pub mod smooth {
     /// Largest A (= sin(a/2)) the separatrix regime accepts.
     const SEP_MAX_A: f64 = 2e-7;
 
-    /// a below ~1e-6: z_pred = L (2n+1) V + Z(d0) with V = (v_u e^{i theta_c} - v_d)/sqrt(k):
+    /// a below SEP_MAX_A: z_pred = L (2n+1) V + Z(d0) with V = (v_u e^{i theta_c} - v_d)/sqrt(k):
     /// the cross product of V with z0 - Z is a function of d0 alone; its roots give L.
     fn separatrix_regime(pbs: &[Pb; 2], dens: usize, out: &mut Vec<Found>) {
         let l_min = (4.0 / SEP_MAX_A).ln();
@@ -828,7 +847,9 @@ pub mod smooth {
         for (sense, pb) in pbs.iter().enumerate() {
             // Grid in d0: uniform, plus clusters at the window's ends (initial heading
             // nearly on the collision course) and at M -> infinity (where 1/M ~ d0 offset).
-            let mut d0s: Vec<f64> = (0..nn).map(|j| TAU * (j as f64 + 0.5) / nn as f64).collect();
+            let mut d0s: Vec<f64> = (0..nn)
+                .map(|j| TAU * (j as f64 + 0.5) / nn as f64)
+                .collect();
             for k in 3..=16 {
                 let e = 10f64.powi(-k);
                 d0s.extend([e, TAU - e]);
@@ -899,7 +920,7 @@ pub mod smooth {
                         a = na;
                     }
                     let Some((d0, l, a)) = sol else { continue };
-                    if !(l >= l_min) {
+                    if l.is_nan() || l < l_min {
                         continue;
                     }
                     // Final evaluation with the a that belongs to this tail length.
@@ -914,7 +935,7 @@ pub mod smooth {
     /// Largest q the middle regime uses: a = pi - 2e-5 (closer to pi the path is straight).
     const Q_MAX: f64 = -1e-5;
 
-    /// Lowest grid row (a ~ 2e-7, inside the separatrix regime's range). Newton gives up below
+    /// Lowest grid row (a ~ 1.4e-7, inside the separatrix regime's range). Newton gives up below
     /// Q_LOW - 1.5: the separatrix regime finds those extremals by a 1-D root.
     const Q_LOW: f64 = -16.5;
 
@@ -936,37 +957,66 @@ pub mod smooth {
         0.5 * (pb.vu + pb.vd)
     }
 
-    /// (D0, type) at chart coordinate u on the row with cos a.
-    fn chart_point(pb: &Pb, ch: Chart, u: f64, a: f64, cos_a: f64) -> Option<(f64, usize)> {
+    /// A chart point: initial heading error, type, costate direction, and whether it is a
+    /// real candidate (else a continuous extension past the edge of the D0 window).
+    #[derive(Debug, Clone, Copy)]
+    struct Point {
+        d0: f64,
+        n: usize,
+        theta_c: f64,
+        real: bool,
+    }
+
+    /// The point at chart coordinate u on the row with (a, cos a).
+    fn chart_point(pb: &Pb, ch: Chart, u: f64, a: f64, cos_a: f64) -> Option<Point> {
         match ch {
             Chart::Main => {
                 if !(u > -1.0 && u < 5.0) {
                     return None;
                 }
                 let n = (((u + 1.0) * 0.5).floor() as usize).min(TYPES - 1);
-                Some((PI + (PI - a) * (0.5 * PI * u).sin(), n))
+                let d0 = (PI + (PI - a) * (0.5 * PI * u).sin()).clamp(a, TAU - a);
+                Some(Point {
+                    d0,
+                    n,
+                    theta_c: pb.th0 - d0,
+                    real: true,
+                })
             }
             Chart::Strip { b, n } => {
                 if pb.vd <= 1e-9 * pb.vu || u < 0.0 {
                     return None;
                 }
+                // Stop short of the fold at theta_c = pi (arg = -1): the main chart covers it.
                 let arg = (pb.vu * cos_a - strip_den(pb) * u * u) / pb.vd;
-                if !(arg.abs() <= 1.0) {
+                if !(-0.98..=1.0).contains(&arg) {
                     return None;
                 }
                 let theta_c = b * arg.acos();
-                Some(((pb.th0 - theta_c).rem_euclid(TAU), n))
+                let d0 = (pb.th0 - theta_c).rem_euclid(TAU);
+                // Outside the window (a, 2pi - a) the path is taken from its nearer end: the
+                // residual stays continuous across the window's edge (which the strip may
+                // cross), and only jumps at the wrap of D0, kept away from when a is small.
+                if d0.min(TAU - d0) < 0.02 && a < 0.02 {
+                    return None;
+                }
+                let dc = d0.clamp(a, TAU - a);
+                Some(Point {
+                    d0: dc,
+                    n,
+                    theta_c,
+                    real: dc == d0,
+                })
             }
         }
     }
 
-    /// a from ~1e-7 up to pi: seeded grids over (chart coordinate, q), sign-change cells,
-    /// damped Newton.
+    /// a from ~1e-7 up to pi: grids over (chart coordinate, q), refined where coarse, bilinear
+    /// seeds, damped Newton.
     fn middle_regime(pbs: &[Pb; 2], dens: usize, out: &mut Vec<Found>) {
         let nn = 128 * dens;
         let df = 1.0 / dens as f64;
-        // Rows: 0.5 apart in the tail regime, 0.25 for large a, geometric towards a = pi, and
-        // clustered (quadratically) about a = pi/2, where 1/M -> 0 for a slow carrier.
+        // Rows: 0.5 apart in the tail regime, 0.25 for large a, geometric towards a = pi.
         let mut rows: Vec<f64> = Vec::new();
         let mut q = Q_LOW;
         while q < -3.0 {
@@ -984,15 +1034,23 @@ pub mod smooth {
             q *= 0.5f64.powf(df);
         }
         rows.push(Q_MAX);
-        if pbs[0].vd < 0.5 * pbs[0].vu {
-            let m = 8 * dens;
-            for j in 1..=m {
-                let off = 0.4 * (j as f64 / m as f64).powi(2);
-                for a in [0.5 * PI - off, 0.5 * PI + off] {
-                    rows.push((0.25 * a).tan().ln());
+        // Where 1/M = v_u cos a - v_d cos theta_c first reaches 0 (at theta_c = 0, a =
+        // acos(v_d/v_u)) and where the last valid theta_c disappears (theta_c = pi, a =
+        // acos(-v_d/v_u)) the path scales like sqrt(1/M): cluster rows there.
+        let (vu, vd) = (pbs[0].vu, pbs[0].vd);
+        if vd < vu {
+            let m = 6 * dens;
+            for ac in [(vd / vu).acos(), (-vd / vu).acos()] {
+                rows.push((0.25 * ac).tan().ln());
+                for j in 1..=m {
+                    let off = 0.35 * (j as f64 / m as f64).powi(2);
+                    for a in [ac - off, ac + off] {
+                        if a > 0.0 && a < PI {
+                            rows.push((0.25 * a).tan().ln());
+                        }
+                    }
                 }
             }
-            rows.push((0.125 * PI).tan().ln());
         }
         rows.sort_by(f64::total_cmp);
         rows.dedup_by(|x, y| (*x - *y).abs() < 1e-9);
@@ -1003,9 +1061,11 @@ pub mod smooth {
             .collect();
         let ncol = TYPES * nn;
         let col_u = |j: usize| -1.0 + (j as f64 + 0.5) * 2.0 / nn as f64;
-        // Strip columns.
+        // Strip columns (t = sqrt of 1/M over its strip width).
         let nj = 24 * dens;
-        let strip_t = |j: usize| if j == 0 { 1e-3 } else { j as f64 / nj as f64 };
+        let ts: Vec<f64> = (0..=nj)
+            .map(|j| if j == 0 { 1e-3 } else { j as f64 / nj as f64 })
+            .collect();
         let strips: Vec<Chart> = [1.0, -1.0]
             .into_iter()
             .flat_map(|b| (0..TYPES).map(move |n| Chart::Strip { b, n }))
@@ -1021,13 +1081,12 @@ pub mod smooth {
             };
             let (a, cos_a) = (sw.a(), sw.cos_a());
             // The half swing at min(D0, 2pi - D0): xi_i and xi_{nn-1-i} share it.
-            let half: Vec<Q> = (0..nn / 2)
-                .map(|i| sw.at(PI + (PI - a) * xis[i]))
-                .collect();
+            let half: Vec<Q> = (0..nn / 2).map(|i| sw.at(PI + (PI - a) * xis[i])).collect();
             for (sense, pb) in pbs.iter().enumerate() {
                 for i in 0..nn {
                     let pre = half[i.min(nn - 1 - i)];
-                    let Some(pt) = parts(pb, &sw, PI + (PI - a) * xis[i], Some(pre)) else {
+                    let d0 = PI + (PI - a) * xis[i];
+                    let Some(pt) = parts(pb, &sw, d0, pb.th0 - d0, Some(pre)) else {
                         continue;
                     };
                     for n in 0..TYPES {
@@ -1038,12 +1097,12 @@ pub mod smooth {
                     }
                 }
                 for (si, b) in [1.0, -1.0].into_iter().enumerate() {
-                    for j in 0..=nj {
-                        let ch = Chart::Strip { b, n: 0 };
-                        let Some((d0, _)) = chart_point(pb, ch, strip_t(j), a, cos_a) else {
+                    let ch = Chart::Strip { b, n: 0 };
+                    for (j, &t) in ts.iter().enumerate() {
+                        let Some(cp) = chart_point(pb, ch, t, a, cos_a) else {
                             continue;
                         };
-                        let Some(pt) = parts(pb, &sw, d0, None) else {
+                        let Some(pt) = parts(pb, &sw, cp.d0, cp.theta_c, None) else {
                             continue;
                         };
                         for n in 0..TYPES {
@@ -1057,57 +1116,55 @@ pub mod smooth {
         }
 
         for (sense, pb) in pbs.iter().enumerate() {
-            let mut charts: Vec<(Chart, &Vec<Vec<Option<Cx>>>, Vec<f64>)> = vec![(
-                Chart::Main,
-                &grid_main[sense],
-                (0..ncol).map(col_u).collect(),
-            )];
+            let us: Vec<f64> = (0..ncol).map(col_u).collect();
+            let mut charts: Vec<(Chart, &Grid, &[f64])> =
+                vec![(Chart::Main, &grid_main[sense], &us)];
             for (k, &ch) in strips.iter().enumerate() {
-                charts.push((ch, &grid_strip[sense][k], (0..=nj).map(strip_t).collect()));
+                charts.push((ch, &grid_strip[sense][k], &ts));
             }
             for (ch, g, us) in charts {
                 let mut seeds: Vec<Seed> = Vec::new();
                 for ri in 0..rows.len() - 1 {
                     for ci in 0..us.len() - 1 {
-                        let corners = [
-                            g[ri][ci],
-                            g[ri][ci + 1],
-                            g[ri + 1][ci],
-                            g[ri + 1][ci + 1],
-                        ];
+                        let corners = [g[ri][ci], g[ri][ci + 1], g[ri + 1][ci], g[ri + 1][ci + 1]];
+                        let cell = [us[ci], us[ci + 1], rows[ri], rows[ri + 1]];
                         let Some(cs) = corners.into_iter().collect::<Option<Vec<Cx>>>() else {
                             continue;
                         };
-                        let cell = [us[ci], us[ci + 1], rows[ri], rows[ri + 1]];
                         let c4 = [cs[0], cs[1], cs[2], cs[3]];
                         refine(pb, ch, cell, c4, 0, &mut swings, &mut seeds);
                     }
                 }
                 // Newton from each seed, unless a root already found lies in or next to its
                 // cell. Seeds that ran into the separatrix regime mark their column.
-                let mut roots: Vec<(f64, f64)> = Vec::new();
+                let mut roots: Vec<(f64, f64, Option<Jac>)> = Vec::new();
                 let mut low: Vec<[f64; 4]> = Vec::new();
                 for sd in seeds {
                     let [u0, u1, q0, q1] = sd.cell;
                     let (wu, wq) = (u1 - u0, q1 - q0);
-                    let explained = roots.iter().any(|&(ru, rq)| {
-                        ru >= u0 - wu && ru <= u1 + wu && rq >= q0 - wq && rq <= q1 + wq
+                    // Explained: a root next to the cell, or one whose linear model already
+                    // predicts the cell's corners (Newton from here would only find it again).
+                    let pts = [(u0, q0), (u1, q0), (u0, q1), (u1, q1)];
+                    let explained = roots.iter().any(|&(ru, rq, jac)| {
+                        let near = ru >= u0 - wu && ru <= u1 + wu && rq >= q0 - wq && rq <= q1 + wq;
+                        near || jac.is_some_and(|(ju, jq)| {
+                            pts.iter().zip(sd.corners).all(|(&(uc, qc), fc)| {
+                                let pred = ju * (uc - ru) + jq * (qc - rq);
+                                (fc - pred).abs() <= 0.25 * fc.abs()
+                            })
+                        })
                     }) || low.iter().any(|l| {
                         sd.u >= l[0] && sd.u <= l[1] && sd.q >= l[2] - wq && sd.q <= l[3] + wq
                     });
-                    if explained || sd.iters == 0 {
+                    if explained {
                         continue;
                     }
-                    let nsw0 = NSW.load(std::sync::atomic::Ordering::Relaxed);
-                    let (res, went_low) = newton(pb, ch, sd.u, sd.q, sd.iters);
-                    if std::env::var("REFDBG2").is_ok() {
-                        eprintln!("seed {ch:?} sense={sense} u={} q={} it={} -> {:?} low={went_low} nsw={}", sd.u, sd.q, sd.iters, res.as_ref().map(|r| (r.u, r.q, r.ev.cost)), NSW.load(std::sync::atomic::Ordering::Relaxed) - nsw0);
-                    }
+                    let (res, went_low) = newton(pb, ch, sd.u, sd.q);
                     if went_low {
                         low.push(sd.cell);
                     }
                     if let Some(r) = res {
-                        roots.push((r.u, r.q));
+                        roots.push((r.u, r.q, r.jac));
                         accept(pb, &r.ev, r.n, sense, r.d0, r.a, out);
                     }
                 }
@@ -1115,12 +1172,18 @@ pub mod smooth {
         }
     }
 
-    /// A Newton start: chart point, iteration budget, and the grid cell it came from.
+    /// Scaled residuals on a grid, [row][column]; None where no extremal exists.
+    type Grid = Vec<Vec<Option<Cx>>>;
+
+    /// d(residual)/du and d(residual)/dq.
+    type Jac = (Cx, Cx);
+
+    /// A Newton start: chart point, and the grid cell (with its corner residuals) it came from.
     struct Seed {
         u: f64,
         q: f64,
-        iters: usize,
         cell: [f64; 4],
+        corners: [Cx; 4],
     }
 
     /// Swings by row (q's bit pattern), shared by the grid, its refinement and both senses.
@@ -1136,8 +1199,8 @@ pub mod smooth {
     /// Scaled residual at one chart point.
     fn resid_at(pb: &Pb, ch: Chart, u: f64, q: f64, cache: &mut SwingCache) -> Option<Cx> {
         let sw = swing_at(cache, q)?;
-        let (d0, n) = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
-        let e = eval(pb, &sw, d0, n, None)?;
+        let cp = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
+        let e = finish(pb, &parts(pb, &sw, cp.d0, cp.theta_c, None)?, cp.n);
         Some((e.z - pb.z0) * (1.0 / pb.r0))
     }
 
@@ -1157,15 +1220,22 @@ pub mod smooth {
         cache: &mut SwingCache,
         seeds: &mut Vec<Seed>,
     ) {
-        if !near_hull(c) {
+        let [u0, u1, q0, q1] = cell;
+        // Cheap rejection: 0 farther from the corners' bounding box than the box's diagonal
+        // is farther from the hull than the spread.
+        let (mut lo, mut hi) = (c[0], c[0]);
+        for p in &c[1..] {
+            lo = Cx::new(lo.re.min(p.re), lo.im.min(p.im));
+            hi = Cx::new(hi.re.max(p.re), hi.im.max(p.im));
+        }
+        let bx = Cx::new((lo.re.max(0.0)).max(-hi.re), (lo.im.max(0.0)).max(-hi.im));
+        if bx.norm2() > (hi - lo).norm2() {
             return;
         }
-        let [u0, u1, q0, q1] = cell;
-        let spread = (0..4)
-            .flat_map(|i| (0..4).map(move |j| (i, j)))
-            .map(|(i, j)| (c[i] - c[j]).abs())
-            .fold(0.0, f64::max);
-        if spread > SPREAD && depth < MAX_DEPTH {
+        // Split a cell whose residual varies too much to trust its corners (its image may
+        // reach 0 by curvature), unless 0 is far from it even so.
+        let (dist, spread) = hull_dist(c);
+        if spread > SPREAD && depth < MAX_DEPTH && dist <= spread {
             let (um, qm) = (0.5 * (u0 + u1), 0.5 * (q0 + q1));
             let pts = [(um, q0), (u0, qm), (um, qm), (u1, qm), (um, q1)];
             let v: Vec<Option<Cx>> = pts
@@ -1185,40 +1255,53 @@ pub mod smooth {
                 return;
             }
         }
-        // Seed at the root of the cell's bilinear model if it has one near the cell (full
-        // Newton budget), else at the centre (short budget: the hull may hold 0 only through
-        // curvature).
-        let (wu, wq) = (u1 - u0, q1 - q0);
-        let (u, q, iters) = match bilinear_root(c) {
-            Some((al, be)) => (u0 + al * wu, q0 + be * wq, 25),
-            None => (0.5 * (u0 + u1), 0.5 * (q0 + q1), WEAK.load(std::sync::atomic::Ordering::Relaxed)),
+        // Near the hull (a fifth of the spread for curvature): a seed.
+        if dist > 0.2 * spread {
+            return;
+        }
+        // Seed at the root of the cell's bilinear model, if it has one in or near the cell.
+        // (Starting from cells without one, across all the random tests, only ever found
+        // roots found otherwise, at a high cost.)
+        let Some((al, be)) = bilinear_root(c) else {
+            return;
         };
-        seeds.push(Seed { u, q, iters, cell });
+        let (u, q) = (u0 + al * (u1 - u0), q0 + be * (q1 - q0));
+        seeds.push(Seed {
+            u,
+            q,
+            cell,
+            corners: c,
+        });
     }
 
-    /// Whether 0 lies in, or near, the convex hull of a cell's corner residuals: the image of
-    /// a cell under a bilinear map lies in that hull; the margin (a fifth of the corners'
-    /// spread) allows for curvature.
-    fn near_hull(c: [Cx; 4]) -> bool {
-        let mut ang: Vec<f64> = c.iter().map(|p| p.im.atan2(p.re)).collect();
-        ang.sort_by(f64::total_cmp);
-        let gap = (0..4)
-            .map(|i| if i < 3 { ang[i + 1] - ang[i] } else { ang[0] + TAU - ang[3] })
-            .fold(0.0, f64::max);
-        if gap <= PI || c.iter().any(|p| p.abs() == 0.0) {
-            return true;
-        }
-        let mut spread: f64 = 0.0;
-        let mut dist = f64::INFINITY;
+    /// Distance from 0 to the convex hull of a cell's corner residuals (0 inside), and the
+    /// corners' spread. The image of a cell under a bilinear map lies in that hull.
+    fn hull_dist(c: [Cx; 4]) -> (f64, f64) {
+        let mut spread2: f64 = 0.0;
+        let mut dist2 = f64::INFINITY;
         for i in 0..4 {
             for j in i + 1..4 {
                 let (p, d) = (c[i], c[j] - c[i]);
-                spread = spread.max(d.abs());
-                let t = if d.norm2() > 0.0 { (-p.dot(d) / d.norm2()).clamp(0.0, 1.0) } else { 0.0 };
-                dist = dist.min((p + d * t).abs());
+                spread2 = spread2.max(d.norm2());
+                let t = if d.norm2() > 0.0 {
+                    (-p.dot(d) / d.norm2()).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                dist2 = dist2.min((p + d * t).norm2());
             }
         }
-        dist <= 0.2 * spread
+        // Inside: 0 lies in one of the four corner triangles.
+        let inside = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]
+            .iter()
+            .any(|ix| {
+                let t = [c[ix[0]], c[ix[1]], c[ix[2]]];
+                let s1 = t[0].cross(t[1]);
+                let s2 = t[1].cross(t[2]);
+                let s3 = t[2].cross(t[0]);
+                (s1 >= 0.0 && s2 >= 0.0 && s3 >= 0.0) || (s1 <= 0.0 && s2 <= 0.0 && s3 <= 0.0)
+            });
+        (if inside { 0.0 } else { dist2.sqrt() }, spread2.sqrt())
     }
 
     /// Root (alpha, beta) in [-0.5, 1.5]^2 of the bilinear interpolant of corner values
@@ -1240,11 +1323,6 @@ pub mod smooth {
             .then_some((al, be))
     }
 
-    pub static WEAK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(8);
-    pub static NSW: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    pub static NNEWT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    pub static NSTEPS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-
     struct Root {
         ev: Ev,
         d0: f64,
@@ -1252,43 +1330,65 @@ pub mod smooth {
         a: f64,
         u: f64,
         q: f64,
+        /// The Jacobian near the root.
+        jac: Option<Jac>,
     }
 
     /// Damped Newton on (u, q) in a chart, Jacobian by finite differences. Returns the root if
     /// it converged, and whether it stopped by heading into the separatrix regime.
-    fn newton(pb: &Pb, ch: Chart, mut u: f64, mut q: f64, iters: usize) -> (Option<Root>, bool) {
-        NNEWT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    fn newton(pb: &Pb, ch: Chart, mut u: f64, mut q: f64) -> (Option<Root>, bool) {
         let q_floor = Q_LOW - 1.5;
-        let at = |sw: &Swing, u: f64| -> Option<(Cx, Root)> {
-            let (d0, n) = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
+        let at = |sw: &Swing, u: f64, q: f64| -> Option<(Cx, Root)> {
+            // Newton works on real candidates only.
+            let Point { d0, n, real, .. } = chart_point(pb, ch, u, sw.a(), sw.cos_a())?;
+            if !real {
+                return None;
+            }
             let ev = eval(pb, sw, d0, n, None)?;
             let f = (ev.z - pb.z0) * (1.0 / pb.r0);
-            let (a, q) = (sw.a(), 0.0);
-            Some((f, Root { ev, d0, n, a, u, q }))
+            let a = sw.a();
+            Some((
+                f,
+                Root {
+                    ev,
+                    d0,
+                    n,
+                    a,
+                    u,
+                    q,
+                    jac: None,
+                },
+            ))
         };
         let resid = |q: f64, u: f64| -> Option<(Cx, Root, Swing)> {
             if !(q > q_floor && q <= Q_MAX) {
                 return None;
             }
             let sw = Swing::Num(NumSwing::new(q)?);
-            let (f, r) = at(&sw, u)?;
+            let (f, r) = at(&sw, u, q)?;
             Some((f, r, sw))
         };
         let Some((mut f, mut root, mut sw)) = resid(q, u) else {
             return (None, false);
         };
-        for _ in 0..iters {
+        let mut jac = None;
+        for _ in 0..25 {
             if f.abs() < 1e-13 {
                 break;
             }
             // One-sided differences, taken towards the inside of the chart.
-            let hu = if at(&sw, u + 1e-7).is_some() { 1e-7 } else { -1e-7 };
+            let hu = if at(&sw, u + 1e-7, q).is_some() {
+                1e-7
+            } else {
+                -1e-7
+            };
             let hq = if q + 1e-6 < Q_MAX { 1e-6 } else { -1e-6 };
-            let (Some((fu, _)), Some((fq, _, _))) = (at(&sw, u + hu), resid(q + hq, u)) else {
+            let (Some((fu, _)), Some((fq, _, _))) = (at(&sw, u + hu, q), resid(q + hq, u)) else {
                 return (None, false);
             };
             let ju = (fu - f) * (1.0 / hu);
             let jq = (fq - f) * (1.0 / hq);
+            jac = Some((ju, jq));
             let Some([du, dq]) = solve2(ju.re, jq.re, ju.im, jq.im, [-f.re, -f.im]) else {
                 return (None, false);
             };
@@ -1318,7 +1418,7 @@ pub mod smooth {
             }
         }
         let ok = f.abs() < 1e-10;
-        root.q = q;
+        root.jac = jac;
         (ok.then_some(root), !ok && q <= q_floor + 0.5)
     }
 }
@@ -1333,7 +1433,8 @@ mod min_time {
     fn turn(pb: &Pb, z: Cx, th: f64, s: f64, phi: f64) -> (Cx, f64) {
         let th1 = th + s * phi;
         let t = phi * pb.r / pb.vu;
-        let z1 = z + Cx::new(pb.vd * t, 0.0) + Cx::new(0.0, s * pb.r) * (Cx::expi(th1) - Cx::expi(th));
+        let z1 =
+            z + Cx::new(pb.vd * t, 0.0) + Cx::new(0.0, s * pb.r) * (Cx::expi(th1) - Cx::expi(th));
         (z1, th1)
     }
 
@@ -1364,7 +1465,11 @@ mod min_time {
         let g = |phi: f64| -> (f64, f64) {
             let (z1, th1) = turn(pb, pb.z0, pb.th0, s, phi);
             let w = Cx::new(pb.vd, 0.0) - Cx::expi(th1) * pb.vu;
-            let t2 = if w.norm2() > 0.0 { -w.dot(z1) / w.norm2() } else { f64::NAN };
+            let t2 = if w.norm2() > 0.0 {
+                -w.dot(z1) / w.norm2()
+            } else {
+                f64::NAN
+            };
             (w.cross(z1) / (pb.r0 * pb.vu), t2)
         };
         let nn = 1440 * dens;
@@ -1393,7 +1498,7 @@ mod min_time {
             }
             let phi = 0.5 * (lo + hi);
             let (_, t2) = g(phi);
-            if !(t2 >= -1e-9 * pb.r0 / pb.vu) {
+            if t2.is_nan() || t2 < -1e-9 * pb.r0 / pb.vu {
                 continue;
             }
             let t2 = t2.max(0.0);
@@ -1434,7 +1539,12 @@ mod min_time {
         let mut roots: Vec<(f64, f64)> = Vec::new();
         for i in 0..nn {
             for j in 0..nn {
-                let cs = [grid[i][j], grid[i + 1][j], grid[i][j + 1], grid[i + 1][j + 1]];
+                let cs = [
+                    grid[i][j],
+                    grid[i + 1][j],
+                    grid[i][j + 1],
+                    grid[i + 1][j + 1],
+                ];
                 let mixed = |f: fn(&Cx) -> f64| {
                     cs.iter().any(|c| f(c) <= 0.0) && cs.iter().any(|c| f(c) >= 0.0)
                 };
@@ -1448,8 +1558,7 @@ mod min_time {
                         break;
                     }
                     let (j1, j2) = jac(p1, p2);
-                    let Some([d1, d2]) = solve2(j1.re, j2.re, j1.im, j2.im, [-f.re, -f.im])
-                    else {
+                    let Some([d1, d2]) = solve2(j1.re, j2.re, j1.im, j2.im, [-f.re, -f.im]) else {
                         break;
                     };
                     let mut lam = 1.0;
@@ -1487,30 +1596,4 @@ mod min_time {
             }
         }
     }
-}
-
-/// DEV ONLY
-pub fn debug_eval(p: &RefProblem, d0: f64, a: f64, n: usize, sense: usize) -> Option<(f64, f64, f64, f64)> {
-    let pb = Pb::new(p);
-    let pb = if sense == 0 { pb } else { pb.mirrored() };
-    let q = (0.25 * a).tan().ln();
-    let sw = smooth::Swing::Num(smooth::NumSwing::new(q)?);
-    let e = smooth::eval(&pb, &sw, d0, n, None)?;
-    Some(((e.z.re - pb.z0.re) / pb.r0, (e.z.im - pb.z0.im) / pb.r0, e.cost, e.tf))
-}
-pub static HCAP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0x3FF8000000000000);
-/// DEV ONLY
-pub fn debug_swing(q: f64, d: f64) -> (f64, f64, f64, f64, usize) {
-    let sw = smooth::NumSwing::new(q).unwrap();
-    if std::env::var("REFDBG").is_ok() { sw.dump(); }
-    let n = sw.nsteps();
-    let qq = smooth::Swing::Num(sw).at(d);
-    (qq.s, qq.w.re, qq.w.im, qq.p, n)
-}
-/// DEV ONLY
-pub fn debug_sep(q: f64, d: f64) -> (f64, f64, f64, f64) {
-    let (big_a, _, _) = smooth::a_of_q(q);
-    let (_, a, _) = smooth::a_of_q(q);
-    let qq = smooth::Swing::Sep { l: (4.0 / big_a).ln(), a }.at(d);
-    (qq.s, qq.w.re, qq.w.im, qq.p)
 }

@@ -163,10 +163,11 @@ fn batch_keeps_every_row() {
     assert!(rows[1].contains("moving away"));
     assert!(rows[2].contains("uav.speed_mps: must be >= 0"));
     assert!(rows[3].contains("uav_heading_rad: not a number"));
-    // The first row is the dead-ahead closed form: t = 1000 / (20 - 10) at the closest approach
-    // to a 1 m capture radius: (1000 - 1) / 10.
+    // The first row is the dead-ahead closed form: AUTO's exact optimum flies straight,
+    // t = 1000 / (20 - 10) (the exact problem ends at zero range; the capture radius ends
+    // simulated flights only).
     let t: f64 = rows[0].split(',').nth(3).unwrap().parse().unwrap();
-    assert!((t - 99.9).abs() < 1e-6, "{t}");
+    assert!((t - 100.0).abs() < 1e-9, "{t}");
     assert!(String::from_utf8_lossy(&out.stderr).contains("5/5"));
 }
 

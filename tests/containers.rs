@@ -75,7 +75,7 @@ impl Drop for Cluster {
     }
 }
 
-/// The paper's case at delta = 0.1: layer ratio 10, solved by shooting (about 0.5 ms), so that
+/// The paper's case at delta = 0.1 (an exact plan of about 1.4 ms, flight check included), so that
 /// calls are in flight when a replica is stopped.
 fn paper_request() -> pb::PlanInterceptRequest {
     common::paper_request(0.1, intercept_planner::planner::Method::Optimal, 200)

@@ -385,7 +385,7 @@ async fn main() {
                 Call::Plan(0.08, Method::Optimal),
             ),
             (
-                "PlanIntercept optimal, shooting (delta 0.16)",
+                "PlanIntercept optimal (delta 0.16)",
                 Call::Plan(0.16, Method::Optimal),
             ),
         ] {

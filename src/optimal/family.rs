@@ -112,7 +112,7 @@ struct Pendulum {
     beta: f64,
     /// Start of the saturated arc (`pi` when the bound is never reached).
     d_sat: f64,
-    /// `G(pi)`, the kernel's integrals over the half swing (see `from_turning_point`).
+    /// `G(pi)`, the kernel's integrals over the half swing (see `leg_integrals`).
     full: [f64; 3],
 }
 
@@ -188,7 +188,7 @@ impl Pendulum {
     /// point (`phi > pi/4`) they are taken at the complementary amplitude `psi`,
     /// `tan phi tan psi = 1 / sin(a/2)`, where `K - F(phi) = F(psi)` and
     /// `E - E(phi) = E(psi) - cos^2(a/2) sin phi sin psi`, free of cancellation.
-    fn from_a(&self, d: f64) -> [f64; 3] {
+    fn integrals_to(&self, d: f64) -> [f64; 3] {
         if self.sa < ASYMPTOTIC_SIN_HALF {
             return self.small_a(d);
         }
@@ -216,9 +216,13 @@ impl Pendulum {
     }
 
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
-    fn from_turning_point(&self, d: f64) -> [f64; 4] {
+    fn leg_integrals(&self, d: f64) -> [f64; 4] {
         let u = d.min(self.d_sat);
-        let [g0, g1, g2] = if u >= PI { self.full } else { self.from_a(u) };
+        let [g0, g1, g2] = if u >= PI {
+            self.full
+        } else {
+            self.integrals_to(u)
+        };
         let scale = self.s_per_rad / self.lambda;
         let mut q = [
             scale * g0,
@@ -242,9 +246,9 @@ impl Pendulum {
     /// `Q(D)` anywhere on `[a, 2 pi - a]`, by the symmetry `D -> 2 pi - D`.
     fn cumulative(&self, d: f64, q_pi: &[f64; 4]) -> [f64; 4] {
         if d <= PI {
-            self.from_turning_point(d)
+            self.leg_integrals(d)
         } else {
-            let m = self.from_turning_point(TAU - d);
+            let m = self.leg_integrals(TAU - d);
             [
                 2.0 * q_pi[0] - m[0],
                 2.0 * q_pi[1] - m[1],
@@ -282,7 +286,7 @@ fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -
         1.0 - 2.0 * sa * sa
     };
     let closing = vu * cos_a - vd * cos_c;
-    if !(closing > 0.0) {
+    if closing.is_nan() || closing <= 0.0 {
         return None;
     }
     let costate = 1.0 / closing;
@@ -296,7 +300,7 @@ fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -
     if !(d0 >= pend.a && d0 <= TAU - pend.a) {
         return None;
     }
-    let q_pi = pend.from_turning_point(PI);
+    let q_pi = pend.leg_integrals(PI);
     let q0 = pend.cumulative(d0, &q_pi);
     // Q(2 pi - a): the whole swing between the turning points (its sin integral is zero).
     let swing = [2.0 * q_pi[0], 2.0 * q_pi[1], 0.0, 2.0 * q_pi[3]];

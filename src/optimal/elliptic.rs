@@ -43,43 +43,7 @@ pub fn carlson_rf(x: f64, y: f64, z: f64) -> f64 {
 /// `R_D(x, y, z) = 3/2 integral_0^inf dt / ((t+z) sqrt((t+x)(t+y)(t+z)))`, for `x, y >= 0` (at
 /// most one zero) and `z > 0`.
 pub fn carlson_rd(x: f64, y: f64, z: f64) -> f64 {
-    const C1: f64 = 3.0 / 14.0;
-    const C2: f64 = 1.0 / 6.0;
-    const C3: f64 = 9.0 / 22.0;
-    const C4: f64 = 3.0 / 26.0;
-    const C5: f64 = 0.25 * C3;
-    const C6: f64 = 1.5 * C4;
-    let (mut x, mut y, mut z) = (x, y, z);
-    let (mut sum, mut fac) = (0.0, 1.0);
-    let mut n = 0;
-    loop {
-        n += 1;
-        let (sx, sy, sz) = (x.sqrt(), y.sqrt(), z.sqrt());
-        let lambda = sx * (sy + sz) + sy * sz;
-        sum += fac / (sz * (z + lambda));
-        fac *= 0.25;
-        x = 0.25 * (x + lambda);
-        y = 0.25 * (y + lambda);
-        z = 0.25 * (z + lambda);
-        let mean = 0.2 * (x + y + 3.0 * z);
-        let (dx, dy, dz) = ((mean - x) / mean, (mean - y) / mean, (mean - z) / mean);
-        if dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL
-            || !mean.is_finite()
-            || n >= MAX_DUPLICATIONS
-        {
-            let ea = dx * dy;
-            let eb = dz * dz;
-            let ec = ea - eb;
-            let ed = ea - 6.0 * eb;
-            let ee = ed + ec + ec;
-            return 3.0 * sum
-                + fac
-                    * (1.0
-                        + ed * (-C1 + C5 * ed - C6 * dz * ee)
-                        + dz * (C2 * ee + dz * (-C3 * ec + dz * C4 * ea)))
-                    / (mean * mean.sqrt());
-        }
-    }
+    carlson_rf_rd(x, y, z).1
 }
 
 /// `(R_F(x, y, z), R_D(x, y, z))` from one duplication sequence: both use the same `lambda`

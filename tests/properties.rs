@@ -268,14 +268,9 @@ fn plans_are_invariant_under_rigid_motions_and_the_mirror() {
 /// The optimal-feedback law flown at 100 Hz (command held between updates) from every feasible
 /// case: it captures (within 1e-3 of the initial range) at a flown cost within 0.5% of the plan's
 /// optimum, and never below it by more than the capture radius allows.
-///
-/// NOT MET yet, so not run in CI (`cargo test --release --test properties -- --ignored`):
-/// 28 of 200 cases fail (flown cost 2-35% above the optimum, 3 not captured). The law follows
-/// its extremal well until a held command carries the state off it where its constants are
-/// ill-conditioned (the end of a long tail, the approach to a turning point); the re-solve then
-/// finds a worse extremal from there. Open work, in the issue note.
+/// 200 cases in CI (a tenth of `INTERCEPT_DOMAIN_CASES`); flights over 400 s (speeds nearly
+/// equal) are left to the longer runs.
 #[test]
-#[ignore]
 fn optimal_feedback_at_100_hz_captures_at_the_planned_cost() {
     let n = cases(2000) / 10;
     let failures = over_domain(n, |seed| {

@@ -95,6 +95,17 @@ impl GuidanceLaw for SptClosedLoop {
 /// whole loop, because the carrier is too close to correct the last centimetres cheaply. There the
 /// law keeps flying its extremal's own control in the flown heading, which passes the carrier
 /// within the hold's error; it searches again only once that extremal's time has run out.
+///
+/// A failed follow elsewhere: by Bellman's principle the carried extremal is still optimal from
+/// a state a hair off it, so a follow that fails one guidance period after it succeeded is
+/// numerical, not a sign that the extremal has ceased to exist. That happens where its constants
+/// are ill-conditioned: at an S-turn's interior turning point, and at the end of a long tail,
+/// where the heading error `D0` falls to the rounding of `theta_c` (or to zero) and the turn
+/// sense is no longer resolved. There a new search is harmful (it may pick another extremal that
+/// costs more, or a loop), and the extremal's own control is what the optimum flies; so the law
+/// holds it, as in the terminal phase, and keeps trying to follow. Only a failure that persists
+/// for one turn time constant after the last successful solve (an extremal that has really
+/// ceased, e.g. after a speed change) sends it to the full search.
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
@@ -126,13 +137,15 @@ impl OptimalFeedback {
     }
 
     /// The carried extremal's own control at `s`, `elapsed` after it was solved, if its time has
-    /// not run out and the end is within one turn time constant.
-    fn terminal(&self, t_s: f64, s: &RelativeState) -> Option<Command> {
+    /// not run out and either the end or the last successful solve is within one turn time
+    /// constant (see the type's documentation).
+    fn hold(&self, t_s: f64, s: &RelativeState) -> Option<Command> {
         let c = self.carried.as_ref()?;
         let p = &self.params;
         let elapsed = t_s - c.solved_at_s;
         let left = c.time_to_go_s - elapsed;
-        if !(elapsed >= 0.0 && left > 0.0 && left <= p.turn_radius_m / p.uav_speed_mps) {
+        let time_constant = p.turn_radius_m / p.uav_speed_mps;
+        if !(elapsed >= 0.0 && left > 0.0 && (left <= time_constant || elapsed <= time_constant)) {
             return None;
         }
         let (k, _) = c.law.leg_at(elapsed);
@@ -168,7 +181,7 @@ impl GuidanceLaw for OptimalFeedback {
                 Err(optimal::ExactFailure::DeadlineExceeded) => {
                     Err(optimal::ExactFailure::DeadlineExceeded)
                 }
-                Err(_) => match self.terminal(t_s, s) {
+                Err(_) => match self.hold(t_s, s) {
                     Some(cmd) => return cmd,
                     None => optimal::solve(&p, s),
                 },
@@ -178,12 +191,21 @@ impl GuidanceLaw for OptimalFeedback {
         match solved {
             Ok(sol) => {
                 let d = wrap_angle(s.heading_rad - sol.collision_heading_rad);
-                self.carried = sol.warm_start().map(|warm| Carried {
-                    warm,
-                    law: sol.law(&p, s),
-                    solved_at_s: t_s,
-                    time_to_go_s: sol.time_s,
-                });
+                // A path with no constants to carry (the straight collision course, returned
+                // when the heading is on it to the bit) is, under `beta > 0`, the end of the
+                // carried extremal's tail (`a -> 0`): keep that extremal as the warm start, or
+                // the next period would search from scratch a hair off the line and can pick a
+                // loop or an S-turn.
+                if let Some(warm) = sol.warm_start() {
+                    self.carried = Some(Carried {
+                        warm,
+                        law: sol.law(&p, s),
+                        solved_at_s: t_s,
+                        time_to_go_s: sol.time_s,
+                    });
+                } else if p.control_weight == 0.0 {
+                    self.carried = None;
+                }
                 Command::new(
                     &p,
                     s,

@@ -386,9 +386,10 @@ fn solve_with(
     let outer: CollisionCourse =
         collision_course(vu, vd, s.x_m, s.y_m).map_err(ExactFailure::NoIntercept)?;
     let heading_error = wrap_angle(s.heading_rad - outer.heading_rad);
-    if outer.tangent {
+    if outer.tangent || heading_error == 0.0 {
         // The slower UAV reaches the carrier only on the exact collision line, at once: any
-        // turn leaves it behind.
+        // turn leaves it behind. And a UAV already on its collision course flies it: J >= t_f
+        // >= t_f* for every path, and the straight line attains both.
         if heading_error != 0.0 {
             return Err(ExactFailure::NoIntercept(NoIntercept::EscapesDuringTurn));
         }
@@ -431,35 +432,16 @@ fn solve_with(
     if past_deadline() {
         return Err(ExactFailure::DeadlineExceeded);
     }
-    let costs: Vec<f64> = found.iter().map(|c| c.endpoint.cost).collect();
-    let mut best_miss = f64::MAX;
-    for (k, c) in found.into_iter().enumerate() {
-        let others: Vec<f64> = costs
-            .iter()
-            .enumerate()
-            .filter(|&(i, _)| i != k)
-            .map(|(_, &c)| c)
-            .collect();
-        let mut sol = from_extremal(p, s, c, lower_time_s, &others);
-        let (res, _) = check::fly(p, s, &sol.law(p, s), sol.cost, false);
-        if past_deadline() {
-            return Err(ExactFailure::DeadlineExceeded);
-        }
-        sol.residuals = res;
-        if res.passes(s.range_m()) {
-            return Ok(sol);
-        }
-        // The cheapest extremal failed its check: say so rather than return a dearer one.
-        best_miss = best_miss.min(if res.miss_m.is_finite() {
-            res.miss_m
-        } else {
-            f64::MAX
+    // The cheapest extremal, checked; should it fail its check the answer is "not converged",
+    // never a dearer extremal presented as the optimum.
+    let mut found = found.into_iter();
+    let Some(best) = found.next() else {
+        return Err(ExactFailure::NotConverged {
+            best_miss_m: f64::MAX,
         });
-        break;
-    }
-    Err(ExactFailure::NotConverged {
-        best_miss_m: best_miss,
-    })
+    };
+    let others: Vec<f64> = found.map(|c| c.endpoint.cost).collect();
+    checked(p, s, from_extremal(p, s, best, lower_time_s, &others))
 }
 
 fn pick_minimum_time(
@@ -482,7 +464,7 @@ fn pick_minimum_time(
         .sum::<f64>()
         * vu
         / p.turn_radius_m;
-    let mut sol = ExactSolution {
+    let sol = ExactSolution {
         method: ExactMethod::MinimumTime,
         time_s: best.time_s,
         cost: best.time_s,
@@ -503,6 +485,16 @@ fn pick_minimum_time(
         path: Path::MinimumTime(best),
         turn_rate_radps: p.turn_rate_gain_radps(),
     };
+    checked(p, s, sol)
+}
+
+/// The answer flown forward (`check`): returned with the flight's residuals when it passes, and
+/// never when it does not.
+fn checked(
+    p: &Params,
+    s: &RelativeState,
+    mut sol: ExactSolution,
+) -> Result<ExactSolution, ExactFailure> {
     let (res, _) = check::fly(p, s, &sol.law(p, s), sol.cost, false);
     if past_deadline() {
         return Err(ExactFailure::DeadlineExceeded);
@@ -524,20 +516,32 @@ fn pick_minimum_time(
 /// How far a followed extremal's constants may move in one re-solve (they are constant along an
 /// optimal path; a guidance period's drift and a speed update move them a little). Farther, and
 /// the law has left its extremal: search again.
+///
+/// The final error `a = |D_f|` is a heading like `theta_c`, and is held to the same limit in
+/// radians; the limit on `z = ln tan(a/4)` is an alternative that matters only for larger `a`.
+/// At the end of a long tail `a` is ~1e-39 and `z` is ill-conditioned (the endpoint is nearly
+/// affine in `z` with a small slope, and the initial heading error `D0` is near the rounding of
+/// `theta_c`): one held guidance period moves `z` by more than 0.5 while `a` moves by nothing
+/// a heading could resolve. Rejecting that continuation sent the law to the full search, which
+/// returned the same extremal or a dearer one.
 const FOLLOW_MAX_HEADING_CHANGE_RAD: f64 = 0.05;
 const FOLLOW_MAX_LOG_ERROR_CHANGE: f64 = 0.5;
 
 /// Newton from the carried extremal. An S-turn past its interior turning point has become the
 /// monotone turn of the same sense with the same constants: of the two shapes the one whose
-/// endpoint at the carried constants is nearer the carrier is the one being flown.
+/// endpoint at the carried constants is nearer the carrier is tried first, and the other next.
+/// At the interior turning point itself the two shapes are the same path (an S-turn whose first
+/// leg has no time left is the monotone turn from that turning point), and the held command
+/// leaves the heading a hair to either side of it, where Newton on one of the two shapes can
+/// fail while the other converges: both are the continuation.
 fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
     let shapes: &[Shape] = match w.branch.shape {
         Shape::STurn => &[Shape::STurn, Shape::Monotone],
         Shape::Monotone => &[Shape::Monotone],
     };
-    let branch = shapes
+    let mut ranked: Vec<(Branch, f64)> = shapes
         .iter()
-        .filter_map(|&shape| {
+        .map(|&shape| {
             let b = Branch::new(w.branch.sense, shape);
             // The carried constants, brought inside the heading constraint (a guidance step
             // can carry the heading a hair past a turning point).
@@ -545,10 +549,14 @@ fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
             let a_max = family::max_final_error_rad(s, b, tc);
             let zeta = w.unknowns.log_tan_quarter_final_error - (0.25 * a_max).tan().ln();
             let u = family::unknowns_from_relative(s, b, tc, zeta);
-            family::endpoint(p, s, b, &u).map(|e| (b, e.miss_m.norm()))
+            let miss = family::endpoint(p, s, b, &u).map_or(f64::INFINITY, |e| e.miss_m.norm());
+            (b, miss)
         })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map_or(w.branch, |b| b.0);
+        .collect();
+    // Stable: with neither endpoint defined the carried shape stays first.
+    ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let branch = ranked[0].0;
+    let mut tries: Vec<Branch> = ranked.iter().map(|r| r.0).collect();
     // On the final straight of a long tail the heading error is below what the held command
     // leaves: the correction that continues the extremal may turn either way.
     let other = Branch::new(
@@ -560,16 +568,22 @@ fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
     );
     let tail = branch.shape == Shape::Monotone
         && family::max_final_error_rad(s, branch, w.unknowns.collision_heading_rad) < 1e-3;
-    let tries: &[Branch] = if tail { &[branch, other] } else { &[branch] };
-    tries.iter().find_map(|&b| {
+    if tail {
+        tries.push(other);
+    }
+    tries.into_iter().find_map(|b| {
         let c = family::newton(p, s, b, w.unknowns)?;
         let moved_heading =
             wrap_angle(c.unknowns.collision_heading_rad - w.unknowns.collision_heading_rad).abs();
-        let moved_error =
+        let moved_log_error =
             (c.unknowns.log_tan_quarter_final_error - w.unknowns.log_tan_quarter_final_error).abs();
-        (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD
-            && (moved_error <= FOLLOW_MAX_LOG_ERROR_CHANGE || b != branch))
-            .then_some(c)
+        let moved_error = (c.unknowns.final_error_rad() - w.unknowns.final_error_rad()).abs();
+        // The opposite sense in a tail has its own `a` (the sign of the last correction): only
+        // `theta_c` is carried over to it.
+        let error_kept = moved_log_error <= FOLLOW_MAX_LOG_ERROR_CHANGE
+            || moved_error <= FOLLOW_MAX_HEADING_CHANGE_RAD
+            || b.sense != w.branch.sense;
+        (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD && error_kept).then_some(c)
     })
 }
 
@@ -613,6 +627,28 @@ mod tests {
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()
+    }
+
+    #[test]
+    fn on_its_collision_course_the_uav_flies_straight() {
+        // Dead ahead at 1000 m, carrier moving away at 10 m/s: t = J = 1000 / (20 - 10).
+        let s = RelativeState {
+            x_m: 1000.0,
+            y_m: 0.0,
+            heading_rad: 0.0,
+        };
+        for (beta, hard) in [(1.0, false), (0.0, true), (2.0, true)] {
+            let p = Params {
+                uav_speed_mps: 20.0,
+                carrier_speed_mps: 10.0,
+                turn_radius_m: 50.0,
+                control_weight: beta,
+                hard_bound: hard,
+            };
+            let sol = solve(&p, &s).unwrap();
+            assert!((sol.cost - 100.0).abs() < 1e-12 && (sol.time_s - 100.0).abs() < 1e-12);
+            assert_eq!(sol.certificate.lower_bound_gap, 0.0);
+        }
     }
 
     #[test]

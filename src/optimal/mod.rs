@@ -45,9 +45,12 @@ impl std::fmt::Display for ExactFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::NoIntercept(n) => n.fmt(f),
+            Self::NotConverged { best_miss_m } if *best_miss_m == f64::MAX => {
+                write!(f, "the exact solver found no extremal")
+            }
             Self::NotConverged { best_miss_m } => write!(
                 f,
-                "the exact solver found no extremal that passes its flight check (best flown miss {best_miss_m:.3e} m)"
+                "the exact solver's answer failed its flight check (flown miss {best_miss_m:.3e} m)"
             ),
             Self::DeadlineExceeded => write!(f, "the exact solve ran past its deadline"),
         }

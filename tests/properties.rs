@@ -48,6 +48,15 @@ fn over_domain(n: u64, f: impl Fn(u64) -> Result<(), String> + Sync) -> Vec<Stri
     })
 }
 
+fn assert_none_failed(failures: &[String], n: u64) {
+    assert!(
+        failures.is_empty(),
+        "{} of {n} cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
+
 fn reference_problem(p: &Params, s: &RelativeState) -> RefProblem {
     RefProblem {
         x0_m: s.x_m,
@@ -184,12 +193,7 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
             }
         }
     });
-    assert!(
-        failures.is_empty(),
-        "{} of {n} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_none_failed(&failures, n);
 }
 
 fn scenario(
@@ -257,12 +261,7 @@ fn plans_are_invariant_under_rigid_motions_and_the_mirror() {
         }
         Ok(())
     });
-    assert!(
-        failures.is_empty(),
-        "{} of {n} failed:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_none_failed(&failures, n);
 }
 
 /// The optimal-feedback law flown at 100 Hz (command held between updates) from every feasible
@@ -306,10 +305,5 @@ fn optimal_feedback_at_100_hz_captures_at_the_planned_cost() {
         }
         Ok(())
     });
-    assert!(
-        failures.is_empty(),
-        "{} of {n} failed:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_none_failed(&failures, n);
 }

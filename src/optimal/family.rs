@@ -270,65 +270,151 @@ pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> 
 /// `endpoint` with the initial heading error `D0` (mirrored for Left, in `[0, 2 pi)`) given
 /// directly: near the end of a long tail `D0` is far below the rounding of `theta_c`.
 fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -> Option<Endpoint> {
-    // Left is the mirror image of Right.
     let m = -branch.sense.sign(); // +1 for Right, -1 for Left
-    let (y0, theta0) = (m * s.y_m, m * s.heading_rad);
-    let theta_c = theta0 - d0;
-    if !(z <= 0.0 && theta_c.is_finite()) {
+    let theta_c = m * s.heading_rad - d0;
+    let family = Family::new(p, theta_c.cos(), z)?;
+    if !family.admits(d0) {
         return None;
     }
-    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
-    let (sin_c, cos_c) = theta_c.sin_cos();
-    let t = z.exp();
-    let cos_a = {
-        let t2 = t * t;
-        let sa = 2.0 * t / (1.0 + t2);
-        1.0 - 2.0 * sa * sa
+    let q0 = family.pend.cumulative(d0, &family.q_pi);
+    Some(family.finish(p, s, branch, theta_c, d0, &q0))
+}
+
+/// The extremals of one `(a, M)`: the pendulum and its half-swing integrals, shared by the four
+/// branches (the mirror image keeps `cos theta_c`, hence `M`).
+struct Family {
+    pend: Pendulum,
+    q_pi: [f64; 4],
+    costate: f64,
+}
+
+impl Family {
+    /// `None` when `M <= 0` (the UAV does not close on the carrier along this collision heading).
+    fn new(p: &Params, cos_c: f64, z: f64) -> Option<Self> {
+        if !(z <= 0.0 && cos_c.is_finite()) {
+            return None;
+        }
+        let vu = p.uav_speed_mps;
+        let t = z.exp();
+        let cos_a = {
+            let t2 = t * t;
+            let sa = 2.0 * t / (1.0 + t2);
+            1.0 - 2.0 * sa * sa
+        };
+        let closing = vu * cos_a - p.carrier_speed_mps * cos_c;
+        if closing.is_nan() || closing <= 0.0 {
+            return None;
+        }
+        let costate = 1.0 / closing;
+        let pend = Pendulum::new(
+            z,
+            costate * vu,
+            p.control_weight,
+            p.turn_radius_m / vu,
+            p.hard_bound,
+        );
+        let q_pi = pend.leg_integrals(PI);
+        Some(Self {
+            pend,
+            q_pi,
+            costate,
+        })
+    }
+
+    /// The initial heading error lies in the motion's range.
+    fn admits(&self, d0: f64) -> bool {
+        d0 >= self.pend.a && d0 <= TAU - self.pend.a
+    }
+
+    /// The endpoint of `branch` from `D0` (mirrored for Left), `theta_c` in the mirrored frame,
+    /// `q0 = Q(D0)`.
+    fn finish(
+        &self,
+        p: &Params,
+        s: &RelativeState,
+        branch: Branch,
+        theta_c: f64,
+        d0: f64,
+        q0: &[f64; 4],
+    ) -> Endpoint {
+        let m = -branch.sense.sign();
+        let y0 = m * s.y_m;
+        let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+        let (sin_c, cos_c) = theta_c.sin_cos();
+        let q_pi = &self.q_pi;
+        // Q(2 pi - a): the whole swing between the turning points (its sin integral is zero).
+        let swing = [2.0 * q_pi[0], 2.0 * q_pi[1], 0.0, 2.0 * q_pi[3]];
+        let (q, first_leg_s) = match branch.shape {
+            Shape::Monotone => (*q0, q0[0]),
+            Shape::STurn => (
+                [
+                    2.0 * swing[0] - q0[0],
+                    2.0 * swing[1] - q0[1],
+                    -q0[2],
+                    2.0 * swing[3] - q0[3],
+                ],
+                swing[0] - q0[0],
+            ),
+        };
+        let [time, int_cos, int_sin, control_cost] = q;
+        // theta = theta_c + D: cos theta = cos_c cos D - sin_c sin D, sin theta = sin_c cos D + cos_c sin D.
+        let x = s.x_m + vd * time - vu * (cos_c * int_cos - sin_c * int_sin);
+        let y = y0 - vu * (sin_c * int_cos + cos_c * int_sin);
+        // The saturated arc is [d_sat, 2 pi - d_sat]: the swing crosses it, a monotone leg from d0.
+        let d_sat = self.pend.d_sat;
+        let touches_bound = d_sat < PI && (branch.shape == Shape::STurn || d0 > d_sat);
+        Endpoint {
+            miss_m: Vector2::new(x, m * y),
+            time_s: time,
+            cost: time + control_cost,
+            first_leg_s,
+            costate_magnitude_spm: self.costate,
+            hard_bound_active: touches_bound,
+        }
+    }
+}
+
+/// The endpoints of the four branches (in `Branch::ALL`'s order) at the point
+/// `unknowns_from_relative(s, _, collision_heading_rad, zeta)` of each: the same `(theta_c, a)`
+/// for all four (`a_max` is symmetric under the mirror), so they share one pendulum and one leg
+/// integral, and the completeness grid costs one endpoint evaluation a point instead of four.
+pub fn grid_endpoints(
+    p: &Params,
+    s: &RelativeState,
+    collision_heading_rad: f64,
+    zeta: f64,
+) -> [Option<Endpoint>; 4] {
+    let none = [None; 4];
+    let d0_right = (s.heading_rad - collision_heading_rad).rem_euclid(TAU);
+    let d0_left = (collision_heading_rad - s.heading_rad).rem_euclid(TAU);
+    let z = unknowns_from_relative(s, Branch::ALL[0], collision_heading_rad, zeta)
+        .log_tan_quarter_final_error;
+    let Some(family) = Family::new(p, collision_heading_rad.cos(), z) else {
+        return none;
     };
-    let closing = vu * cos_a - vd * cos_c;
-    if closing.is_nan() || closing <= 0.0 {
-        return None;
+    if !family.admits(d0_right) {
+        return none;
     }
-    let costate = 1.0 / closing;
-    let pend = Pendulum::new(
-        z,
-        costate * vu,
-        p.control_weight,
-        p.turn_radius_m / vu,
-        p.hard_bound,
-    );
-    if !(d0 >= pend.a && d0 <= TAU - pend.a) {
-        return None;
-    }
-    let q_pi = pend.leg_integrals(PI);
-    let q0 = pend.cumulative(d0, &q_pi);
-    // Q(2 pi - a): the whole swing between the turning points (its sin integral is zero).
-    let swing = [2.0 * q_pi[0], 2.0 * q_pi[1], 0.0, 2.0 * q_pi[3]];
-    let (q, first_leg_s) = match branch.shape {
-        Shape::Monotone => (q0, q0[0]),
-        Shape::STurn => (
-            [
-                2.0 * swing[0] - q0[0],
-                2.0 * swing[1] - q0[1],
-                -q0[2],
-                2.0 * swing[3] - q0[3],
-            ],
-            swing[0] - q0[0],
-        ),
+    // Q(D0) on the near half of the swing, and its mirror Q(2 pi - D0) on the far half.
+    let near = family.pend.leg_integrals(d0_right.min(TAU - d0_right));
+    let q = &family.q_pi;
+    let far = [
+        2.0 * q[0] - near[0],
+        2.0 * q[1] - near[1],
+        near[2],
+        2.0 * q[3] - near[3],
+    ];
+    let (q_right, q_left) = if d0_right <= PI {
+        (near, far)
+    } else {
+        (far, near)
     };
-    let [time, int_cos, int_sin, control_cost] = q;
-    // theta = theta_c + D: cos theta = cos_c cos D - sin_c sin D, sin theta = sin_c cos D + cos_c sin D.
-    let x = s.x_m + vd * time - vu * (cos_c * int_cos - sin_c * int_sin);
-    let y = y0 - vu * (sin_c * int_cos + cos_c * int_sin);
-    // The saturated arc is [d_sat, 2 pi - d_sat]: the swing crosses it, a monotone leg from d0.
-    let touches_bound = pend.d_sat < PI && (branch.shape == Shape::STurn || d0 > pend.d_sat);
-    Some(Endpoint {
-        miss_m: Vector2::new(x, m * y),
-        time_s: time,
-        cost: time + control_cost,
-        first_leg_s,
-        costate_magnitude_spm: costate,
-        hard_bound_active: touches_bound,
+    Branch::ALL.map(|b| {
+        let (d0, q0, theta_c) = match b.sense {
+            Sense::Right => (d0_right, &q_right, s.heading_rad - d0_right),
+            Sense::Left => (d0_left, &q_left, -s.heading_rad - d0_left),
+        };
+        Some(family.finish(p, s, b, theta_c, d0, q0))
     })
 }
 
@@ -336,6 +422,31 @@ fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -
 /// check can resolve (1e-9), and reached in one or two steps from 1e-6 (the Jacobian is good to
 /// ~1e-7).
 pub const NEWTON_TOL: f64 = 1e-13;
+/// Where Newton starts, which sets how far it may go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// A seed of the completeness search: up to 60 iterations, and steps into a tail that grow
+    /// with its depth. A tail tens of thousands of units of `z` deep (speeds nearly equal, or a
+    /// faster carrier) is then walked in tens of steps (10,000 domain cases: 40 iterations with
+    /// steps of 2 left 6 optima unfound that these find).
+    Seed,
+    /// A carried extremal (the optimal-feedback law), one guidance period away: up to 40
+    /// iterations of at most 2 units of `z`. Farther, the start has lost its extremal, and
+    /// longer steps or more iterations only let it wander to another one (seen: a loop 4 s
+    /// longer, and a tail that jumped to an S-turn of twice the cost, both accepted because
+    /// their constants lay within the follow limits of the carried one).
+    Carried,
+}
+
+impl Start {
+    fn iterations(self) -> usize {
+        match self {
+            Self::Seed => 60,
+            Self::Carried => 40,
+        }
+    }
+}
+
 /// Step halvings before a step is given up (then a fresh Jacobian, then the start): a step cut to
 /// 1/256 of Newton's is a start outside its root's basin, and the grid's other starts are cheaper
 /// than the next 22 halvings were (30 halvings cost 3x the search time and found no more
@@ -388,7 +499,13 @@ fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
 /// (one evaluation an iteration instead of three), a step bound that keeps `D0` inside
 /// `(0, 2 pi)`, and backtracking (`M > 0` may not hold across the whole step). A seed outside the
 /// heading constraint is first brought inside it.
-pub fn newton(p: &Params, s: &RelativeState, branch: Branch, seed: Unknowns) -> Option<Converged> {
+pub fn newton(
+    p: &Params,
+    s: &RelativeState,
+    branch: Branch,
+    seed: Unknowns,
+    start: Start,
+) -> Option<Converged> {
     let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
     let z_of = |x: &Vector2<f64>| {
@@ -412,7 +529,7 @@ pub fn newton(p: &Params, s: &RelativeState, branch: Branch, seed: Unknowns) -> 
     let mut x = Vector2::new(d0, relative_of(s, branch, &seed));
     let (mut r, mut e, mut u) = eval(&x)?;
     let mut jac: Option<Matrix2<f64>> = None;
-    for it in 0..40 {
+    for it in 0..start.iterations() {
         if r.amax() <= NEWTON_TOL {
             return Some(Converged {
                 branch,
@@ -440,8 +557,16 @@ pub fn newton(p: &Params, s: &RelativeState, branch: Branch, seed: Unknowns) -> 
         // Towards the nearer end of (0, 2 pi) at most half the room left; away from it freely.
         let towards_end = (x.x < PI) == (step.x < 0.0);
         let d_limit = if towards_end { 0.5 * room } else { 0.5 };
+        // Into a tail the endpoint is nearly affine in zeta (each unit adds the same stretch on
+        // the collision course): from a seed the step may grow with the depth reached; out of
+        // a tail, or from a carried extremal, two units at most.
+        let zeta_limit = if start == Start::Seed && step.y < 0.0 {
+            2f64.max(0.5 * x.y.abs())
+        } else {
+            2.0
+        };
         let bound = (d_limit.max(1e-300) / step.x.abs())
-            .min(2.0 / step.y.abs())
+            .min(zeta_limit / step.y.abs())
             .min(1.0);
         let mut f = bound;
         let mut accepted = None;
@@ -533,6 +658,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_shared_grid_evaluation_is_each_branch_s_own() {
+        // Every quadrant of D0 (the near half of the swing on either side of pi), headings
+        // whose collision course closes and ones where M <= 0, and both bound variants.
+        let s = RelativeState {
+            x_m: -150.0,
+            y_m: 420.0,
+            heading_rad: 2.4,
+        };
+        let mut compared = 0;
+        for &(beta, hard) in &[(2.0, false), (0.3, true)] {
+            let p = params(beta, hard);
+            for i in 0..24 {
+                let tc = s.heading_rad + TAU * (i as f64 + 0.3) / 24.0;
+                for zeta in [-0.02, -1.2, -10.0] {
+                    let shared = grid_endpoints(&p, &s, tc, zeta);
+                    for (b, got) in Branch::ALL.into_iter().zip(shared) {
+                        let u = unknowns_from_relative(&s, b, tc, zeta);
+                        let own = endpoint(&p, &s, b, &u);
+                        match (got, own) {
+                            (None, None) => {}
+                            (Some(g), Some(o)) => {
+                                // The same integrals, summed in another order (the mirror's
+                                // far half by symmetry): rounding only.
+                                let r0 = s.range_m();
+                                assert!((g.miss_m - o.miss_m).norm() < 1e-11 * r0, "{b:?} {tc}");
+                                assert!((g.cost - o.cost).abs() < 1e-12 * o.cost, "{b:?} {tc}");
+                                assert_eq!(g.hard_bound_active, o.hard_bound_active);
+                                compared += 1;
+                            }
+                            other => panic!("{b:?} {tc} {zeta}: {other:?}"),
+                        }
+                    }
+                }
+            }
+        }
+        // Most of the 576 points exist (M > 0 wherever cos theta_c < v_u cos a / v_d).
+        assert!(compared > 300, "{compared}");
     }
 
     #[test]

@@ -26,6 +26,7 @@ use check::Law;
 pub use check::Residuals;
 use family::{Branch, Converged, Sense, Shape, Unknowns};
 use minimum_time::MinimumTimePath;
+use nalgebra::{Matrix2, Vector2};
 use std::f64::consts::{PI, TAU};
 
 /// How an exact solve ended (in the manner of Clarabel's `SolverStatus`): `Ok(ExactSolution)` is
@@ -190,6 +191,7 @@ impl ExactSolution {
                 branch: e.branch,
                 unknowns: e.unknowns,
                 first_leg_s: e.endpoint.first_leg_s,
+                cost: e.endpoint.cost,
             }),
             Path::MinimumTime(_) => None,
         }
@@ -203,6 +205,9 @@ pub struct WarmStart {
     pub branch: Branch,
     pub unknowns: Unknowns,
     pub first_leg_s: f64,
+    /// The extremal's cost from the state it was solved at: the cost to go, which only falls
+    /// along it.
+    pub cost: f64,
 }
 
 /// Seeds per branch of the completeness search: headings `theta_c` around the circle, and
@@ -214,6 +219,10 @@ const SEED_HEADINGS: usize = 32;
 const SEED_LOG_ERRORS: [f64; 7] = [-0.02, -0.4, -1.2, -2.5, -5.0, -10.0, -22.0];
 /// Newton starts per branch, from the grid's best local minima of the miss.
 const STARTS_PER_BRANCH: usize = 6;
+/// Newton starts per branch from grid points whose linear model puts a root near them, and how
+/// near (in grid cells).
+const CELL_STARTS: usize = 4;
+const CELL_REACH: f64 = 1.0;
 
 fn seed_from_fixed_point(p: &Params, s: &RelativeState, unwrap: f64) -> Option<(Branch, Unknowns)> {
     let fp = fixed_point::solve(p, s, unwrap).ok()?;
@@ -235,48 +244,86 @@ fn seed_from_fixed_point(p: &Params, s: &RelativeState, unwrap: f64) -> Option<(
     ))
 }
 
-/// Newton from the seeds on one branch: the grid's local minima of the miss.
-fn grid_starts(p: &Params, s: &RelativeState, branch: Branch, out: &mut Vec<(Branch, Unknowns)>) {
+/// Newton's starts on every branch, from the grid: the points whose linear model (a Jacobian
+/// from their grid neighbours) puts a root within `CELL_REACH` cells, nearest first, at most
+/// `CELL_STARTS` a branch; then the local minima of the miss, smallest first, at most
+/// `STARTS_PER_BRANCH`. The four branches share each grid point's evaluation
+/// (`family::grid_endpoints`).
+fn grid_starts(p: &Params, s: &RelativeState, out: &mut Vec<(Branch, Unknowns)>) {
     let r0 = s.range_m();
     let nz = SEED_LOG_ERRORS.len();
-    let mut miss = [[f64::INFINITY; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
-    let heading = |i: usize| s.heading_rad + TAU * (i as f64 + 0.5) / SEED_HEADINGS as f64;
-    for (i, row) in miss.iter_mut().enumerate() {
-        for (j, m) in row.iter_mut().enumerate() {
-            let u = family::unknowns_from_relative(s, branch, heading(i), SEED_LOG_ERRORS[j]);
-            if let Some(e) = family::endpoint(p, s, branch, &u) {
-                *m = e.miss_m.norm() / r0;
-            }
+    let mut ends = [[[None::<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS]; 4];
+    let heading = |i: f64| s.heading_rad + TAU * (i + 0.5) / SEED_HEADINGS as f64;
+    let points = (0..SEED_HEADINGS).flat_map(|i| (0..nz).map(move |j| (i, j)));
+    for (i, j) in points {
+        let e = family::grid_endpoints(p, s, heading(i as f64), SEED_LOG_ERRORS[j]);
+        for (b, e) in e.iter().enumerate() {
+            ends[b][i][j] = e.map(|e| e.miss_m / r0);
         }
     }
-    let mut minima = vec![];
-    for i in 0..SEED_HEADINGS {
-        for j in 0..nz {
-            let m = miss[i][j];
-            if !m.is_finite() {
-                continue;
+    let zeta_at = |j: f64| {
+        let lo = (j.floor().max(0.0) as usize).min(nz - 2);
+        let f = j - lo as f64;
+        SEED_LOG_ERRORS[lo] + f * (SEED_LOG_ERRORS[lo + 1] - SEED_LOG_ERRORS[lo])
+    };
+    for (branch, ends) in Branch::ALL.into_iter().zip(&ends) {
+        let at = |i: i64, j: i64| -> Option<Vector2<f64>> {
+            if !(0..nz as i64).contains(&j) {
+                return None;
             }
-            let neighbours = [-1i64, 0, 1].into_iter().flat_map(|di| {
-                [-1i64, 0, 1].into_iter().filter_map(move |dj| {
-                    let jj = j as i64 + dj;
-                    ((di, dj) != (0, 0) && (0..nz as i64).contains(&jj)).then(|| {
-                        let ii = (i as i64 + di).rem_euclid(SEED_HEADINGS as i64) as usize;
-                        (ii, jj as usize)
-                    })
-                })
-            });
-            if neighbours.into_iter().all(|(ii, jj)| miss[ii][jj] >= m) {
-                minima.push((m, i, j));
+            ends[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
+        };
+        let mut predicted = vec![];
+        let mut minima = vec![];
+        for i in 0..SEED_HEADINGS as i64 {
+            for j in 0..nz as i64 {
+                let Some(r) = at(i, j) else { continue };
+                // The derivative along each grid direction in index units: central where both
+                // neighbours exist, one-sided otherwise.
+                let diff = |lo: Option<Vector2<f64>>, hi: Option<Vector2<f64>>| match (lo, hi) {
+                    (Some(l), Some(h)) => Some(0.5 * (h - l)),
+                    (None, Some(h)) => Some(h - r),
+                    (Some(l), None) => Some(r - l),
+                    (None, None) => None,
+                };
+                if let (Some(di), Some(dj)) = (
+                    diff(at(i - 1, j), at(i + 1, j)),
+                    diff(at(i, j - 1), at(i, j + 1)),
+                ) {
+                    if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
+                        let reach = step.amax();
+                        if reach <= CELL_REACH {
+                            predicted.push((
+                                reach,
+                                i as f64 + step.x,
+                                (j as f64 + step.y).max(0.0),
+                            ));
+                        }
+                    }
+                }
+                let m = r.norm();
+                let lower = (-1i64..=1)
+                    .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
+                    .filter(|&d| d != (0, 0))
+                    .any(|(di, dj)| at(i + di, j + dj).is_some_and(|n| n.norm() < m));
+                if !lower {
+                    minima.push((m, i as f64, j as f64));
+                }
             }
         }
+        predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let starts = predicted
+            .into_iter()
+            .take(CELL_STARTS)
+            .chain(minima.into_iter().take(STARTS_PER_BRANCH));
+        out.extend(starts.map(|(_, i, j)| {
+            (
+                branch,
+                family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)),
+            )
+        }));
     }
-    minima.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out.extend(minima.into_iter().take(STARTS_PER_BRANCH).map(|(_, i, j)| {
-        (
-            branch,
-            family::unknowns_from_relative(s, branch, heading(i), SEED_LOG_ERRORS[j]),
-        )
-    }));
 }
 
 fn same_extremal(a: &Converged, b: &Converged) -> bool {
@@ -529,6 +576,12 @@ fn checked(
 /// returned the same extremal or a dearer one.
 const FOLLOW_MAX_HEADING_CHANGE_RAD: f64 = 0.05;
 const FOLLOW_MAX_LOG_ERROR_CHANGE: f64 = 0.5;
+/// The cost to go falls along an optimal path (by the period's `dt + beta c^2 dt`); it rises
+/// only by what the held command's drift and a speed update add, a small fraction. A converged
+/// extremal that costs more than this above the carried one is another extremal (seen: a loop
+/// of 7.6 s in place of a 3.5 s tail, with `theta_c` 0.02 rad from the carried one), and the
+/// search decides instead.
+const FOLLOW_MAX_COST_RISE: f64 = 0.01;
 
 /// Newton from the carried extremal. An S-turn past its interior turning point has become the
 /// monotone turn of the same sense with the same constants: of the two shapes the one whose
@@ -575,7 +628,7 @@ fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
         tries.push(other);
     }
     tries.into_iter().find_map(|b| {
-        let c = family::newton(p, s, b, w.unknowns)?;
+        let c = family::newton(p, s, b, w.unknowns, family::Start::Carried)?;
         let moved_heading =
             wrap_angle(c.unknowns.collision_heading_rad - w.unknowns.collision_heading_rad).abs();
         let moved_log_error =
@@ -586,7 +639,8 @@ fn follow(p: &Params, s: &RelativeState, w: &WarmStart) -> Option<Converged> {
         let error_kept = moved_log_error <= FOLLOW_MAX_LOG_ERROR_CHANGE
             || moved_error <= FOLLOW_MAX_HEADING_CHANGE_RAD
             || b.sense != w.branch.sense;
-        (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD && error_kept).then_some(c)
+        let cost_kept = c.endpoint.cost <= w.cost * (1.0 + FOLLOW_MAX_COST_RISE);
+        (moved_heading <= FOLLOW_MAX_HEADING_CHANGE_RAD && error_kept && cost_kept).then_some(c)
     })
 }
 
@@ -608,14 +662,12 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
     for unwrap in [0.0, -TAU, TAU] {
         seeds.extend(seed_from_fixed_point(p, s, unwrap));
     }
-    for b in Branch::ALL {
-        grid_starts(p, s, b, &mut seeds);
-    }
+    grid_starts(p, s, &mut seeds);
     for (b, u) in seeds {
         if past_deadline() {
             break;
         }
-        if let Some(c) = family::newton(p, s, b, u) {
+        if let Some(c) = family::newton(p, s, b, u, family::Start::Seed) {
             push(c, &mut found);
         }
     }

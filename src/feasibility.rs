@@ -76,9 +76,15 @@ impl fmt::Display for NoIntercept {
                 f,
                 "no intercept: the UAV has zero speed and the carrier's track does not pass within the capture radius"
             ),
-            Self::BeyondHorizon { time_s } => write!(
+            Self::BeyondHorizon { time_s } if time_s.is_finite() => write!(
                 f,
                 "no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course would take {time_s:.3e} s"
+            ),
+            // The closing speed rounds to zero (found by the fuzz target `guidance_session`:
+            // the text said "would take inf s").
+            Self::BeyondHorizon { .. } => write!(
+                f,
+                "no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course never closes in floating point"
             ),
             Self::EscapesDuringTurn => write!(
                 f,
@@ -207,6 +213,18 @@ pub fn assess(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_course_that_never_closes_is_said_in_words() {
+        for t in [f64::INFINITY, f64::NAN] {
+            let text = NoIntercept::BeyondHorizon { time_s: t }.to_string();
+            assert!(
+                text.contains("never closes") && !text.contains("inf") && !text.contains("NaN")
+            );
+        }
+        let text = NoIntercept::BeyondHorizon { time_s: 2e6 }.to_string();
+        assert!(text.contains("2.000e6 s"), "{text}");
+    }
 
     #[test]
     fn dead_ahead_and_abeam_closed_forms() {

@@ -155,6 +155,17 @@ fn world_sample(
     }
 }
 
+/// `delta = R_c / R0` for the diagnostics: undefined (infinite) where the vehicles coincide or
+/// nearly do (a range of 1e-307 m overflows it), and then 0, as every undefined diagnostic is.
+fn delta_of(turn_radius_m: f64, range_m: f64) -> f64 {
+    let delta = turn_radius_m / range_m;
+    if delta.is_finite() {
+        delta
+    } else {
+        0.0
+    }
+}
+
 /// The SPT's diagnostics. Where one is undefined (the layer ratio of `beta = 0` is infinite; the
 /// tangent case's costate is infinite) it is reported as 0 and the plan says so in a warning:
 /// replies carry no infinities or NaNs.
@@ -247,13 +258,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 miss_distance_m: Some(range_m),
                 captured: true,
                 diagnostics: Diagnostics {
-                    // Undefined at zero range (the vehicles coincide): 0, as every undefined
-                    // diagnostic is.
-                    delta: if range_m > 0.0 {
-                        p.turn_radius_m / range_m
-                    } else {
-                        0.0
-                    },
+                    delta: delta_of(p.turn_radius_m, range_m),
                     layer_ratio: 0.0,
                     hard_bound_active: false,
                     turn_direction: TurnDirection::Straight,
@@ -435,7 +440,7 @@ fn stationary_plan(
         miss_distance_m: Some(end.range_m()),
         captured: true,
         diagnostics: Diagnostics {
-            delta: problem.params.turn_radius_m / s0.range_m(),
+            delta: delta_of(problem.params.turn_radius_m, s0.range_m()),
             layer_ratio: 0.0,
             hard_bound_active: false,
             turn_direction: TurnDirection::Straight,

@@ -180,39 +180,38 @@ pub fn check_trajectory_samples(v: &mut Violations, samples: u32) {
     }
 }
 
-/// Checks the parts of a scenario that do not depend on the vehicles' states.
+/// Checks the parts of a scenario that do not depend on the vehicles' states; `prefix` names
+/// the message they came in (`""` for a plan, `"setup."` for a guidance session).
 pub fn check_settings(
     v: &mut Violations,
+    prefix: &str,
     min_turn_radius_m: f64,
     control_weight: f64,
     capture_radius_m: f64,
 ) {
-    v.positive("limits.min_turn_radius_m", min_turn_radius_m);
+    let radius = format!("{prefix}limits.min_turn_radius_m");
+    v.positive(&radius, min_turn_radius_m);
     v.range(
-        "limits.min_turn_radius_m",
+        &radius,
         min_turn_radius_m,
         MIN_TURN_RADIUS_M,
         MAX_TURN_RADIUS_M,
         "m",
     );
-    v.non_negative("control_weight", control_weight);
+    let weight = format!("{prefix}control_weight");
+    v.non_negative(&weight, control_weight);
     if control_weight != 0.0 {
         v.range(
-            "control_weight",
+            &weight,
             control_weight,
             MIN_CONTROL_WEIGHT,
             MAX_CONTROL_WEIGHT,
             "s (or exactly 0)",
         );
     }
-    v.non_negative("capture_radius_m", capture_radius_m);
-    v.range(
-        "capture_radius_m",
-        capture_radius_m,
-        0.0,
-        MAX_CAPTURE_RADIUS_M,
-        "m",
-    );
+    let capture = format!("{prefix}capture_radius_m");
+    v.non_negative(&capture, capture_radius_m);
+    v.range(&capture, capture_radius_m, 0.0, MAX_CAPTURE_RADIUS_M, "m");
 }
 
 pub fn check_uav(v: &mut Violations, prefix: &str, uav: &UavState) {
@@ -288,6 +287,7 @@ impl Scenario {
         check_carrier(&mut v, "carrier", &self.carrier);
         check_settings(
             &mut v,
+            "",
             self.min_turn_radius_m,
             self.control_weight,
             self.capture_radius_m,

@@ -61,7 +61,13 @@ fn assert_ends_at_carrier(p: &Plan, r0: f64) {
 
 /// Every number in a serialised reply is finite: a null stands only where the field is optional.
 fn assert_finite(v: &serde_json::Value, at: &str) {
-    const OPTIONAL: [&str; 3] = ["miss_distance_m", "runner_up_cost", "optimality_gap"];
+    const OPTIONAL: [&str; 5] = [
+        "miss_distance_m",
+        "runner_up_cost",
+        "optimality_gap",
+        "optimal",
+        "optimal_cost",
+    ];
     match v {
         serde_json::Value::Null => {
             assert!(OPTIONAL.iter().any(|k| at.ends_with(k)), "null at {at}")
@@ -221,4 +227,23 @@ fn case7_auto_is_the_exact_optimum_where_the_spt_was_chosen() {
     let p = planned(s, Method::Auto).unwrap();
     assert_eq!(p.method_used, Method::Optimal);
     assert!(rel(p.cost, 1.0175966) < 1e-7, "J = {}", p.cost);
+}
+
+/// Found by the fuzz target `plan_request` (`fuzz/`): vehicles 1.8e-307 m apart, inside the
+/// capture radius, made `delta = R_c / R0` infinite in the reply's diagnostics.
+#[test]
+fn nearly_coinciding_vehicles_give_finite_diagnostics() {
+    let mut s = scenario(1.0, 20.0, (1.8e-307, 0.0), (3.0, 0.0), 40.0, 1.0, true);
+    s.capture_radius_m = 5.0;
+    for method in [
+        Method::Auto,
+        Method::SptOpenLoop,
+        Method::SptClosedLoop,
+        Method::Optimal,
+    ] {
+        let p = planned(s, method).unwrap();
+        assert!(p.captured, "{method:?}");
+        assert_eq!(p.diagnostics.delta, 0.0, "{method:?}");
+        assert_finite(&serde_json::to_value(&p).unwrap(), "plan");
+    }
 }

@@ -3,7 +3,9 @@
 
 use super::{make_law, Command, GuidanceLaw, LawKind};
 use crate::frames::{CarrierState, RelativeFrame, UavState};
-use crate::problem::{check_carrier, check_uav, settings_params, InvalidInput, Params, Violations};
+use crate::problem::{
+    check_carrier, check_settings, check_uav, settings_params, InvalidInput, Params, Violations,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SessionSetup {
@@ -16,10 +18,20 @@ pub struct SessionSetup {
 
 impl SessionSetup {
     pub fn validate(&self) -> Result<Vec<String>, InvalidInput> {
+        // The plan's domain (a turn radius of 1e-306 m made turn rates of 1e307 rad/s and an
+        // infinite normal acceleration: found by the fuzz target `guidance_session`), and a
+        // capture radius above zero: a session ends only by a capture.
         let mut v = Violations::default();
-        v.positive("setup.limits.min_turn_radius_m", self.min_turn_radius_m);
-        v.non_negative("setup.control_weight", self.control_weight);
-        v.positive("setup.capture_radius_m", self.capture_radius_m);
+        check_settings(
+            &mut v,
+            "setup.",
+            self.min_turn_radius_m,
+            self.control_weight,
+            self.capture_radius_m,
+        );
+        if self.capture_radius_m == 0.0 {
+            v.add("setup.capture_radius_m", "must be > 0");
+        }
         let mut warnings = Vec::new();
         if v.is_empty() {
             settings_params(
@@ -166,6 +178,23 @@ mod tests {
             .unwrap_err()
             .contains("backwards"));
         assert!(s.step(2.0, &uav, &carrier).is_ok());
+    }
+
+    #[test]
+    fn setup_numbers_stay_in_the_plan_s_domain() {
+        let mut tiny = setup(LawKind::SptClosedLoop);
+        tiny.min_turn_radius_m = 1e-306;
+        tiny.control_weight = 1e300;
+        let e = Session::new(tiny).err().unwrap();
+        let fields: Vec<&str> = e.violations.iter().map(|v| v.field.as_str()).collect();
+        assert_eq!(
+            fields,
+            ["setup.limits.min_turn_radius_m", "setup.control_weight"]
+        );
+        let mut negative = setup(LawKind::SptClosedLoop);
+        negative.capture_radius_m = -1.0;
+        // One violation a field, not one a rule.
+        assert_eq!(Session::new(negative).err().unwrap().violations.len(), 1);
     }
 
     #[test]

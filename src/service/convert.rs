@@ -273,6 +273,24 @@ pub fn telemetry(t: pb::Telemetry) -> Result<(f64, UavState, CarrierState), Stri
     Ok((t.time_s, uav, carrier))
 }
 
+/// A guidance message after the setup: the telemetry to step the session with, or the reply
+/// that rejects the message (telemetry that is unusable, a second setup, no kind).
+pub fn guidance_message(
+    m: pb::GuidanceRequest,
+) -> Result<(f64, UavState, CarrierState), pb::GuidanceCommand> {
+    match m.kind {
+        Some(pb::guidance_request::Kind::Telemetry(t)) => {
+            let time_s = t.time_s;
+            telemetry(t).map_err(|detail| rejected(time_s, detail))
+        }
+        Some(pb::guidance_request::Kind::Setup(_)) => Err(rejected(
+            0.0,
+            "setup: already received; a session has one setup".into(),
+        )),
+        None => Err(rejected(0.0, "kind: is required".into())),
+    }
+}
+
 fn phase(p: Phase) -> pb::Phase {
     match p {
         Phase::Aligning => pb::Phase::Aligning,
@@ -302,9 +320,11 @@ pub fn world_command(c: &WorldCommand) -> pb::GuidanceCommand {
     command(c.time_s, &c.command)
 }
 
+/// A rejection echoes the telemetry's time, or 0 when that time is itself what is wrong (NaN or
+/// infinite: replies carry neither; found by the fuzz target `guidance_session`).
 pub fn rejected(time_s: f64, detail: String) -> pb::GuidanceCommand {
     pb::GuidanceCommand {
-        time_s,
+        time_s: if time_s.is_finite() { time_s } else { 0.0 },
         phase: pb::Phase::Rejected as i32,
         detail,
         ..Default::default()
@@ -395,5 +415,31 @@ pub fn plan_request_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
         capture_radius_m: s.capture_radius_m,
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rejection_carries_no_nan_and_names_the_field() {
+        let m = pb::GuidanceRequest {
+            kind: Some(pb::guidance_request::Kind::Telemetry(pb::Telemetry {
+                time_s: f64::NAN,
+                ..Default::default()
+            })),
+        };
+        let r = guidance_message(m).unwrap_err();
+        assert_eq!(r.phase, pb::Phase::Rejected as i32);
+        assert_eq!(r.time_s, 0.0);
+        assert!(r.detail.contains("telemetry.time_s"), "{}", r.detail);
+        let again = pb::GuidanceRequest {
+            kind: Some(pb::guidance_request::Kind::Setup(Default::default())),
+        };
+        assert!(guidance_message(again)
+            .unwrap_err()
+            .detail
+            .contains("already received"));
     }
 }

@@ -286,54 +286,41 @@ impl InterceptService {
                         }
                     },
                 };
-                let reply = match msg {
-                    Ok(Some(GuidanceRequest {
-                        kind: Some(guidance_request::Kind::Telemetry(t)),
-                    })) => {
-                        let time_s = t.time_s;
-                        match convert::telemetry(t) {
-                            Err(detail) => convert::rejected(time_s, detail),
-                            Ok((time_s, uav, carrier)) => {
-                                let step = {
-                                    let session = session.clone();
-                                    move || {
-                                        session
-                                            .lock()
-                                            .expect("a guidance step does not panic")
-                                            .step(time_s, &uav, &carrier)
-                                    }
-                                };
-                                let r = if heavy {
-                                    pool.run(Lane::Interactive, Instant::now() + budget, step)
-                                        .await
-                                } else {
-                                    Ok(step())
-                                };
-                                match r {
-                                    Ok(Ok(c)) => convert::world_command(&c),
-                                    Ok(Err(detail)) => convert::rejected(time_s, detail),
-                                    Err(PoolError::Refused { .. }) => convert::rejected(
-                                        time_s,
-                                        "server at capacity: too many solves queued; no command computed".into(),
-                                    ),
-                                    Err(PoolError::Deadline) => convert::rejected(
-                                        time_s,
-                                        "the step's solve ran past the server's budget; no command computed".into(),
-                                    ),
-                                }
+                let msg = match msg {
+                    Ok(Some(m)) => m,
+                    Ok(None) | Err(_) => return,
+                };
+                let reply = match convert::guidance_message(msg) {
+                    Err(rejection) => rejection,
+                    Ok((time_s, uav, carrier)) => {
+                        let step = {
+                            let session = session.clone();
+                            move || {
+                                session
+                                    .lock()
+                                    .expect("a guidance step does not panic")
+                                    .step(time_s, &uav, &carrier)
                             }
+                        };
+                        let r = if heavy {
+                            pool.run(Lane::Interactive, Instant::now() + budget, step)
+                                .await
+                        } else {
+                            Ok(step())
+                        };
+                        match r {
+                            Ok(Ok(c)) => convert::world_command(&c),
+                            Ok(Err(detail)) => convert::rejected(time_s, detail),
+                            Err(PoolError::Refused { .. }) => convert::rejected(
+                                time_s,
+                                "server at capacity: too many solves queued; no command computed".into(),
+                            ),
+                            Err(PoolError::Deadline) => convert::rejected(
+                                time_s,
+                                "the step's solve ran past the server's budget; no command computed".into(),
+                            ),
                         }
                     }
-                    Ok(Some(GuidanceRequest {
-                        kind: Some(guidance_request::Kind::Setup(_)),
-                    })) => convert::rejected(
-                        0.0,
-                        "setup: already received; a session has one setup".into(),
-                    ),
-                    Ok(Some(GuidanceRequest { kind: None })) => {
-                        convert::rejected(0.0, "kind: is required".into())
-                    }
-                    Ok(None) | Err(_) => return,
                 };
                 metrics.guidance_commands.fetch_add(1, Ordering::Relaxed);
                 if tx.send(Ok(reply)).await.is_err() {

@@ -286,7 +286,9 @@ async fn every_call_is_counted_with_its_spec_code_cancelled_ones_too() {
     loop {
         let m = common::metrics_text(server.metrics_addr).await;
         let count = |method: &str, code: &str| -> u64 {
-            let key = format!("intercept_requests_total{{method=\"{method}\",code=\"{code}\"}} ");
+            let key = format!(
+                "grpc_server_handled_total{{grpc_service=\"intercept.v1.InterceptPlanner\",grpc_method=\"{method}\",grpc_code=\"{code}\"}} "
+            );
             m.lines()
                 .find_map(|l| l.strip_prefix(&key))
                 .map_or(0, |n| n.parse().unwrap())
@@ -294,10 +296,10 @@ async fn every_call_is_counted_with_its_spec_code_cancelled_ones_too() {
         // The abandoned stream is Cancelled when the client's reset arrives first, and Ok when
         // the server reads the end of the client's side first and ends the stream itself (the
         // two race on loopback; seen both under load): either way it is counted.
-        let guidance = count("StreamGuidance", "Cancelled") + count("StreamGuidance", "Ok");
-        if count("PlanIntercept", "ResourceExhausted") == 1
+        let guidance = count("StreamGuidance", "CANCELLED") + count("StreamGuidance", "OK");
+        if count("PlanIntercept", "RESOURCE_EXHAUSTED") == 1
             && guidance == 2
-            && count("StreamGuidance", "Ok") >= 1
+            && count("StreamGuidance", "OK") >= 1
         {
             break;
         }

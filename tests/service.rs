@@ -437,12 +437,15 @@ async fn health_reflection_and_metrics() {
         .await
         .unwrap();
     let body = common::metrics_text(server.metrics_addr).await;
-    assert!(
-        body.contains("intercept_requests_total{method=\"PlanIntercept\",code=\"Ok\"} 1"),
-        "{body}"
-    );
-    assert!(body.contains("intercept_solver_runs_total{method=\"spt_closed_loop\"} 1"));
-    assert!(body.contains("intercept_request_duration_seconds_count{method=\"PlanIntercept\"} 1"));
+    // The gRPC ecosystem's names and labels (go-grpc-prometheus), the spec's code names.
+    let labels = "grpc_service=\"intercept.v1.InterceptPlanner\",grpc_method=\"PlanIntercept\"";
+    for line in [
+        format!("grpc_server_handled_total{{{labels},grpc_code=\"OK\"}} 1"),
+        format!("grpc_server_handling_seconds_count{{{labels}}} 1"),
+        "intercept_solver_runs_total{method=\"spt_closed_loop\"} 1".to_string(),
+    ] {
+        assert!(body.contains(&line), "missing {line} in\n{body}");
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,107 +1,159 @@
-//! Prometheus metrics: requests by method and code, latency histograms, active streams and
-//! solver method counts, served as text on a plain HTTP port.
+//! Prometheus metrics (`prometheus-client`, OpenMetrics text) under the names and labels the
+//! gRPC ecosystem uses (go-grpc-prometheus): `grpc_server_handled_total` by `grpc_service`,
+//! `grpc_method` and `grpc_code` (the spec's code names), `grpc_server_handling_seconds` by
+//! service and method; and the service's own: plans by the method that ran, open streams,
+//! guidance commands sent. Served as text on a plain HTTP port.
 
-use std::collections::BTreeMap;
-use std::fmt::Write;
-use std::sync::atomic::{AtomicI64, Ordering};
-use std::sync::Mutex;
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpListener;
 
+/// Latency buckets, seconds: from a microsecond plan's call (~0.1 ms) to a long simulation.
 const BUCKETS_S: [f64; 14] = [
     1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2, 0.1, 0.25, 0.5, 1.0, 5.0,
 ];
 
-#[derive(Default)]
-struct Histogram {
-    counts: [u64; BUCKETS_S.len()],
-    count: u64,
-    sum_s: f64,
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct CallLabels {
+    grpc_service: &'static str,
+    grpc_method: &'static str,
+    grpc_code: &'static str,
 }
 
-#[derive(Default)]
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct MethodLabels {
+    grpc_service: &'static str,
+    grpc_method: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct SolverLabels {
+    method: &'static str,
+}
+
+fn latency_histogram() -> Histogram {
+    Histogram::new(BUCKETS_S)
+}
+
 pub struct Metrics {
-    requests: Mutex<BTreeMap<(&'static str, String), u64>>,
-    latency: Mutex<BTreeMap<&'static str, Histogram>>,
-    methods: Mutex<BTreeMap<&'static str, u64>>,
-    pub active_streams: AtomicI64,
-    pub guidance_commands: AtomicI64,
+    registry: Registry,
+    handled: Family<CallLabels, Counter>,
+    handling_s: Family<MethodLabels, Histogram, fn() -> Histogram>,
+    solver_runs: Family<SolverLabels, Counter>,
+    /// Open StreamGuidance and SimulateIntercept streams (also the stream limit's count).
+    pub active_streams: Gauge,
+    pub guidance_commands: Counter,
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        let mut registry = Registry::default();
+        let handled = Family::<CallLabels, Counter>::default();
+        let handling_s = Family::new_with_constructor(latency_histogram as fn() -> Histogram);
+        let solver_runs = Family::<SolverLabels, Counter>::default();
+        let active_streams = Gauge::default();
+        let guidance_commands = Counter::default();
+        registry.register(
+            "grpc_server_handled",
+            "RPCs completed on the server, by final status code (cancelled ones included)",
+            handled.clone(),
+        );
+        registry.register(
+            "grpc_server_handling_seconds",
+            "Time from a call's start to its end (a stream's end for streams)",
+            handling_s.clone(),
+        );
+        registry.register(
+            "intercept_solver_runs",
+            "Plans by the method that ran",
+            solver_runs.clone(),
+        );
+        registry.register(
+            "intercept_active_streams",
+            "Open StreamGuidance and SimulateIntercept streams",
+            active_streams.clone(),
+        );
+        registry.register(
+            "intercept_guidance_commands",
+            "Guidance commands sent",
+            guidance_commands.clone(),
+        );
+        Self {
+            registry,
+            handled,
+            handling_s,
+            solver_runs,
+            active_streams,
+            guidance_commands,
+        }
+    }
 }
 
 impl Metrics {
-    pub fn observe(&self, method: &'static str, code: tonic::Code, elapsed: Duration) {
-        *self
-            .requests
-            .lock()
-            .unwrap()
-            .entry((method, format!("{code:?}")))
-            .or_default() += 1;
-        let s = elapsed.as_secs_f64();
-        let mut lat = self.latency.lock().unwrap();
-        let h = lat.entry(method).or_default();
-        for (i, b) in BUCKETS_S.iter().enumerate() {
-            if s <= *b {
-                h.counts[i] += 1;
-            }
-        }
-        h.count += 1;
-        h.sum_s += s;
+    /// One finished call (`rpc_layer`).
+    pub fn observe(
+        &self,
+        service: &'static str,
+        method: &'static str,
+        code: tonic::Code,
+        elapsed: Duration,
+    ) {
+        self.handled
+            .get_or_create(&CallLabels {
+                grpc_service: service,
+                grpc_method: method,
+                grpc_code: code_name(code),
+            })
+            .inc();
+        self.handling_s
+            .get_or_create(&MethodLabels {
+                grpc_service: service,
+                grpc_method: method,
+            })
+            .observe(elapsed.as_secs_f64());
     }
 
     pub fn solver_method(&self, name: &'static str) {
-        *self.methods.lock().unwrap().entry(name).or_default() += 1;
+        self.solver_runs
+            .get_or_create(&SolverLabels { method: name })
+            .inc();
     }
 
     pub fn render(&self) -> String {
         let mut out = String::new();
-        out.push_str("# HELP intercept_requests_total Requests by gRPC method and status code.\n# TYPE intercept_requests_total counter\n");
-        for ((m, c), n) in self.requests.lock().unwrap().iter() {
-            let _ = writeln!(
-                out,
-                "intercept_requests_total{{method=\"{m}\",code=\"{c}\"}} {n}"
-            );
-        }
-        out.push_str("# HELP intercept_request_duration_seconds Handler latency.\n# TYPE intercept_request_duration_seconds histogram\n");
-        for (m, h) in self.latency.lock().unwrap().iter() {
-            for (i, b) in BUCKETS_S.iter().enumerate() {
-                let _ = writeln!(
-                    out,
-                    "intercept_request_duration_seconds_bucket{{method=\"{m}\",le=\"{b}\"}} {}",
-                    h.counts[i]
-                );
-            }
-            let _ = writeln!(
-                out,
-                "intercept_request_duration_seconds_bucket{{method=\"{m}\",le=\"+Inf\"}} {}",
-                h.count
-            );
-            let _ = writeln!(
-                out,
-                "intercept_request_duration_seconds_sum{{method=\"{m}\"}} {}",
-                h.sum_s
-            );
-            let _ = writeln!(
-                out,
-                "intercept_request_duration_seconds_count{{method=\"{m}\"}} {}",
-                h.count
-            );
-        }
-        out.push_str("# HELP intercept_solver_runs_total Plans by the method that ran.\n# TYPE intercept_solver_runs_total counter\n");
-        for (m, n) in self.methods.lock().unwrap().iter() {
-            let _ = writeln!(out, "intercept_solver_runs_total{{method=\"{m}\"}} {n}");
-        }
-        let _ = writeln!(
-            out,
-            "# HELP intercept_active_streams Open StreamGuidance and SimulateIntercept streams.\n# TYPE intercept_active_streams gauge\nintercept_active_streams {}",
-            self.active_streams.load(Ordering::Relaxed)
-        );
-        let _ = writeln!(
-            out,
-            "# HELP intercept_guidance_commands_total Guidance commands sent.\n# TYPE intercept_guidance_commands_total counter\nintercept_guidance_commands_total {}",
-            self.guidance_commands.load(Ordering::Relaxed)
-        );
+        prometheus_client::encoding::text::encode(&mut out, &self.registry)
+            .expect("writing to a String does not fail");
         out
+    }
+}
+
+/// The gRPC spec's name of a status code (`OK`, `CANCELLED`, `RESOURCE_EXHAUSTED`, ...).
+pub fn code_name(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        Ok => "OK",
+        Cancelled => "CANCELLED",
+        Unknown => "UNKNOWN",
+        InvalidArgument => "INVALID_ARGUMENT",
+        DeadlineExceeded => "DEADLINE_EXCEEDED",
+        NotFound => "NOT_FOUND",
+        AlreadyExists => "ALREADY_EXISTS",
+        PermissionDenied => "PERMISSION_DENIED",
+        ResourceExhausted => "RESOURCE_EXHAUSTED",
+        FailedPrecondition => "FAILED_PRECONDITION",
+        Aborted => "ABORTED",
+        OutOfRange => "OUT_OF_RANGE",
+        Unimplemented => "UNIMPLEMENTED",
+        Internal => "INTERNAL",
+        Unavailable => "UNAVAILABLE",
+        DataLoss => "DATA_LOSS",
+        Unauthenticated => "UNAUTHENTICATED",
     }
 }
 
@@ -124,12 +176,42 @@ pub async fn serve(listener: TcpListener, metrics: std::sync::Arc<Metrics>) {
             }
             let body = m.render();
             let head = format!(
-                "HTTP/1.1 200 OK\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                "HTTP/1.1 200 OK\r\nContent-Type: application/openmetrics-text; version=1.0.0; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
                 body.len()
             );
             let _ = sock.write_all(head.as_bytes()).await;
             let _ = sock.write_all(body.as_bytes()).await;
             let _ = sock.shutdown().await;
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conventional_names_labels_and_units() {
+        let m = Metrics::default();
+        m.observe(
+            "intercept.v1.InterceptPlanner",
+            "PlanIntercept",
+            tonic::Code::Ok,
+            Duration::from_micros(300),
+        );
+        m.solver_method("extremal");
+        m.active_streams.inc();
+        let text = m.render();
+        for line in [
+            "grpc_server_handled_total{grpc_service=\"intercept.v1.InterceptPlanner\",grpc_method=\"PlanIntercept\",grpc_code=\"OK\"} 1",
+            "grpc_server_handling_seconds_bucket{le=\"0.0005\",grpc_service=\"intercept.v1.InterceptPlanner\",grpc_method=\"PlanIntercept\"} 1",
+            "grpc_server_handling_seconds_bucket{le=\"0.00025\",grpc_service=\"intercept.v1.InterceptPlanner\",grpc_method=\"PlanIntercept\"} 0",
+            "intercept_solver_runs_total{method=\"extremal\"} 1",
+            "intercept_active_streams 1",
+            "intercept_guidance_commands_total 0",
+        ] {
+            assert!(text.contains(line), "missing {line} in\n{text}");
+        }
+        assert!(text.ends_with("# EOF\n"));
     }
 }

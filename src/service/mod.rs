@@ -30,7 +30,6 @@ use pb::{
 use pool::{Lane, PoolError, WorkerPool};
 use status::ServiceError;
 use std::pin::Pin;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
@@ -81,7 +80,7 @@ struct StreamGuard(Arc<Metrics>);
 
 impl Drop for StreamGuard {
     fn drop(&mut self) {
-        self.0.active_streams.fetch_sub(1, Ordering::Relaxed);
+        self.0.active_streams.dec();
     }
 }
 
@@ -133,7 +132,7 @@ impl InterceptService {
         if *self.shutdown.borrow() {
             return Err(ServiceError::ShuttingDown);
         }
-        let n = self.metrics.active_streams.fetch_add(1, Ordering::Relaxed);
+        let n = self.metrics.active_streams.inc();
         let guard = StreamGuard(self.metrics.clone());
         if n as usize >= self.limits.max_streams {
             return Err(ServiceError::Overloaded {
@@ -322,7 +321,7 @@ impl InterceptService {
                         }
                     }
                 };
-                metrics.guidance_commands.fetch_add(1, Ordering::Relaxed);
+                metrics.guidance_commands.inc();
                 if tx.send(Ok(reply)).await.is_err() {
                     return;
                 }

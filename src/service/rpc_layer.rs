@@ -1,6 +1,8 @@
-//! The one tower layer every call passes through: it counts and times each call by method and
-//! final status code, streams to their end, and cancelled calls too (a call whose client went
-//! away is counted CANCELLED when its future or body is dropped unfinished); and it gives the
+//! The one tower layer every call passes through: it counts and times each call by service,
+//! method and final status code, streams to their end, and cancelled calls too (a call whose
+//! client went away is counted CANCELLED when its future or body is dropped unfinished); it
+//! opens a span per call (`rpc`, with the method, and the code and duration recorded at the
+//! end, logged at debug level), entered while the handler and the body run; and it gives the
 //! over-size message tonic answers OUT_OF_RANGE the code the gRPC spec has for it,
 //! RESOURCE_EXHAUSTED (no handler of this service answers OUT_OF_RANGE).
 
@@ -43,9 +45,19 @@ pub struct RpcService<S> {
     metrics: Arc<Metrics>,
 }
 
-/// The method label: the RPC's name for this service's, health's and reflection's methods.
-fn method_of(path: &str) -> &'static str {
-    match path.rsplit('/').next().unwrap_or("") {
+/// The service and method labels from the request path `/package.Service/Method`: static
+/// strings for this service's, health's and reflection's methods, "other" for anything else (a
+/// client cannot make the label set grow).
+fn labels_of(path: &str) -> (&'static str, &'static str) {
+    let mut parts = path.trim_start_matches('/').splitn(2, '/');
+    let service = match parts.next().unwrap_or("") {
+        "intercept.v1.InterceptPlanner" => "intercept.v1.InterceptPlanner",
+        "grpc.health.v1.Health" => "grpc.health.v1.Health",
+        "grpc.reflection.v1.ServerReflection" => "grpc.reflection.v1.ServerReflection",
+        "grpc.reflection.v1alpha.ServerReflection" => "grpc.reflection.v1alpha.ServerReflection",
+        _ => "other",
+    };
+    let method = match parts.next().unwrap_or("") {
         "PlanIntercept" => "PlanIntercept",
         "StreamGuidance" => "StreamGuidance",
         "SimulateIntercept" => "SimulateIntercept",
@@ -53,7 +65,8 @@ fn method_of(path: &str) -> &'static str {
         "Watch" => "Watch",
         "ServerReflectionInfo" => "ServerReflectionInfo",
         _ => "other",
-    }
+    };
+    (service, method)
 }
 
 fn code_of(headers: &HeaderMap) -> Option<Code> {
@@ -69,8 +82,10 @@ fn code_of(headers: &HeaderMap) -> Option<Code> {
 /// Records the call once: at its end, or as CANCELLED if dropped before it.
 struct Observation {
     metrics: Arc<Metrics>,
+    service: &'static str,
     method: &'static str,
     start: Instant,
+    span: tracing::Span,
     done: bool,
 }
 
@@ -78,8 +93,13 @@ impl Observation {
     fn finish(&mut self, code: Code) {
         if !self.done {
             self.done = true;
+            let elapsed = self.start.elapsed();
             self.metrics
-                .observe(self.method, code, self.start.elapsed());
+                .observe(self.service, self.method, code, elapsed);
+            let code = super::metrics::code_name(code);
+            self.span.record("grpc.code", code);
+            self.span.record("elapsed_s", elapsed.as_secs_f64());
+            tracing::debug!(parent: &self.span, "call ended");
         }
     }
 }
@@ -103,14 +123,28 @@ where
     }
 
     fn call(&mut self, req: Request<ReqBody>) -> Self::Future {
+        let (service, method) = labels_of(req.uri().path());
+        let span = tracing::info_span!(
+            "rpc",
+            grpc.service = service,
+            grpc.method = method,
+            grpc.code = tracing::field::Empty,
+            elapsed_s = tracing::field::Empty,
+        );
+        let inner = {
+            let _entered = span.enter();
+            self.inner.call(req)
+        };
         let observation = Observation {
             metrics: self.metrics.clone(),
-            method: method_of(req.uri().path()),
+            service,
+            method,
             start: Instant::now(),
+            span,
             done: false,
         };
         ObservedFuture {
-            inner: self.inner.call(req),
+            inner,
             observation: Some(observation),
         }
     }
@@ -132,7 +166,10 @@ where
 
     fn poll(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
         let this = self.project();
-        let out = ready!(this.inner.poll(cx));
+        let out = {
+            let _entered = this.observation.as_ref().map(|o| o.span.enter());
+            ready!(this.inner.poll(cx))
+        };
         let mut observation = this.observation.take().expect("polled after completion");
         Poll::Ready(match out {
             Ok(mut res) => {
@@ -181,7 +218,10 @@ impl<B: Body> Body for ObservedBody<B> {
         cx: &mut Context<'_>,
     ) -> Poll<Option<Result<Frame<Self::Data>, Self::Error>>> {
         let this = self.project();
-        let frame = ready!(this.inner.poll_frame(cx));
+        let frame = {
+            let _entered = this.observation.span.enter();
+            ready!(this.inner.poll_frame(cx))
+        };
         match &frame {
             Some(Ok(f)) => {
                 if let Some(t) = f.trailers_ref() {

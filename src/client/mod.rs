@@ -42,13 +42,22 @@ pub async fn health(url: &str) -> Result<bool, Error> {
     Ok(r.into_inner().status == ServingStatus::Serving as i32)
 }
 
-/// Whether a status means "this replica is gone or going": worth trying another one.
+/// Whether a status means "this replica is gone or going": worth trying another one. By code
+/// alone: UNAVAILABLE (refused, reset, draining, or a balancer's 502/503/504), and UNKNOWN or
+/// CANCELLED for a connection cut mid-call (h2's resets carry no gRPC status).
 pub fn is_replica_failure(s: &Status) -> bool {
     matches!(
         s.code(),
         Code::Unavailable | Code::Unknown | Code::Cancelled
-    ) || s.message().contains("transport")
+    )
 }
+
+/// Attempts of an idempotent unary call at least, even over one address: behind a balancer one
+/// address is many replicas, and a retry reaches another one.
+pub const MIN_ATTEMPTS: usize = 3;
+/// The pause before the k-th retry is k times this (a balancer needs a moment to mark a dead
+/// replica down).
+const RETRY_BACKOFF: Duration = Duration::from_millis(20);
 
 /// Several replicas, used round-robin.
 #[derive(Clone)]
@@ -96,15 +105,19 @@ impl Replicas {
         self.next.fetch_add(1, Ordering::Relaxed) % self.urls.len()
     }
 
-    /// Plans on the next replica; a replica failure is retried on each other replica once.
-    /// Planning is idempotent, so a retry cannot do harm.
+    /// Plans on the next replica; a replica failure is retried on the next one, every replica
+    /// once and at least `MIN_ATTEMPTS` calls in all. Planning is idempotent, so a retry cannot
+    /// do harm.
     pub async fn plan(
         &self,
         req: pb::PlanInterceptRequest,
     ) -> Result<(usize, pb::PlanInterceptResponse), Status> {
         let first = self.pick();
         let mut last = Status::unavailable("no replica answered");
-        for k in 0..self.len() {
+        for k in 0..self.len().max(MIN_ATTEMPTS) {
+            if k >= self.len() {
+                tokio::time::sleep(RETRY_BACKOFF * k as u32).await;
+            }
             let i = (first + k) % self.len();
             match self.client(i).plan_intercept(req).await {
                 Ok(r) => return Ok((i, r.into_inner())),

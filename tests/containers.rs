@@ -1,11 +1,14 @@
 //! Containerised integration tests across three replicas (run by docker/test.sh, which builds
-//! the image; ignored by a plain `cargo test`). Every address used is a port published on
-//! 127.0.0.1.
+//! the image; ignored by a plain `cargo test`): once with client-side balancing (the client
+//! library over the three addresses) and once through nginx's `grpc_pass` (an L7 balancer on
+//! the host, Debian's package, config in docker/nginx/). Every address used is a port
+//! published on 127.0.0.1.
 
 mod common;
 
 use intercept_planner::client::{GuidanceSession, Replicas};
 use intercept_planner::service::pb;
+use std::net::SocketAddr;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -21,48 +24,108 @@ fn docker(args: &[&str]) -> Result<String, String> {
     }
 }
 
+/// A loopback port free now (the replicas publish fixed ports, so that a restarted replica
+/// comes back where the balancer expects it).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
 /// Three replicas on a private network, removed on drop.
 struct Cluster {
     names: Vec<String>,
     network: String,
-    urls: Vec<String>,
+    grpc: Vec<SocketAddr>,
+    metrics: Vec<SocketAddr>,
 }
 
 impl Cluster {
     fn start(image: &str) -> Self {
-        let tag = format!("ipt-{}", std::process::id());
+        let tag = format!("ipt-{}-{}", std::process::id(), free_port());
         let network = format!("{tag}-net");
         docker(&["network", "create", &network]).expect("create the network");
-        let mut names = vec![];
-        let mut urls = vec![];
+        let mut cluster = Self {
+            names: vec![],
+            network,
+            grpc: vec![],
+            metrics: vec![],
+        };
         for k in 1..=3 {
             let name = format!("{tag}-{k}");
+            let grpc = SocketAddr::from(([127, 0, 0, 1], free_port()));
+            let metrics = SocketAddr::from(([127, 0, 0, 1], free_port()));
             docker(&[
                 "run",
                 "-d",
                 "--name",
                 &name,
                 "--network",
-                &network,
+                &cluster.network,
                 "-p",
-                "127.0.0.1::50051",
+                &format!("{grpc}:50051"),
+                "-p",
+                &format!("{metrics}:9464"),
                 image,
             ])
             .expect("start a replica");
-            let port = docker(&["port", &name, "50051"]).unwrap();
-            let hostport = port
+            cluster.names.push(name);
+            cluster.grpc.push(grpc);
+            cluster.metrics.push(metrics);
+        }
+        cluster
+    }
+
+    fn urls(&self) -> Vec<String> {
+        self.grpc.iter().map(|a| format!("http://{a}")).collect()
+    }
+
+    async fn wait_healthy(&self, i: usize) {
+        let url = format!("http://{}", self.grpc[i]);
+        let t = Instant::now();
+        while !intercept_planner::client::health(&url)
+            .await
+            .unwrap_or(false)
+        {
+            assert!(
+                t.elapsed() < Duration::from_secs(20),
+                "{url} did not become healthy"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
+    async fn wait_all_healthy(&self) {
+        for i in 0..self.names.len() {
+            self.wait_healthy(i).await;
+        }
+    }
+
+    fn kill(&self, i: usize) {
+        docker(&["kill", &self.names[i]]).unwrap();
+    }
+
+    /// Starts a killed replica again, on the same ports.
+    async fn restart(&self, i: usize) {
+        docker(&["start", &self.names[i]]).unwrap();
+        self.wait_healthy(i).await;
+    }
+
+    /// The replica with an open guidance stream (by its `intercept_active_streams` gauge).
+    async fn serving_stream(&self) -> usize {
+        for (i, m) in self.metrics.iter().enumerate() {
+            let text = common::metrics_text(*m).await;
+            let open = text
                 .lines()
-                .find(|l| l.starts_with("127.0.0.1:"))
-                .unwrap()
-                .to_string();
-            urls.push(format!("http://{hostport}"));
-            names.push(name);
+                .find_map(|l| l.strip_prefix("intercept_active_streams "))
+                .and_then(|v| v.trim().parse::<f64>().ok());
+            if open.is_some_and(|n| n >= 1.0) {
+                return i;
+            }
         }
-        Self {
-            names,
-            network,
-            urls,
-        }
+        panic!("no replica reports an open guidance stream");
     }
 }
 
@@ -75,61 +138,88 @@ impl Drop for Cluster {
     }
 }
 
+/// nginx on the host in front of the replicas, from docker/nginx/nginx.conf.template; stopped on
+/// drop.
+struct Nginx {
+    child: std::process::Child,
+    url: String,
+    dir: std::path::PathBuf,
+}
+
+impl Nginx {
+    fn start(upstreams: &[SocketAddr]) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("ipt-nginx-{}-{}", std::process::id(), free_port()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let listen = SocketAddr::from(([127, 0, 0, 1], free_port()));
+        let servers: String = upstreams
+            .iter()
+            .map(|a| format!("        server {a} max_fails=1 fail_timeout=2s;\n"))
+            .collect();
+        let template = include_str!("../docker/nginx/nginx.conf.template");
+        let conf = template
+            .replace("@PREFIX@", dir.to_str().unwrap())
+            .replace("@LISTEN@", &listen.to_string())
+            .replace("@UPSTREAMS@\n", &servers);
+        let path = dir.join("nginx.conf");
+        std::fs::write(&path, conf).unwrap();
+        let nginx = std::env::var("NGINX").unwrap_or_else(|_| "nginx".into());
+        // One process (no master and workers), so that killing it leaves nothing behind.
+        let child = Command::new(&nginx)
+            .args(["-g", "master_process off;"])
+            .arg("-p")
+            .arg(&dir)
+            .arg("-c")
+            .arg(&path)
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("{nginx}: {e} (docker/test.sh needs nginx: apt-get install nginx-light)")
+            });
+        Self {
+            child,
+            url: format!("http://{listen}"),
+            dir,
+        }
+    }
+}
+
+impl Drop for Nginx {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        if std::thread::panicking() {
+            if let Ok(log) = std::fs::read_to_string(self.dir.join("error.log")) {
+                eprintln!("nginx error.log:\n{log}");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
 /// The paper's case at delta = 0.1 (an exact plan of about 1.4 ms, flight check included), so that
 /// calls are in flight when a replica is stopped.
 fn paper_request() -> pb::PlanInterceptRequest {
     common::paper_request(0.1, intercept_planner::planner::Method::Optimal, 200)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs a Docker engine and the image: run docker/test.sh"]
-async fn three_replicas_failover_and_drain() {
-    let image =
-        std::env::var("INTERCEPT_IMAGE").unwrap_or_else(|_| "intercept-planner:test".into());
-    let cluster = Cluster::start(&image);
-    for url in &cluster.urls {
-        let t = Instant::now();
-        while !intercept_planner::client::health(url)
-            .await
-            .unwrap_or(false)
-        {
-            assert!(
-                t.elapsed() < Duration::from_secs(20),
-                "{url} did not become healthy"
-            );
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    }
-    let replicas = Replicas::new(&cluster.urls).unwrap();
+/// What a guidance flight saw.
+struct Flight {
+    captured: bool,
+    killed: usize,
+    resumed_after: Duration,
+}
 
-    // Plan through each replica: the same answer everywhere.
-    let mut costs = vec![];
-    for i in 0..3 {
-        let r = replicas
-            .client(i)
-            .plan_intercept(paper_request())
-            .await
-            .unwrap()
-            .into_inner();
-        costs.push(r.cost);
-    }
-    assert!(costs.iter().all(|c| *c == costs[0]), "{costs:?}");
-
-    // Guidance through the client library while the test flies the vehicle; the serving
-    // replica is killed mid-flight.
-    let setup = pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 2.0,
-        hard_control_bound: true,
-        law: pb::Law::OptimalFeedback as i32,
-        capture_radius_m: 2.0,
-    };
-    let mut session = GuidanceSession::new(replicas.clone(), setup);
+/// Flies the vehicle in the test on the session's commands; after 40 commands `kill` stops the
+/// replica serving the stream (and returns which one it was).
+async fn fly_and_kill<F, Fut>(session: &mut GuidanceSession, kill: F) -> Flight
+where
+    F: FnOnce(Option<usize>) -> Fut,
+    Fut: std::future::Future<Output = usize>,
+{
     let v = |x, y| Some(pb::Vec2 { x, y });
     let (speed, dt) = (15.0, 0.1);
     let (mut x, mut y, mut psi) = (0.0f64, 0.0f64, 2.0f64);
+    let mut kill = Some(kill);
     let mut killed: Option<(usize, Instant)> = None;
     let mut resumed_after = None;
     let mut captured = false;
@@ -156,8 +246,8 @@ async fn three_replicas_failover_and_drain() {
             break;
         }
         if k == 40 {
-            let serving = session.replica().unwrap();
-            docker(&["kill", &cluster.names[serving]]).unwrap();
+            let kill = kill.take().unwrap();
+            let serving = kill(session.replica()).await;
             killed = Some((serving, Instant::now()));
         }
         for _ in 0..10 {
@@ -167,38 +257,99 @@ async fn three_replicas_failover_and_drain() {
             psi += h * cmd.turn_rate_radps;
         }
     }
-    let (dead, _) = killed.expect("the replica was killed mid-flight");
-    assert!(captured, "the vehicle was not captured");
+    let (killed, _) = killed.expect("the replica was killed mid-flight");
+    Flight {
+        captured,
+        killed,
+        resumed_after: resumed_after.expect("guidance went on after the kill"),
+    }
+}
+
+fn guidance_setup() -> pb::GuidanceSetup {
+    pb::GuidanceSetup {
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: 40.0,
+        }),
+        control_weight: 2.0,
+        hard_control_bound: true,
+        law: pb::Law::OptimalFeedback as i32,
+        capture_radius_m: 2.0,
+    }
+}
+
+/// 200 plans in flight over `replicas`; `stop` is called 5 ms in. Every call must succeed with
+/// the expected cost. Returns how many each address served.
+async fn plans_while(replicas: &Replicas, expected_cost: f64, stop: impl FnOnce()) -> Vec<usize> {
+    let mut calls = vec![];
+    for _ in 0..200 {
+        let r = replicas.clone();
+        calls.push(tokio::spawn(async move { r.plan(paper_request()).await }));
+    }
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    stop();
+    let mut served = vec![0usize; replicas.len()];
+    for c in calls {
+        let (i, r) = c.await.unwrap().expect("no call is lost");
+        assert_eq!(r.cost, expected_cost);
+        served[i] += 1;
+    }
+    served
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs a Docker engine and the image: run docker/test.sh"]
+async fn three_replicas_failover_and_drain() {
+    let image =
+        std::env::var("INTERCEPT_IMAGE").unwrap_or_else(|_| "intercept-planner:test".into());
+    let cluster = Cluster::start(&image);
+    cluster.wait_all_healthy().await;
+    let replicas = Replicas::new(&cluster.urls()).unwrap();
+
+    // Plan through each replica: the same answer everywhere.
+    let mut costs = vec![];
+    for i in 0..3 {
+        let r = replicas
+            .client(i)
+            .plan_intercept(paper_request())
+            .await
+            .unwrap()
+            .into_inner();
+        costs.push(r.cost);
+    }
+    assert!(costs.iter().all(|c| *c == costs[0]), "{costs:?}");
+
+    // Guidance through the client library while the test flies the vehicle; the serving
+    // replica is killed mid-flight.
+    let mut session = GuidanceSession::new(replicas.clone(), guidance_setup());
+    let flight = fly_and_kill(&mut session, |serving| {
+        let serving = serving.unwrap();
+        cluster.kill(serving);
+        std::future::ready(serving)
+    })
+    .await;
+    assert!(flight.captured, "the vehicle was not captured");
     assert_eq!(session.failovers, 1);
-    assert_ne!(session.replica(), Some(dead));
-    let resumed = resumed_after.unwrap();
+    assert_ne!(session.replica(), Some(flight.killed));
     assert!(
-        resumed < Duration::from_secs(1),
-        "guidance resumed after {resumed:?}"
+        flight.resumed_after < Duration::from_secs(1),
+        "guidance resumed after {:?}",
+        flight.resumed_after
     );
-    println!("guidance resumed on another replica {resumed:?} after the kill");
+    println!(
+        "guidance resumed on another replica {:?} after the kill",
+        flight.resumed_after
+    );
 
     // SIGTERM with unary calls in flight: none is lost (in-flight calls finish during the drain;
     // calls refused by the draining replica are retried on the other one).
-    let live: Vec<usize> = (0..3).filter(|i| *i != dead).collect();
+    let live: Vec<usize> = (0..3).filter(|i| *i != flight.killed).collect();
     let target = live[0];
-    let pair =
-        Replicas::new(&[cluster.urls[target].clone(), cluster.urls[live[1]].clone()]).unwrap();
-    let mut calls = vec![];
-    for _ in 0..200 {
-        let pair = pair.clone();
-        calls.push(tokio::spawn(
-            async move { pair.plan(paper_request()).await },
-        ));
-    }
-    tokio::time::sleep(Duration::from_millis(5)).await;
-    docker(&["kill", "--signal", "TERM", &cluster.names[target]]).unwrap();
-    let mut served = [0usize; 2];
-    for c in calls {
-        let (i, r) = c.await.unwrap().expect("no call is lost");
-        assert_eq!(r.cost, costs[0]);
-        served[i] += 1;
-    }
+    let urls = cluster.urls();
+    let pair = Replicas::new(&[urls[target].clone(), urls[live[1]].clone()]).unwrap();
+    let served = plans_while(&pair, costs[0], || {
+        docker(&["kill", "--signal", "TERM", &cluster.names[target]]).unwrap();
+    })
+    .await;
     assert!(
         served[0] > 0,
         "the draining replica served none of the calls: {served:?}"
@@ -206,4 +357,85 @@ async fn three_replicas_failover_and_drain() {
     let code = docker(&["wait", &cluster.names[target]]).unwrap();
     assert_eq!(code, "0", "the replica did not drain cleanly");
     println!("SIGTERM during 200 calls: {served:?} served by (draining, other), exit code {code}");
+}
+
+/// The same failures through nginx: the client knows one address, the balancer's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs a Docker engine, nginx and the image: run docker/test.sh"]
+async fn through_nginx_kill_drain_and_resume() {
+    let image =
+        std::env::var("INTERCEPT_IMAGE").unwrap_or_else(|_| "intercept-planner:test".into());
+    let cluster = Cluster::start(&image);
+    cluster.wait_all_healthy().await;
+    let nginx = Nginx::start(&cluster.grpc);
+    let balancer = Replicas::new(std::slice::from_ref(&nginx.url)).unwrap();
+    let t = Instant::now();
+    let expected = loop {
+        match balancer.plan(paper_request()).await {
+            Ok((_, r)) => break r.cost,
+            // nginx may still be starting.
+            Err(_) if t.elapsed() < Duration::from_secs(10) => {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            Err(e) => panic!("no plan through nginx: {e}"),
+        }
+    };
+    // Round-robin behind the balancer: every replica serves, all with the same answer.
+    let served = plans_while(&balancer, expected, || ()).await;
+    assert_eq!(served, vec![200]);
+    let mut solves = vec![];
+    for m in &cluster.metrics {
+        let text = common::metrics_text(*m).await;
+        let n: f64 = text
+            .lines()
+            .filter(|l| l.starts_with("intercept_solver_runs_total{"))
+            .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+            .sum();
+        solves.push(n);
+    }
+    assert!(
+        solves.iter().all(|n| *n > 0.0),
+        "solves per replica {solves:?}"
+    );
+    println!("through nginx: solves per replica {solves:?}");
+
+    // Guidance through the balancer; the replica serving the stream (found by its metrics) is
+    // killed mid-flight, and the session re-opens through the same address.
+    let mut session = GuidanceSession::new(balancer.clone(), guidance_setup());
+    let flight = fly_and_kill(&mut session, |_| async {
+        let serving = cluster.serving_stream().await;
+        cluster.kill(serving);
+        serving
+    })
+    .await;
+    assert!(flight.captured, "the vehicle was not captured");
+    assert_eq!(session.failovers, 1);
+    assert!(
+        flight.resumed_after < Duration::from_secs(1),
+        "guidance resumed after {:?}",
+        flight.resumed_after
+    );
+    println!(
+        "through nginx: guidance resumed {:?} after replica {} was killed",
+        flight.resumed_after, flight.killed
+    );
+    cluster.restart(flight.killed).await;
+
+    // A replica killed with 200 plans in flight: no call fails (nginx passes calls that could
+    // not be served to the next replica; the client retries UNAVAILABLE, planning being
+    // idempotent).
+    let victim = (flight.killed + 1) % 3;
+    plans_while(&balancer, expected, || cluster.kill(victim)).await;
+    println!("through nginx: replica {victim} killed during 200 calls, none failed");
+    cluster.restart(victim).await;
+
+    // A replica drained with SIGTERM under the same load: none fails, and it exits 0.
+    let drained = (victim + 1) % 3;
+    plans_while(&balancer, expected, || {
+        docker(&["kill", "--signal", "TERM", &cluster.names[drained]]).unwrap();
+    })
+    .await;
+    let code = docker(&["wait", &cluster.names[drained]]).unwrap();
+    assert_eq!(code, "0", "the replica did not drain cleanly");
+    println!("through nginx: replica {drained} drained during 200 calls, none failed, exit {code}");
 }

@@ -127,6 +127,57 @@ async fn tls_with_tokens_authenticates_every_call_but_health() {
     assert!(failed);
 }
 
+/// The plaintext health port (`--health-listen`, for the kubelet's gRPC probes) beside a TLS
+/// port with tokens: health answers there without TLS or a token, nothing else is served there,
+/// and it reports the drain.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plaintext_health_port_beside_tls_serves_health_alone() {
+    let pki = pki();
+    let mut server = TestServer::start(ServerConfig {
+        tls: Some(TlsPem {
+            cert: pki.server.0.clone(),
+            key: pki.server.1.clone(),
+            client_ca: None,
+        }),
+        tokens: Some(Tokens::parse(TOKENS).unwrap()),
+        ..ServerConfig::default()
+    })
+    .await;
+    assert!(intercept_planner::client::health(&server.health_url)
+        .await
+        .unwrap());
+    let mut on_health_port = intercept_planner::client::connect(&server.health_url)
+        .await
+        .unwrap();
+    let e = on_health_port.plan_intercept(plan()).await.unwrap_err();
+    assert_eq!(e.code(), Code::Unimplemented, "{e:?}");
+    // A stream held open keeps the server draining; the probe sees NOT_SERVING meanwhile.
+    let ch = channel(&server, &pki, false).await.unwrap();
+    let mut c = InterceptPlannerClient::new(ch);
+    let (tx, rx) = tokio::sync::mpsc::channel(1);
+    let stream = tokio::spawn(async move {
+        c.stream_guidance(with_token(
+            tokio_stream::wrappers::ReceiverStream::new(rx),
+            Some("all-rpcs-token-0123456789"),
+        ))
+        .await
+    });
+    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    server.signal_shutdown();
+    let t = std::time::Instant::now();
+    loop {
+        match intercept_planner::client::health(&server.health_url).await {
+            Ok(false) => break,
+            Ok(true) if t.elapsed() < std::time::Duration::from_secs(5) => {
+                tokio::time::sleep(std::time::Duration::from_millis(10)).await
+            }
+            other => panic!("the health port did not report the drain: {other:?}"),
+        }
+    }
+    drop(tx);
+    stream.abort();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mutual_tls_refuses_a_client_without_a_certificate() {
     let pki = pki();

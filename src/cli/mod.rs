@@ -14,7 +14,7 @@ use crate::guidance::LawKind;
 use crate::planner::{self, Method, PlanError, PlanRequest};
 use crate::problem::Scenario;
 use crate::service::pb;
-use crate::service::server::{serve, shutdown_signal, ServerConfig};
+use crate::service::server::{serve, shutdown_signal, Listeners, ServerConfig};
 use crate::service::Limits;
 use crate::simulation::scenario::{Model, Simulation, SimulationRequest};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -126,6 +126,10 @@ enum Command {
             default_value = "127.0.0.1:9464"
         )]
         metrics_listen: String,
+        /// A plaintext port that serves grpc.health.v1 alone (for probes that speak neither TLS
+        /// nor tokens, such as the kubelet's gRPC probes); none by default.
+        #[arg(long, env = "INTERCEPT_HEALTH_LISTEN")]
+        health_listen: Option<SocketAddr>,
         #[arg(long, env = "INTERCEPT_LOG_FORMAT", value_enum, default_value = "text")]
         log_format: LogFormat,
         #[command(flatten)]
@@ -491,6 +495,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
         Command::Serve {
             listen,
             metrics_listen,
+            health_listen,
             log_format,
             limits,
         } => {
@@ -505,7 +510,16 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
                 tracing::info!(addr = %m.local_addr()?, "metrics on /metrics");
                 Some(m)
             };
-            serve(listener, metrics, config, shutdown_signal(), None).await?;
+            let health = match health_listen {
+                Some(a) => Some(tokio::net::TcpListener::bind(a).await?),
+                None => None,
+            };
+            let listeners = Listeners {
+                grpc: listener,
+                metrics,
+                health,
+            };
+            serve(listeners, config, shutdown_signal(), None).await?;
             tracing::info!("stopped");
             Ok(0)
         }

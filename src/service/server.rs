@@ -75,6 +75,15 @@ impl Default for ServerConfig {
     }
 }
 
+/// Where the server listens: gRPC (every service), the Prometheus page, and optionally a
+/// plaintext port that serves `grpc.health.v1` alone (for probes that speak neither TLS nor
+/// tokens, as the kubelet's gRPC probes do).
+pub struct Listeners {
+    pub grpc: TcpListener,
+    pub metrics: Option<TcpListener>,
+    pub health: Option<TcpListener>,
+}
+
 /// A running server's handles.
 pub struct Running {
     pub addr: SocketAddr,
@@ -84,12 +93,16 @@ pub struct Running {
 /// Serves on `listener` until `signal` resolves, then drains: health goes NOT_SERVING, streams
 /// end with UNAVAILABLE, in-flight unary calls finish, all within `drain_timeout`.
 pub async fn serve(
-    listener: TcpListener,
-    metrics_listener: Option<TcpListener>,
+    listeners: Listeners,
     config: ServerConfig,
     signal: impl Future<Output = ()> + Send + 'static,
     ready: Option<tokio::sync::oneshot::Sender<Running>>,
 ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let Listeners {
+        grpc: listener,
+        metrics: metrics_listener,
+        health: health_listener,
+    } = listeners;
     let addr = listener.local_addr()?;
     let metrics = Arc::new(Metrics::default());
     if let Some(l) = metrics_listener {
@@ -113,6 +126,17 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(super::pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
+    // The plaintext health port shares the reporter: it says NOT_SERVING through the drain, and
+    // stops with the server.
+    let health_port = health_listener.map(|l| {
+        tracing::info!(addr = ?l.local_addr().ok(), "grpc.health.v1 alone, plaintext");
+        tokio::spawn(
+            Server::builder()
+                .add_service(health_service.clone())
+                .serve_with_incoming(tokio_stream::wrappers::TcpListenerStream::new(l)),
+        )
+    });
+    let _stop_health_port = AbortOnDrop(health_port);
 
     let mut draining = shutdown_tx.subscribe();
     let mut graceful = shutdown_tx.subscribe();
@@ -171,6 +195,16 @@ pub async fn serve(
         Err(_) => {
             tracing::warn!("drain timeout: stopping with connections still open");
             Ok(())
+        }
+    }
+}
+
+struct AbortOnDrop<T>(Option<tokio::task::JoinHandle<T>>);
+
+impl<T> Drop for AbortOnDrop<T> {
+    fn drop(&mut self) {
+        if let Some(h) = &self.0 {
+            h.abort();
         }
     }
 }

@@ -61,13 +61,15 @@ pub async fn metrics_text(addr: std::net::SocketAddr) -> String {
 }
 
 pub mod server {
-    use intercept_planner::service::server::{serve, Running, ServerConfig};
+    use intercept_planner::service::server::{serve, Listeners, Running, ServerConfig};
     use std::net::SocketAddr;
     use tokio::sync::oneshot;
 
     pub struct TestServer {
         pub addr: SocketAddr,
         pub metrics_addr: SocketAddr,
+        /// The plaintext port with grpc.health.v1 alone.
+        pub health_url: String,
         pub url: String,
         stop: Option<oneshot::Sender<()>>,
         pub handle: tokio::task::JoinHandle<()>,
@@ -79,12 +81,17 @@ pub mod server {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let metrics = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let metrics_addr = metrics.local_addr().unwrap();
+            let health = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let health_addr = health.local_addr().unwrap();
             let (stop, stopped) = oneshot::channel::<()>();
             let (ready_tx, ready_rx) = oneshot::channel::<Running>();
             let handle = tokio::spawn(async move {
                 serve(
-                    listener,
-                    Some(metrics),
+                    Listeners {
+                        grpc: listener,
+                        metrics: Some(metrics),
+                        health: Some(health),
+                    },
                     config,
                     async {
                         let _ = stopped.await;
@@ -99,6 +106,7 @@ pub mod server {
             Self {
                 addr,
                 metrics_addr,
+                health_url: format!("http://{health_addr}"),
                 url: format!("http://{addr}"),
                 stop: Some(stop),
                 handle,

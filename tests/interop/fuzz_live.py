@@ -12,13 +12,12 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 
 import grpc
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from interop import free_port, generate_stubs  # noqa: E402
+from interop import free_port  # noqa: E402
 
 EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "300"))
 # Where the domain's edges are, and the doubles that break naive code.
@@ -50,7 +49,6 @@ def non_finite(msg, path=""):
 
 def main():
     binary = sys.argv[1]
-    generate_stubs(tempfile.mkdtemp())
     from intercept.v1 import intercept_pb2 as pb, intercept_pb2_grpc as rpc  # noqa: E402
 
     port = free_port()

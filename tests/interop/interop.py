@@ -1,32 +1,20 @@
-"""Interop with a client we did not write: Python grpcio with stubs generated from proto/.
+"""Interop with a client we did not write: Python grpcio on the raw generated stubs (built from
+proto/ by the client package in clients/python, which must be installed: .ci/run does).
 
 Starts the server binary given as the first argument on a free loopback port, then plans the
 paper case, reads Table I's error details, runs a short guidance stream, and checks health and
-reflection (v1alpha, which grpcio-reflection speaks). Prints 'N passed, N failed'.
+reflection (v1alpha, which grpcio-reflection speaks). TLS and tokens are the client package's
+tests (clients/python/tests). Prints 'N passed, N failed'.
 """
 
 import math
-import os
 import socket
 import subprocess
 import sys
-import tempfile
-import time
 import traceback
 
 import grpc
-from grpc_tools import protoc
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def generate_stubs(out):
-    proto_dir = os.path.join(ROOT, "proto")
-    args = ["protoc", f"-I{proto_dir}", f"--python_out={out}", f"--grpc_python_out={out}",
-            os.path.join(proto_dir, "intercept", "v1", "intercept.proto")]
-    if protoc.main(args) != 0:
-        raise RuntimeError("grpc_tools.protoc failed")
-    sys.path.insert(0, out)
+from intercept.v1 import intercept_pb2 as pb, intercept_pb2_grpc as rpc
 
 
 def free_port():
@@ -37,9 +25,6 @@ def free_port():
 
 def main():
     binary = sys.argv[1]
-    out = tempfile.mkdtemp()
-    generate_stubs(out)
-    from intercept.v1 import intercept_pb2 as pb, intercept_pb2_grpc as rpc  # noqa: E402
     from grpc_health.v1 import health_pb2, health_pb2_grpc
     from grpc_status import rpc_status
     from google.rpc import error_details_pb2
@@ -137,42 +122,8 @@ def main():
         fd = db.FindFileContainingSymbol("intercept.v1.InterceptPlanner")
         assert fd.package == "intercept.v1"
 
-    def tls_with_token():
-        # A second server with TLS (a self-signed certificate made here by openssl) and tokens.
-        d = tempfile.mkdtemp()
-        cert, key, tokens = (os.path.join(d, n) for n in ("cert.pem", "key.pem", "tokens"))
-        subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
-                        "-nodes", "-keyout", key, "-out", cert, "-days", "1", "-subj", "/CN=localhost",
-                        "-addext", "subjectAltName=DNS:localhost"], check=True, capture_output=True)
-        token = "python-interop-token-0123456789"
-        with open(tokens, "w") as f:
-            f.write(token + "\n")
-        tls_port = free_port()
-        tls_server = subprocess.Popen([binary, "serve", "--listen", f"127.0.0.1:{tls_port}", "--metrics-listen", "off",
-                                       "--tls-cert", cert, "--tls-key", key, "--auth-tokens-file", tokens])
-        try:
-            with open(cert, "rb") as f:
-                creds = grpc.ssl_channel_credentials(root_certificates=f.read())
-            ch = grpc.secure_channel(f"localhost:{tls_port}", creds)
-            grpc.channel_ready_future(ch).result(timeout=30)
-            tls_stub = rpc.InterceptPlannerStub(ch)
-            r = tls_stub.PlanIntercept(paper(0.08, pb.METHOD_AUTO), timeout=30,
-                                       metadata=[("authorization", f"Bearer {token}")])
-            assert r.optimal.cost > 0, r
-            for md in ([], [("authorization", "Bearer not-the-token-at-all")]):
-                try:
-                    tls_stub.PlanIntercept(paper(0.08, pb.METHOD_AUTO), timeout=30, metadata=md)
-                    raise AssertionError("a call without the token was served")
-                except grpc.RpcError as e:
-                    assert e.code() == grpc.StatusCode.UNAUTHENTICATED, e
-            ch.close()
-        finally:
-            tls_server.terminate()
-            tls_server.wait(timeout=15)
-
     for name, fn in [("plan_paper_case", plan_paper_case), ("table_one_error_details", table_one_error_details),
-                     ("guidance_stream", guidance_stream), ("health", health), ("reflection", reflection),
-                     ("tls_with_token", tls_with_token)]:
+                     ("guidance_stream", guidance_stream), ("health", health), ("reflection", reflection)]:
         check(name, fn)
     channel.close()
     server.terminate()

@@ -8,6 +8,7 @@
 //! (`s3cr3t PlanIntercept,StreamGuidance`); blank lines and `#` comments are skipped.
 
 use http::{Request, Response};
+use sha2::{Digest, Sha256};
 use std::sync::Arc;
 use std::task::{Context, Poll};
 use subtle::ConstantTimeEq;
@@ -15,7 +16,9 @@ use tonic::Status;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Token {
-    secret: Vec<u8>,
+    /// SHA-256 of the token: every comparison is of 32 bytes, so its time says nothing of the
+    /// token's length (`ct_eq` on slices of different lengths returns at once).
+    digest: [u8; 32],
     /// The RPCs (method names) it may call; `None`: all.
     allowed: Option<Vec<String>>,
 }
@@ -47,7 +50,7 @@ impl Tokens {
                 return Err(format!("line {}: expected `token [Rpc,Rpc...]`", i + 1));
             }
             tokens.push(Token {
-                secret: secret.as_bytes().to_vec(),
+                digest: Sha256::digest(secret.as_bytes()).into(),
                 allowed,
             });
         }
@@ -59,9 +62,10 @@ impl Tokens {
 
     /// Which token (if any) `presented` is; every token is compared, in constant time each.
     fn find(&self, presented: &[u8]) -> Option<&Token> {
+        let presented: [u8; 32] = Sha256::digest(presented).into();
         let mut found = None;
         for t in self.0.iter() {
-            if bool::from(t.secret.ct_eq(presented)) {
+            if bool::from(t.digest.ct_eq(&presented)) {
                 found = Some(t);
             }
         }

@@ -134,10 +134,13 @@ impl WorkerPool {
                 let t0 = Instant::now();
                 let out = with_stop(Some(deadline), cancelled, f);
                 let ns = t0.elapsed().as_nanos().min(u64::MAX as u128) as u64;
-                let mean = shared.mean_job_ns.load(Ordering::Relaxed);
-                shared
-                    .mean_job_ns
-                    .store(mean - mean / 8 + ns / 8, Ordering::Relaxed);
+                // One read-modify-write: two workers finishing at once both count.
+                let _ =
+                    shared
+                        .mean_job_ns
+                        .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |mean| {
+                            Some(mean - mean / 8 + ns / 8)
+                        });
                 let _ = tx.send(out);
             });
             match lane {

@@ -7,8 +7,6 @@
 //! `b > 0`; the same expression covers faster, equal and slower UAVs. The outer costate scale is
 //! `E = 1 / (v_u - v_d cos theta*) = v_u t_f* / s`, again without the division by zero of eq 37.
 
-use std::fmt;
-
 /// Speeds within this relative difference are equal: after a rotation of the world frame two
 /// equal speeds differ in their last bits, which must not turn "never" into "in 1e17 s".
 pub const SPEED_EQUALITY_REL_TOL: f64 = 1e-9;
@@ -31,17 +29,23 @@ pub struct CollisionCourse {
 }
 
 /// Why no intercept exists, whatever the turn radius.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, thiserror::Error)]
 pub enum NoIntercept {
+    #[error("no intercept: the carrier is faster than the UAV and moving away from it")]
     CarrierFasterMovingAway,
+    #[error("no intercept: the carrier is faster than the UAV and its track passes outside the region the UAV can reach")]
     CarrierFasterOutOfReach,
+    #[error(
+        "no intercept: the carrier is as fast as the UAV and is not approaching it from behind"
+    )]
     EqualSpeedNotClosing,
+    #[error("no intercept: the UAV has zero speed and the carrier's track does not pass within the capture radius")]
     UavStationaryOffTrack,
-    BeyondHorizon {
-        time_s: f64,
-    },
+    #[error("{}", beyond_horizon(.time_s))]
+    BeyondHorizon { time_s: f64 },
     /// The collision course exists but the turn onto it takes so long that the (faster) carrier
     /// has left the UAV's reach by then: the exact problem has no solution.
+    #[error("no intercept: the carrier is faster and leaves the UAV's reach while the UAV turns onto the collision course")]
     EscapesDuringTurn,
 }
 
@@ -59,42 +63,15 @@ impl NoIntercept {
     }
 }
 
-impl fmt::Display for NoIntercept {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::CarrierFasterMovingAway => {
-                write!(f, "no intercept: the carrier is faster than the UAV and moving away from it")
-            }
-            Self::CarrierFasterOutOfReach => write!(
-                f,
-                "no intercept: the carrier is faster than the UAV and its track passes outside the region the UAV can reach"
-            ),
-            Self::EqualSpeedNotClosing => {
-                write!(f, "no intercept: the carrier is as fast as the UAV and is not approaching it from behind")
-            }
-            Self::UavStationaryOffTrack => write!(
-                f,
-                "no intercept: the UAV has zero speed and the carrier's track does not pass within the capture radius"
-            ),
-            Self::BeyondHorizon { time_s } if time_s.is_finite() => write!(
-                f,
-                "no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course would take {time_s:.3e} s"
-            ),
-            // The closing speed rounds to zero (found by the fuzz target `guidance_session`:
-            // the text said "would take inf s").
-            Self::BeyondHorizon { .. } => write!(
-                f,
-                "no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course never closes in floating point"
-            ),
-            Self::EscapesDuringTurn => write!(
-                f,
-                "no intercept: the carrier is faster and leaves the UAV's reach while the UAV turns onto the collision course"
-            ),
-        }
+/// The text of `BeyondHorizon`: the closing speed can round to zero (found by the fuzz target
+/// `guidance_session`: the text said "would take inf s").
+fn beyond_horizon(time_s: &f64) -> String {
+    if time_s.is_finite() {
+        format!("no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course would take {time_s:.3e} s")
+    } else {
+        format!("no intercept within {MAX_INTERCEPT_TIME_S:.0} s: the collision course never closes in floating point")
     }
 }
-
-impl std::error::Error for NoIntercept {}
 
 /// The feasibility of a relative state, with a capture radius for the already-captured case and
 /// for a UAV that cannot move.

@@ -13,7 +13,10 @@ use crate::problem::{
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// Which method plans (also the command line's `--method`, in kebab case).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 pub enum Method {
     Auto,
     SptOpenLoop,
@@ -89,30 +92,18 @@ pub struct Plan {
     pub warnings: Vec<String>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
+    #[error(transparent)]
     Invalid(InvalidInput),
+    #[error(transparent)]
     NoIntercept(NoIntercept),
     /// No answer passed the flight check; the closest a flown candidate came, metres.
-    NotConverged {
-        best_miss_m: f64,
-    },
+    #[error("{}", optimal::not_converged(.best_miss_m))]
+    NotConverged { best_miss_m: f64 },
     /// The deadline the solve ran under passed first.
+    #[error("{}", ExactFailure::DeadlineExceeded)]
     Deadline,
-}
-
-impl std::fmt::Display for PlanError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Invalid(e) => e.fmt(f),
-            Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { best_miss_m } => ExactFailure::NotConverged {
-                best_miss_m: *best_miss_m,
-            }
-            .fmt(f),
-            Self::Deadline => ExactFailure::DeadlineExceeded.fmt(f),
-        }
-    }
 }
 
 impl From<ExactFailure> for PlanError {

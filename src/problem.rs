@@ -2,7 +2,6 @@
 //! scenario into it. Every rule is stated once here; errors name the field and the rule.
 
 use crate::frames::{CarrierState, RelativeFrame, RelativeState, UavState};
-use std::fmt;
 
 /// Largest trajectory a plan will sample (the cap keeps a reply below the gRPC message limit).
 pub const MAX_TRAJECTORY_SAMPLES: u32 = 10_000;
@@ -56,25 +55,20 @@ pub struct FieldViolation {
     pub rule: String,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, thiserror::Error)]
+#[error("invalid input: {}", list(.violations))]
 pub struct InvalidInput {
     pub violations: Vec<FieldViolation>,
 }
 
-impl fmt::Display for InvalidInput {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid input: ")?;
-        for (i, v) in self.violations.iter().enumerate() {
-            if i > 0 {
-                write!(f, "; ")?;
-            }
-            write!(f, "{}: {}", v.field, v.rule)?;
-        }
-        Ok(())
-    }
+/// `field: rule` for each violation, `; ` between them.
+fn list(violations: &[FieldViolation]) -> String {
+    let items: Vec<String> = violations
+        .iter()
+        .map(|v| format!("{}: {}", v.field, v.rule))
+        .collect();
+    items.join("; ")
 }
-
-impl std::error::Error for InvalidInput {}
 
 /// The documented domain of every number a client sends; outside it a request is refused with
 /// INVALID_ARGUMENT naming the field. Wide enough for any vehicle and any range on Earth, narrow

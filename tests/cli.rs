@@ -136,24 +136,27 @@ fn plan_table_csv_and_table_one() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("control_weight: must be >= 0"));
 }
 
+/// `plan --batch` on a file of these contents.
+fn batch(contents: &str) -> std::process::Output {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scenarios.csv");
+    std::fs::write(&path, contents).unwrap();
+    bin()
+        .args(["plan", "--batch", path.to_str().unwrap()])
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn batch_keeps_every_row() {
-    let dir = tempdir();
-    let path = dir.join("scenarios.csv");
-    std::fs::write(
-        &path,
+    let out = batch(
         "uav_x,uav_y,uav_heading_rad,uav_speed,carrier_x,carrier_y,carrier_vx,carrier_vy,turn_radius,beta,hard,capture_radius\n\
          0,0,0,20,1000,0,10,0,50,1,false,1\n\
          0,0,0,45,28.666,32.569,80,0,1,3.5,false,0\n\
          0,0,0,-3,1000,0,10,0,50,1,false,1\n\
          0,0,zero,20,1000,0,10,0,50,1,false,1\n\
          0,0,1.5,20,0,1000,10,0,50,1,true,2\n",
-    )
-    .unwrap();
-    let out = bin()
-        .args(["plan", "--batch", path.to_str().unwrap()])
-        .output()
-        .unwrap();
+    );
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     let rows: Vec<&str> = text.lines().skip(1).collect();
@@ -168,7 +171,40 @@ fn batch_keeps_every_row() {
     // simulated flights only).
     let t: f64 = rows[0].split(',').nth(3).unwrap().parse().unwrap();
     assert!((t - 100.0).abs() < 1e-9, "{t}");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("5/5"));
+    // A summary line, and no progress bar off a terminal (no carriage returns in a log).
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("5/5 rows: 2 ok, 1 no intercept, 2 invalid"),
+        "{err}"
+    );
+    assert!(!err.contains('\r'), "{err}");
+}
+
+#[test]
+fn batch_finds_columns_by_name_and_quotes_what_needs_it() {
+    // Any column order, spaces around cells, a quoted cell.
+    let out = batch(
+        "capture_radius, hard, beta, turn_radius, carrier_vy, carrier_vx, carrier_y, carrier_x, uav_speed, uav_heading_rad, uav_y, uav_x\n\
+         1, false, 1, 50, 0, 10, 0, 1000,\"20\", 0, 0, 0\n\
+         1, false, 1, 50, 0, 10, 0, 1000, 20,\"a, b\", 0, 0\n",
+    );
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut rows = csv::Reader::from_reader(text.as_bytes());
+    let rows: Vec<csv::StringRecord> = rows.records().map(Result::unwrap).collect();
+    assert_eq!(&rows[0][1], "ok", "{text}");
+    let t: f64 = rows[0][3].parse().unwrap();
+    assert!((t - 100.0).abs() < 1e-9, "{t}");
+    assert_eq!(&rows[1][1], "invalid");
+    assert_eq!(&rows[1][7], "uav_heading_rad: not a number: \"a, b\"");
+    // A column it does not know is refused before anything is planned, by name.
+    let out = batch("uav_x,uav_y,wind\n0,0,1\n");
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("unknown column \"wind\""),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -366,15 +402,17 @@ fn plan_and_guide_against_a_server() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(String::from_utf8_lossy(&out.stdout).starts_with("captured"));
-        assert!(String::from_utf8_lossy(&out.stderr).contains("time to go"));
+        // The live progress line is drawn on a terminal only: none in a log.
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains('\r') && !err.contains("time to go"), "{err}");
     }
 }
 
 #[test]
 fn figures_are_valid_svg_with_the_expected_series() {
-    let dir = tempdir();
+    let dir = tempfile::tempdir().unwrap();
     let out = bin()
-        .args(["figures", "--out", dir.to_str().unwrap()])
+        .args(["figures", "--out", dir.path().to_str().unwrap()])
         .output()
         .unwrap();
     assert!(out.status.success());
@@ -406,16 +444,6 @@ fn figures_are_valid_svg_with_the_expected_series() {
             );
         }
     }
-}
-
-fn tempdir() -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "ipt-cli-{}-{:?}",
-        std::process::id(),
-        std::thread::current().id()
-    ));
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 #[test]

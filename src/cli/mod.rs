@@ -1,6 +1,7 @@
 //! The command line: `serve` (the main job), `healthcheck`, and `plan`, `simulate`, `guide`,
 //! `figures` over the same core (offline) or against servers (`--server URL[,URL...]`).
 
+mod batch;
 mod figures;
 mod output;
 mod svg;
@@ -20,7 +21,6 @@ use crate::simulation::scenario::{Model, Simulation, SimulationRequest};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::Vector2;
 use output::PlanOut;
-use std::io::Write;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -43,21 +43,6 @@ pub struct Cli {
 enum LogFormat {
     Text,
     Json,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum MethodArg {
-    Auto,
-    SptOpenLoop,
-    SptClosedLoop,
-    Optimal,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum LawArg {
-    SptClosedLoop,
-    OptimalFeedback,
-    SptOpenLoop,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -147,7 +132,7 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         #[arg(long, value_enum, default_value = "auto")]
-        method: MethodArg,
+        method: Method,
         /// Trajectory samples (uniform in time, both ends).
         #[arg(long, default_value_t = 0)]
         samples: u32,
@@ -171,7 +156,7 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         #[arg(long, value_enum, default_value = "spt-closed-loop")]
-        law: LawArg,
+        law: LawKind,
         #[arg(long, value_enum, default_value = "kinematic")]
         model: ModelArg,
         #[arg(long, default_value_t = 0.01)]
@@ -190,7 +175,7 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         #[arg(long, value_enum, default_value = "spt-closed-loop")]
-        law: LawArg,
+        law: LawKind,
         #[arg(long, value_delimiter = ',', required = true)]
         server: Vec<String>,
         #[arg(long, default_value_t = 0.01)]
@@ -291,31 +276,6 @@ impl ScenarioArgs {
             },
             notes,
         ))
-    }
-}
-
-fn method(m: MethodArg) -> Method {
-    match m {
-        MethodArg::Auto => Method::Auto,
-        MethodArg::SptOpenLoop => Method::SptOpenLoop,
-        MethodArg::SptClosedLoop => Method::SptClosedLoop,
-        MethodArg::Optimal => Method::Optimal,
-    }
-}
-
-fn law(l: LawArg) -> LawKind {
-    match l {
-        LawArg::SptClosedLoop => LawKind::SptClosedLoop,
-        LawArg::OptimalFeedback => LawKind::OptimalFeedback,
-        LawArg::SptOpenLoop => LawKind::SptOpenLoop,
-    }
-}
-
-fn law_pb(l: LawArg) -> pb::Law {
-    match l {
-        LawArg::SptClosedLoop => pb::Law::SptClosedLoop,
-        LawArg::OptimalFeedback => pb::Law::OptimalFeedback,
-        LawArg::SptOpenLoop => pb::Law::SptOpenLoop,
     }
 }
 
@@ -536,7 +496,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             };
             let u = scenario.units;
             if let Some(path) = batch {
-                return run_batch(&path, &scenario, method(m), &servers, json).await;
+                return batch::run_batch(&path, u, m, &servers, json).await;
             }
             let (sc, notes) = scenario.scenario()?;
             for n in &notes {
@@ -544,7 +504,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             }
             let req = PlanRequest {
                 scenario: sc,
-                method: method(m),
+                method: m,
                 trajectory_samples: samples,
                 compare_with_optimal: compare,
             };
@@ -553,7 +513,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
                     let out = if json {
                         serde_json::to_string_pretty(&p)? + "\n"
                     } else if csv {
-                        p.csv()
+                        p.csv()?
                     } else {
                         p.table()
                     };
@@ -655,153 +615,10 @@ fn init_logging(format: LogFormat) {
     }
 }
 
-/// Batch columns, in this order (lengths in --units, speeds per second):
-pub const BATCH_COLUMNS: [&str; 12] = [
-    "uav_x",
-    "uav_y",
-    "uav_heading_rad",
-    "uav_speed",
-    "carrier_x",
-    "carrier_y",
-    "carrier_vx",
-    "carrier_vy",
-    "turn_radius",
-    "beta",
-    "hard",
-    "capture_radius",
-];
-
-fn parse_row(line: &str, u: Units) -> Result<Scenario, String> {
-    let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-    if cells.len() != BATCH_COLUMNS.len() {
-        return Err(format!(
-            "expected {} columns, found {}",
-            BATCH_COLUMNS.len(),
-            cells.len()
-        ));
-    }
-    let num = |i: usize| {
-        cells[i]
-            .parse::<f64>()
-            .map_err(|_| format!("{}: not a number: {:?}", BATCH_COLUMNS[i], cells[i]))
-    };
-    let hard = match cells[10] {
-        "true" | "1" => true,
-        "false" | "0" | "" => false,
-        other => return Err(format!("hard: not a boolean: {other:?}")),
-    };
-    Ok(Scenario {
-        uav: UavState {
-            position_m: Vector2::new(u.to_m(num(0)?), u.to_m(num(1)?)),
-            heading_rad: num(2)?,
-            speed_mps: u.to_m(num(3)?),
-        },
-        carrier: CarrierState {
-            position_m: Vector2::new(u.to_m(num(4)?), u.to_m(num(5)?)),
-            velocity_mps: Vector2::new(u.to_m(num(6)?), u.to_m(num(7)?)),
-        },
-        min_turn_radius_m: u.to_m(num(8)?),
-        control_weight: num(9)?,
-        hard_control_bound: hard,
-        capture_radius_m: u.to_m(num(11)?),
-    })
-}
-
-fn csv_field(s: &str) -> String {
-    format!("\"{}\"", s.replace('"', "\"\""))
-}
-
-async fn run_batch(
-    path: &PathBuf,
-    args: &ScenarioArgs,
-    m: Method,
-    servers: &Option<Replicas>,
-    json: bool,
-) -> Result<i32, Error> {
-    let text = std::fs::read_to_string(path)?;
-    let mut lines = text.lines();
-    let header = lines.next().ok_or("empty batch file")?;
-    let expected = BATCH_COLUMNS.join(",");
-    if header.replace(' ', "") != expected {
-        return Err(format!("batch header must be: {expected}").into());
-    }
-    let rows: Vec<&str> = lines.filter(|l| !l.trim().is_empty()).collect();
-    let l = args.units.label();
-    let mut out = Vec::new();
-    if !json {
-        out.push(format!("row,status,method_used,time_to_intercept_s,cost,miss_distance_{l},collision_heading_rad,reason"));
-    }
-    let mut records = Vec::new();
-    for (i, line) in rows.iter().enumerate() {
-        progress(i, rows.len());
-        let outcome = match parse_row(line, args.units) {
-            Err(e) => Outcome::Invalid(e),
-            Ok(sc) => {
-                plan_one(
-                    &PlanRequest {
-                        scenario: sc,
-                        method: m,
-                        trajectory_samples: 0,
-                        compare_with_optimal: false,
-                    },
-                    servers,
-                    args.units,
-                )
-                .await?
-            }
-        };
-        let row = i + 1;
-        match outcome {
-            Outcome::Planned(p) => {
-                let miss = p.miss_distance.map_or(String::new(), |m| m.to_string());
-                out.push(format!(
-                    "{row},ok,{},{},{},{miss},{},{}",
-                    p.method_used,
-                    p.time_to_intercept_s,
-                    p.cost,
-                    p.collision_heading_rad,
-                    csv_field(&p.warnings.join("; "))
-                ));
-                records.push(serde_json::json!({"row": row, "status": "ok", "plan": p}));
-            }
-            Outcome::Infeasible { cause, reason } => {
-                out.push(format!("{row},no_intercept,,,,,,{}", csv_field(&reason)));
-                records.push(serde_json::json!({"row": row, "status": "no_intercept", "cause": cause, "reason": reason}));
-            }
-            Outcome::Invalid(reason) => {
-                out.push(format!("{row},invalid,,,,,,{}", csv_field(&reason)));
-                records
-                    .push(serde_json::json!({"row": row, "status": "invalid", "reason": reason}));
-            }
-        }
-    }
-    progress(rows.len(), rows.len());
-    eprintln!();
-    if json {
-        println!("{}", serde_json::to_string_pretty(&records)?);
-    } else {
-        for line in out {
-            println!("{line}");
-        }
-    }
-    Ok(0)
-}
-
-fn progress(done: usize, total: usize) {
-    let width = 30;
-    let filled = (done * width).checked_div(total).unwrap_or(width);
-    eprint!(
-        "\r[{}{}] {done}/{total}",
-        "#".repeat(filled),
-        ".".repeat(width - filled)
-    );
-    let _ = std::io::stderr().flush();
-}
-
 async fn simulate(
     sc: &Scenario,
     capture_radius_m: f64,
-    l: LawArg,
+    l: LawKind,
     model: ModelArg,
     period_s: f64,
     max_duration_s: f64,
@@ -820,7 +637,7 @@ async fn simulate(
                     min_turn_radius_m: sc.min_turn_radius_m,
                     control_weight: sc.control_weight,
                     hard_control_bound: sc.hard_control_bound,
-                    law: law(l),
+                    law: l,
                     capture_radius_m,
                 },
                 model: m,
@@ -842,7 +659,7 @@ async fn simulate(
                 }),
                 control_weight: sc.control_weight,
                 hard_control_bound: sc.hard_control_bound,
-                law: law_pb(l) as i32,
+                law: crate::service::convert::law_to_pb(l) as i32,
                 capture_radius_m,
                 model: match model {
                     ModelArg::Kinematic => pb::Model::Kinematic,
@@ -884,8 +701,8 @@ fn print_samples(
             .map_or((f64::NAN, f64::NAN), |p| (u.in_units(p.x), u.in_units(p.y)))
     };
     if csv {
-        println!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,uav_speed_{l}ps,carrier_x_{l},carrier_y_{l},control,range_{l},thrust_n,angle_of_attack_rad,autopilot_limited,end");
-        for s in samples {
+        let header = format!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,uav_speed_{l}ps,carrier_x_{l},carrier_y_{l},control,range_{l},thrust_n,angle_of_attack_rad,autopilot_limited,end");
+        let rows = samples.iter().map(|s| {
             let (x, y) = pos(&s.uav);
             let c = s
                 .carrier
@@ -893,9 +710,10 @@ fn print_samples(
                 .map_or((f64::NAN, f64::NAN), |p| (u.in_units(p.x), u.in_units(p.y)));
             let uav = s.uav.unwrap_or_default();
             let cmd = s.command.clone().unwrap_or_default();
-            println!(
-                "{},{x},{y},{},{},{},{},{},{},{},{},{},{}",
+            [
                 s.time_s,
+                x,
+                y,
                 uav.heading_rad,
                 u.in_units(uav.speed_mps),
                 c.0,
@@ -904,10 +722,12 @@ fn print_samples(
                 u.in_units(s.range_m),
                 s.thrust_n,
                 s.angle_of_attack_rad,
-                s.autopilot_limited,
-                end_name(s.end)
-            );
-        }
+            ]
+            .map(|v| v.to_string())
+            .into_iter()
+            .chain([s.autopilot_limited.to_string(), end_name(s.end).to_string()])
+        });
+        print!("{}", output::csv_text(header.split(','), rows)?);
         return Ok(());
     }
     let last = samples.last().ok_or("the simulation produced no sample")?;
@@ -933,7 +753,7 @@ fn print_samples(
 async fn guide(
     sc: &Scenario,
     u: Units,
-    l: LawArg,
+    l: LawKind,
     servers: &[String],
     period_s: f64,
     realtime: bool,
@@ -950,7 +770,7 @@ async fn guide(
         }),
         control_weight: sc.control_weight,
         hard_control_bound: sc.hard_control_bound,
-        law: law_pb(l) as i32,
+        law: crate::service::convert::law_to_pb(l) as i32,
         capture_radius_m: capture,
     };
     let mut session = GuidanceSession::new(Replicas::new(servers)?, setup);
@@ -959,6 +779,8 @@ async fn guide(
     let r0 = (sc.carrier.position_m - pos).norm();
     let t_max = 100.0 * r0 / speed.max(1e-9) + 1000.0 * period_s;
     let mut k = 0u64;
+    // The live progress line: drawn on a terminal only (no carriage returns in a log).
+    let line = indicatif::ProgressBar::new_spinner();
     let (end, t_end, range_end) = loop {
         let t = k as f64 * period_s;
         let carrier = sc.carrier.position_m + sc.carrier.velocity_mps * t;
@@ -976,8 +798,8 @@ async fn guide(
         };
         let cmd = session.command(tel).await?;
         if !json {
-            eprint!(
-                "\rt {t:8.3} s  range {:10.3} {}  time to go {:9.3} s  phase {:<12}",
+            line.set_message(format!(
+                "t {t:8.3} s  range {:10.3} {}  time to go {:9.3} s  phase {:<12}",
                 u.in_units(cmd.range_m),
                 u.label(),
                 cmd.time_to_go_s,
@@ -985,7 +807,7 @@ async fn guide(
                     "{:?}",
                     pb::Phase::try_from(cmd.phase).unwrap_or(pb::Phase::Unspecified)
                 )
-            );
+            ));
         }
         if cmd.phase == pb::Phase::Captured as i32 {
             break ("captured", t, cmd.range_m);
@@ -1017,7 +839,7 @@ async fn guide(
             serde_json::json!({"end": end, "time_s": t_end, "range": u.in_units(range_end), "units": u.label(), "failovers": session.failovers})
         );
     } else {
-        eprintln!();
+        line.finish_and_clear();
         println!(
             "{end} at {t_end:.3} s, range {:.4} {} ({} failovers)",
             u.in_units(range_end),

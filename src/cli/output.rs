@@ -178,12 +178,11 @@ impl PlanOut {
             .collect()
     }
 
-    pub fn csv(&self) -> String {
+    pub fn csv(&self) -> Result<String, super::Error> {
         let l = self.units.label();
-        let mut out = format!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,carrier_x_{l},carrier_y_{l},control,range_{l}\n");
-        for s in &self.trajectory {
-            out.push_str(&format!(
-                "{},{},{},{},{},{},{},{}\n",
+        let header = format!("time_s,uav_x_{l},uav_y_{l},uav_heading_rad,carrier_x_{l},carrier_y_{l},control,range_{l}");
+        let rows = self.trajectory.iter().map(|s| {
+            [
                 s.time_s,
                 s.uav_x,
                 s.uav_y,
@@ -191,9 +190,29 @@ impl PlanOut {
                 s.carrier_x,
                 s.carrier_y,
                 s.control,
-                s.range
-            ));
-        }
-        out
+                s.range,
+            ]
+            .map(|x| x.to_string())
+        });
+        csv_text(header.split(','), rows)
     }
+}
+
+/// CSV text: a header and rows, each cell quoted where it needs to be.
+pub fn csv_text<H, R, C>(
+    header: H,
+    rows: impl IntoIterator<Item = R>,
+) -> Result<String, super::Error>
+where
+    H: IntoIterator,
+    H::Item: AsRef<[u8]>,
+    R: IntoIterator<Item = C>,
+    C: AsRef<[u8]>,
+{
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record(header)?;
+    for r in rows {
+        w.write_record(r)?;
+    }
+    Ok(String::from_utf8(w.into_inner()?)?)
 }

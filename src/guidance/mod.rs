@@ -88,8 +88,10 @@ pub fn phase_of(heading_error_rad: f64) -> Phase {
     }
 }
 
-/// Which law a session runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// Which law a session runs (also the command line's `--law`, in kebab case).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 pub enum LawKind {
     SptOpenLoop,
     SptClosedLoop,

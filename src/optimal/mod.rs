@@ -31,34 +31,30 @@ use std::f64::consts::{PI, TAU};
 
 /// How an exact solve ended (in the manner of Clarabel's `SolverStatus`): `Ok(ExactSolution)` is
 /// solved and checked; every other outcome is one of these, and none is a panic or a NaN.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, thiserror::Error)]
 pub enum ExactFailure {
     /// No path reaches the carrier, for the stated (proven) cause.
+    #[error(transparent)]
     NoIntercept(NoIntercept),
     /// No extremal was found that passes the flight check; `best_miss_m` is the closest a
     /// candidate's flight came to the carrier (finite; `f64::MAX` when none could be flown).
+    #[error("{}", not_converged(.best_miss_m))]
     NotConverged { best_miss_m: f64 },
     /// The caller's deadline passed first.
+    #[error("the exact solve ran past its deadline")]
     DeadlineExceeded,
 }
 
-impl std::fmt::Display for ExactFailure {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { best_miss_m } if *best_miss_m == f64::MAX => {
-                write!(f, "the exact solver found no extremal")
-            }
-            Self::NotConverged { best_miss_m } => write!(
-                f,
-                "the exact solver's answer failed its flight check (flown miss {best_miss_m:.3e} m)"
-            ),
-            Self::DeadlineExceeded => write!(f, "the exact solve ran past its deadline"),
-        }
+/// The text of `NotConverged` (`f64::MAX`: no candidate could be flown).
+pub(crate) fn not_converged(best_miss_m: &f64) -> String {
+    if *best_miss_m == f64::MAX {
+        "the exact solver found no extremal".to_string()
+    } else {
+        format!(
+            "the exact solver's answer failed its flight check (flown miss {best_miss_m:.3e} m)"
+        )
     }
 }
-
-impl std::error::Error for ExactFailure {}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum ExactMethod {

@@ -138,6 +138,14 @@ pub fn method_to_pb(m: Method) -> pb::Method {
     }
 }
 
+pub fn law_to_pb(l: LawKind) -> pb::Law {
+    match l {
+        LawKind::SptClosedLoop => pb::Law::SptClosedLoop,
+        LawKind::OptimalFeedback => pb::Law::OptimalFeedback,
+        LawKind::SptOpenLoop => pb::Law::SptOpenLoop,
+    }
+}
+
 pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<PlanRequest, InvalidInput> {
     let mut r = Reader::default();
     let scenario = Scenario {

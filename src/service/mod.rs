@@ -15,7 +15,7 @@ pub mod pb {
     tonic::include_proto!("intercept.v1");
     /// The encoded descriptor set, for server reflection.
     pub const FILE_DESCRIPTOR_SET: &[u8] =
-        include_bytes!(concat!(env!("OUT_DIR"), "/intercept_descriptor.bin"));
+        tonic::include_file_descriptor_set!("intercept_descriptor");
 }
 
 use crate::guidance::session::Session;

@@ -1,5 +1,7 @@
 //! A minimal SVG line plot: axes with round ticks, optional log axes, a legend, one polyline
 //! per series (named by `data-series`, so tests and scripts can find them).
+//! Hand-written rather than a plotting crate: deterministic text (the same data, the same bytes)
+//! with no font or system library.
 
 use std::fmt::Write;
 

@@ -4,6 +4,7 @@
 //! zero-order-hold control, and the planners need Dormand-Prince 5(4) with event location that
 //! evaluates the event at exact sub-steps. The ODE crates in reach (ode_solvers, diffsol) either
 //! lack event location or bring a sparse-matrix stack this 3- to 6-state problem does not need.
+//! Both are allocation-free (static vectors) and deterministic (the same input, the same bits).
 
 use nalgebra::SVector;
 use std::cell::{Cell, RefCell};

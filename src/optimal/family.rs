@@ -499,6 +499,8 @@ fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
 /// (one evaluation an iteration instead of three), a step bound that keeps `D0` inside
 /// `(0, 2 pi)`, and backtracking (`M > 0` may not hold across the whole step). A seed outside the
 /// heading constraint is first brought inside it.
+/// Hand-written: two unknowns on the stack, allocation-free and deterministic (a solver crate
+/// would allocate per call and could not keep the bit-identical results the tests rely on).
 pub fn newton(
     p: &Params,
     s: &RelativeState,

@@ -182,7 +182,8 @@ fn cc_candidates(p: &Params, s: &RelativeState, out: &mut Vec<MinimumTimePath>) 
     }
 }
 
-/// Newton on two arc durations, kept in `[0, full turn]`.
+/// Newton on two arc durations, kept in `[0, full turn]`. Hand-written: two unknowns on the
+/// stack, allocation-free and deterministic.
 fn newton2(
     f: &impl Fn(&Vector2<f64>) -> Vector2<f64>,
     seed: Vector2<f64>,

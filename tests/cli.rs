@@ -289,8 +289,7 @@ fn server() -> Server {
             "serve",
             "--listen",
             &format!("127.0.0.1:{port}"),
-            "--metrics-listen",
-            "off",
+            "--no-metrics",
         ])
         .env("RUST_LOG", "warn")
         .spawn()
@@ -444,6 +443,21 @@ fn figures_are_valid_svg_with_the_expected_series() {
             );
         }
     }
+}
+
+#[test]
+fn serve_takes_no_metrics_or_an_address_not_both() {
+    let out = bin()
+        .args(["serve", "--listen", "127.0.0.1:0", "--no-metrics"])
+        .args(["--metrics-listen", "127.0.0.1:0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--no-metrics") && err.contains("--metrics-listen"),
+        "{err}"
+    );
 }
 
 #[test]

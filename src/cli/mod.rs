@@ -45,6 +45,23 @@ enum LogFormat {
     Json,
 }
 
+/// Where the metrics are served, if anywhere.
+#[derive(Clone, Debug)]
+enum MetricsListen {
+    Off,
+    At(String),
+}
+
+/// `--metrics-listen`: an address, or "off" (kept for the scripts that say it; `--no-metrics`
+/// is the flag).
+fn metrics_listen(s: &str) -> Result<MetricsListen, String> {
+    match s {
+        "off" => Ok(MetricsListen::Off),
+        "" => Err("an address (host:port), or --no-metrics".into()),
+        addr => Ok(MetricsListen::At(addr.into())),
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum ModelArg {
     Kinematic,
@@ -104,13 +121,17 @@ enum Command {
     Serve {
         #[arg(long, env = "INTERCEPT_LISTEN", default_value = "127.0.0.1:50051")]
         listen: SocketAddr,
-        /// Prometheus metrics over HTTP; "off" disables them.
+        /// Prometheus metrics over HTTP on this address ("off" is the same as --no-metrics).
         #[arg(
             long,
             env = "INTERCEPT_METRICS_LISTEN",
-            default_value = "127.0.0.1:9464"
+            default_value = "127.0.0.1:9464",
+            value_parser = metrics_listen
         )]
-        metrics_listen: String,
+        metrics_listen: MetricsListen,
+        /// Serve no metrics.
+        #[arg(long, env = "INTERCEPT_NO_METRICS", conflicts_with = "metrics_listen")]
+        no_metrics: bool,
         #[arg(long, env = "INTERCEPT_LOG_FORMAT", value_enum, default_value = "text")]
         log_format: LogFormat,
         #[command(flatten)]
@@ -422,7 +443,7 @@ impl ServeLimits {
             ),
             None => None,
         };
-        Ok(ServerConfig {
+        let config = ServerConfig {
             limits: Limits {
                 max_concurrent_solves: self.max_concurrent_solves as usize,
                 max_streams: self.max_streams as usize,
@@ -442,7 +463,9 @@ impl ServeLimits {
             keepalive_timeout: d.keepalive_timeout,
             tls,
             tokens,
-        })
+        };
+        config.validate()?;
+        Ok(config)
     }
 }
 
@@ -451,6 +474,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
         Command::Serve {
             listen,
             metrics_listen,
+            no_metrics,
             log_format,
             limits,
         } => {
@@ -458,12 +482,14 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             // Every file and limit checked before anything binds.
             let config = limits.config()?;
             let listener = tokio::net::TcpListener::bind(listen).await?;
-            let metrics = if metrics_listen == "off" {
-                None
-            } else {
-                let m = tokio::net::TcpListener::bind(&metrics_listen).await?;
-                tracing::info!(addr = %m.local_addr()?, "metrics on /metrics");
-                Some(m)
+            let metrics = match metrics_listen {
+                _ if no_metrics => None,
+                MetricsListen::Off => None,
+                MetricsListen::At(addr) => {
+                    let m = tokio::net::TcpListener::bind(&addr).await?;
+                    tracing::info!(addr = %m.local_addr()?, "metrics on /metrics");
+                    Some(m)
+                }
             };
             serve(listener, metrics, config, shutdown_signal(), None).await?;
             tracing::info!("stopped");

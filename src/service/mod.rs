@@ -37,7 +37,8 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
-/// The service's limits; every one a flag (`cli`), validated there (none may be zero).
+/// The service's limits; every one a flag (`cli`), checked by `ServerConfig::validate` (none
+/// may be zero).
 #[derive(Debug, Clone)]
 pub struct Limits {
     /// Solves (plans, simulation chunks, optimal-feedback steps) queued or running at once;
@@ -55,16 +56,10 @@ pub struct Limits {
     pub max_realtime: Duration,
 }
 
+/// The defaults are `ServerConfig::default()`'s, where every default of the server stands.
 impl Default for Limits {
     fn default() -> Self {
-        Self {
-            max_concurrent_solves: 1024,
-            max_streams: 20_000,
-            solve_budget: Duration::from_secs(10),
-            setup_timeout: Duration::from_secs(10),
-            idle_timeout: Duration::from_secs(60),
-            max_realtime: Duration::from_secs(3600),
-        }
+        server::ServerConfig::default().limits
     }
 }
 

@@ -56,10 +56,19 @@ pub struct ServerConfig {
     pub tokens: Option<Tokens>,
 }
 
+/// Every default of the server, in one place: the CLI's flags and `Limits::default()` take
+/// theirs from here.
 impl Default for ServerConfig {
     fn default() -> Self {
         Self {
-            limits: Limits::default(),
+            limits: Limits {
+                max_concurrent_solves: 1024,
+                max_streams: 20_000,
+                solve_budget: Duration::from_secs(10),
+                setup_timeout: Duration::from_secs(10),
+                idle_timeout: Duration::from_secs(60),
+                max_realtime: Duration::from_secs(3600),
+            },
             max_message_bytes: 16 << 20,
             drain_timeout: Duration::from_secs(10),
             connections: ConnectionLimits {
@@ -71,6 +80,50 @@ impl Default for ServerConfig {
             keepalive_timeout: Duration::from_secs(20),
             tls: None,
             tokens: None,
+        }
+    }
+}
+
+/// A configuration the server refuses at start, naming the flag that sets the value.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("--{flag}: must be at least 1 (zero would refuse every call)")]
+    Zero { flag: &'static str },
+}
+
+impl ServerConfig {
+    /// Refuses a limit of zero (every call or connection would be refused or cut at once).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let l = &self.limits;
+        let counts = [
+            ("max-concurrent-solves", l.max_concurrent_solves),
+            ("max-streams", l.max_streams),
+            ("max-message-bytes", self.max_message_bytes),
+            ("max-connections", self.connections.max_connections),
+            (
+                "max-concurrent-streams",
+                self.max_concurrent_streams as usize,
+            ),
+        ];
+        let times = [
+            ("solve-budget-ms", l.solve_budget),
+            ("setup-timeout-s", l.setup_timeout),
+            ("idle-timeout-s", l.idle_timeout),
+            ("max-realtime-s", l.max_realtime),
+            ("drain-timeout-s", self.drain_timeout),
+            ("handshake-timeout-s", self.connections.handshake_timeout),
+            ("keepalive-s", self.keepalive_interval),
+            // Not a flag: only a ServerConfig built in code can set it.
+            ("keepalive-timeout", self.keepalive_timeout),
+        ];
+        let zero = counts
+            .iter()
+            .find(|(_, n)| *n == 0)
+            .map(|(f, _)| f)
+            .or_else(|| times.iter().find(|(_, t)| t.is_zero()).map(|(f, _)| f));
+        match zero {
+            Some(flag) => Err(ConfigError::Zero { flag }),
+            None => Ok(()),
         }
     }
 }
@@ -90,6 +143,7 @@ pub async fn serve(
     signal: impl Future<Output = ()> + Send + 'static,
     ready: Option<tokio::sync::oneshot::Sender<Running>>,
 ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    config.validate()?;
     let addr = listener.local_addr()?;
     let metrics = Arc::new(Metrics::default());
     if let Some(l) = metrics_listener {
@@ -194,5 +248,67 @@ pub async fn shutdown_signal() {
     tokio::select! {
         _ = ctrl_c => {},
         _ = term => {},
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type Zero = fn(&mut ServerConfig);
+
+    const ZEROES: [(&str, Zero); 13] = [
+        ("max-concurrent-solves", |c| {
+            c.limits.max_concurrent_solves = 0
+        }),
+        ("max-streams", |c| c.limits.max_streams = 0),
+        ("max-message-bytes", |c| c.max_message_bytes = 0),
+        ("max-connections", |c| c.connections.max_connections = 0),
+        ("max-concurrent-streams", |c| c.max_concurrent_streams = 0),
+        ("solve-budget-ms", |c| {
+            c.limits.solve_budget = Duration::ZERO
+        }),
+        ("setup-timeout-s", |c| {
+            c.limits.setup_timeout = Duration::ZERO
+        }),
+        ("idle-timeout-s", |c| c.limits.idle_timeout = Duration::ZERO),
+        ("max-realtime-s", |c| c.limits.max_realtime = Duration::ZERO),
+        ("drain-timeout-s", |c| c.drain_timeout = Duration::ZERO),
+        ("handshake-timeout-s", |c| {
+            c.connections.handshake_timeout = Duration::ZERO
+        }),
+        ("keepalive-s", |c| c.keepalive_interval = Duration::ZERO),
+        ("keepalive-timeout", |c| {
+            c.keepalive_timeout = Duration::ZERO
+        }),
+    ];
+
+    #[test]
+    fn the_defaults_are_valid_and_each_zero_is_refused_by_its_flag() {
+        assert_eq!(ServerConfig::default().validate(), Ok(()));
+        for (flag, zero) in ZEROES {
+            let mut c = ServerConfig::default();
+            zero(&mut c);
+            let e = c.validate().unwrap_err();
+            assert_eq!(e, ConfigError::Zero { flag });
+            assert_eq!(
+                e.to_string(),
+                format!("--{flag}: must be at least 1 (zero would refuse every call)")
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn serve_refuses_a_zero_limit_before_it_serves() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let mut config = ServerConfig::default();
+        config.limits.max_streams = 0;
+        let e = serve(listener, None, config, std::future::pending(), None)
+            .await
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--max-streams: must be at least 1 (zero would refuse every call)"
+        );
     }
 }

@@ -328,8 +328,7 @@ async fn start_planner(bin: &str, addr: &str) -> (Server, u32) {
             "serve",
             "--listen",
             addr,
-            "--metrics-listen",
-            "off",
+            "--no-metrics",
             "--max-streams",
             "20000",
         ])

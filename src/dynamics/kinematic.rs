@@ -9,6 +9,11 @@ use nalgebra::Vector4;
 /// `[x, y, theta, integral c^2]`.
 pub type FlightState = Vector4<f64>;
 
+/// The running integral of `c^2` in a flight state (its fourth component).
+pub fn cost_integral(s: &FlightState) -> f64 {
+    s.w
+}
+
 /// Right-hand side of eqs 8-10 with the running control cost as a fourth state.
 pub fn derivative(p: &Params, s: &FlightState, control: f64) -> FlightState {
     let (sin, cos) = s.z.sin_cos();
@@ -118,7 +123,7 @@ pub fn fly(
         end,
         time_s: t,
         final_state: s,
-        cost: t + p.control_weight * s.w,
+        cost: t + p.control_weight * cost_integral(&s),
         range_m,
         trajectory: tr,
     }

@@ -55,6 +55,11 @@ impl Default for Vehicle {
 /// `[x, y, theta, v]`: position, flight-path angle and speed (eqs 1-4).
 pub type PointMassState = Vector4<f64>;
 
+/// The speed in a point-mass state (its fourth component), m/s.
+pub fn speed_mps(s: &PointMassState) -> f64 {
+    s.w
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Actuation {
     pub thrust_n: f64,
@@ -81,7 +86,7 @@ impl Vehicle {
 
     /// Eqs 1-4 with thrust `t` and angle of attack `a`.
     pub fn derivative(&self, s: &PointMassState, act: &Actuation) -> PointMassState {
-        let (theta, v) = (s.z, s.w.max(1e-6));
+        let (theta, v) = (s.z, speed_mps(s).max(1e-6));
         let (lift, drag) = self.aero(v, act.angle_of_attack_rad);
         let (sa, ca) = act.angle_of_attack_rad.sin_cos();
         Vector4::new(
@@ -94,7 +99,7 @@ impl Vehicle {
 
     /// Normal acceleration the vehicle generates (eq 5).
     pub fn normal_accel_mps2(&self, s: &PointMassState, act: &Actuation) -> f64 {
-        let (lift, _) = self.aero(s.w, act.angle_of_attack_rad);
+        let (lift, _) = self.aero(speed_mps(s), act.angle_of_attack_rad);
         (act.thrust_n * act.angle_of_attack_rad.sin() + lift) / self.mass_kg
             - GRAVITY_MPS2 * s.z.cos()
     }
@@ -108,7 +113,7 @@ impl Vehicle {
         turn_rate_radps: f64,
         speed_ref_mps: f64,
     ) -> Actuation {
-        let (theta, v) = (s.z, s.w);
+        let (theta, v) = (s.z, speed_mps(s));
         let m = self.mass_kg;
         let normal = m * (v * turn_rate_radps + GRAVITY_MPS2 * theta.cos());
         let along = m * (GRAVITY_MPS2 * theta.sin() + self.speed_gain_per_s * (speed_ref_mps - v));

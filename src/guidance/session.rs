@@ -47,6 +47,16 @@ impl SessionSetup {
     }
 }
 
+/// Why a telemetry message was not used (the session goes on).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    /// A number outside its domain, named with its rule.
+    #[error(transparent)]
+    Invalid(InvalidInput),
+    #[error("telemetry.time_s: goes backwards ({time_s} s after {last_s} s)")]
+    TimeBackwards { time_s: f64, last_s: f64 },
+}
+
 /// A command in the world frame, with the telemetry time echoed.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldCommand {
@@ -85,19 +95,18 @@ impl Session {
         time_s: f64,
         uav: &UavState,
         carrier: &CarrierState,
-    ) -> Result<WorldCommand, String> {
+    ) -> Result<WorldCommand, Rejection> {
         let mut v = Violations::default();
         v.finite("telemetry.time_s", time_s);
         check_uav(&mut v, "telemetry.uav", uav);
         check_carrier(&mut v, "telemetry.carrier", carrier);
-        v.into_result(()).map_err(|e| e.to_string())?;
-        if let Some(last) = self.last_time_s {
-            if time_s < last {
-                return Err(format!(
-                    "telemetry.time_s: goes backwards ({time_s} s after {last} s)"
-                ));
+        v.into_result(()).map_err(Rejection::Invalid)?;
+        if let Some(last_s) = self.last_time_s {
+            if time_s < last_s {
+                return Err(Rejection::TimeBackwards { time_s, last_s });
             }
         }
+        // What the settings decided on the client's behalf was said once, at the setup.
         let mut ignored = Vec::new();
         let s = &self.setup;
         let params = settings_params(
@@ -172,11 +181,12 @@ mod tests {
         assert!(s
             .step(2.0, &bad, &carrier)
             .unwrap_err()
+            .to_string()
             .contains("telemetry.uav.speed_mps"));
-        assert!(s
-            .step(0.5, &uav, &carrier)
-            .unwrap_err()
-            .contains("backwards"));
+        assert_eq!(
+            s.step(0.5, &uav, &carrier).unwrap_err().to_string(),
+            "telemetry.time_s: goes backwards (0.5 s after 1 s)"
+        );
         assert!(s.step(2.0, &uav, &carrier).is_ok());
     }
 

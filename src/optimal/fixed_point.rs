@@ -48,13 +48,17 @@ pub fn turn_displacement(layer: &OpenLoopLayer, turn_radius_m: f64) -> Vector2<f
     arc + tail
 }
 
-/// `unwrap` picks the turn: `D0` is the wrapped heading error plus `unwrap` (0 or -+2 pi).
-pub fn solve(p: &Params, s: &RelativeState, unwrap: f64) -> Result<FixedPoint, NoIntercept> {
+/// `heading_offset_rad` picks the turn: `D0` is the wrapped heading error plus it (0 or -+2 pi).
+pub fn solve(
+    p: &Params,
+    s: &RelativeState,
+    heading_offset_rad: f64,
+) -> Result<FixedPoint, NoIntercept> {
     let r0 = Vector2::new(s.x_m, s.y_m);
     let mut course = collision_course(p.uav_speed_mps, p.carrier_speed_mps, r0.x, r0.y)?;
     let mut heading = course.heading_rad;
     let layer_for = |heading: f64, course: &CollisionCourse| {
-        let d0 = crate::frames::wrap_angle(s.heading_rad - heading) + unwrap;
+        let d0 = crate::frames::wrap_angle(s.heading_rad - heading) + heading_offset_rad;
         let e = course.costate_scale_spm;
         OpenLoopLayer::new(
             d0,

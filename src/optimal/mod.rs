@@ -220,8 +220,12 @@ const STARTS_PER_BRANCH: usize = 6;
 const CELL_STARTS: usize = 4;
 const CELL_REACH: f64 = 1.0;
 
-fn seed_from_fixed_point(p: &Params, s: &RelativeState, unwrap: f64) -> Option<(Branch, Unknowns)> {
-    let fp = fixed_point::solve(p, s, unwrap).ok()?;
+fn seed_from_fixed_point(
+    p: &Params,
+    s: &RelativeState,
+    heading_offset_rad: f64,
+) -> Option<(Branch, Unknowns)> {
+    let fp = fixed_point::solve(p, s, heading_offset_rad).ok()?;
     let l = &fp.layer;
     let d0 = fp.heading_error0_rad;
     if d0 == 0.0 || !l.layer_rate_radps.is_finite() {
@@ -655,8 +659,8 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
         }
     }
     let mut seeds = vec![];
-    for unwrap in [0.0, -TAU, TAU] {
-        seeds.extend(seed_from_fixed_point(p, s, unwrap));
+    for heading_offset_rad in [0.0, -TAU, TAU] {
+        seeds.extend(seed_from_fixed_point(p, s, heading_offset_rad));
     }
     grid_starts(p, s, &mut seeds);
     for (b, u) in seeds {

@@ -293,9 +293,9 @@ pub fn guidance_message(
         }
         Some(pb::guidance_request::Kind::Setup(_)) => Err(rejected(
             0.0,
-            "setup: already received; a session has one setup".into(),
+            "setup: already received; a session has one setup",
         )),
-        None => Err(rejected(0.0, "kind: is required".into())),
+        None => Err(rejected(0.0, "kind: is required")),
     }
 }
 
@@ -330,11 +330,11 @@ pub fn world_command(c: &WorldCommand) -> pb::GuidanceCommand {
 
 /// A rejection echoes the telemetry's time, or 0 when that time is itself what is wrong (NaN or
 /// infinite: replies carry neither; found by the fuzz target `guidance_session`).
-pub fn rejected(time_s: f64, detail: String) -> pb::GuidanceCommand {
+pub fn rejected(time_s: f64, detail: impl std::fmt::Display) -> pb::GuidanceCommand {
     pb::GuidanceCommand {
         time_s: if time_s.is_finite() { time_s } else { 0.0 },
         phase: pb::Phase::Rejected as i32,
-        detail,
+        detail: detail.to_string(),
         ..Default::default()
     }
 }

@@ -247,7 +247,11 @@ impl InterceptService {
                 return Err(ServiceError::Invalid(e).into());
             }
         };
-        let (session, _warnings) = Session::new(setup).map_err(ServiceError::Invalid)?;
+        let (session, warnings) = Session::new(setup).map_err(ServiceError::Invalid)?;
+        // GuidanceCommand has no place for them (its `detail` is for rejections): logged.
+        for w in warnings {
+            tracing::info!(warning = %w, "guidance setup");
+        }
         // The optimal law solves the exact problem each step: on the pool, under the same
         // admission and budget as a plan. The session waits there between steps.
         let heavy = setup.law == LawKind::OptimalFeedback;
@@ -307,11 +311,11 @@ impl InterceptService {
                             Ok(Err(detail)) => convert::rejected(time_s, detail),
                             Err(PoolError::Refused { .. }) => convert::rejected(
                                 time_s,
-                                "server at capacity: too many solves queued; no command computed".into(),
+                                "server at capacity: too many solves queued; no command computed",
                             ),
                             Err(PoolError::Deadline) => convert::rejected(
                                 time_s,
-                                "the step's solve ran past the server's budget; no command computed".into(),
+                                "the step's solve ran past the server's budget; no command computed",
                             ),
                         }
                     }

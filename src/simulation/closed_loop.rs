@@ -2,7 +2,7 @@
 //! the kinematics integrated with fixed-step RK4 in between, as an autopilot would fly it.
 
 use crate::dynamics::integrators::rk4_step;
-use crate::dynamics::kinematic::{derivative, flight_state, relative};
+use crate::dynamics::kinematic::{cost_integral, derivative, flight_state, relative};
 use crate::frames::RelativeState;
 use crate::guidance::{Command, GuidanceLaw, Phase};
 use crate::problem::Params;
@@ -87,7 +87,7 @@ pub fn run(
                 end,
                 time_s: t,
                 min_range_m: min_range,
-                cost: t + p.control_weight * y.w,
+                cost: t + p.control_weight * cost_integral(&y),
                 steps,
             };
         }
@@ -112,7 +112,7 @@ pub fn run(
                     end: RunEnd::Captured,
                     time_s: tc,
                     min_range_m: r,
-                    cost: tc + p.control_weight * yc.w,
+                    cost: tc + p.control_weight * cost_integral(&yc),
                     steps,
                 };
             }

@@ -104,7 +104,11 @@ impl SimulationRequest {
 impl Simulation {
     pub fn new(req: &SimulationRequest) -> Result<Self, InvalidInput> {
         req.validate()?;
-        let (session, _) = Session::new(req.setup)?;
+        let (session, warnings) = Session::new(req.setup)?;
+        // A simulation's samples have no place for them: logged.
+        for w in warnings {
+            tracing::info!(warning = %w, "simulation setup");
+        }
         let rel = req.carrier.position_m - req.uav.position_m;
         let r0 = rel.norm();
         let max_duration_s = if req.max_duration_s > 0.0 {
@@ -189,7 +193,7 @@ impl Simulation {
                     self.uav = UavState {
                         position_m: Vector2::new(s1.x, s1.y),
                         heading_rad: s1.z,
-                        speed_mps: s1.w,
+                        speed_mps: crate::dynamics::point_mass::speed_mps(&s1),
                     };
                     last_act = Some(match last_act {
                         Some(Actuation {

@@ -2,8 +2,9 @@
 //! outcome. Columns are found by their names (any order, quoted or not); a missing or unknown
 //! column stops the batch before anything is planned.
 
+use super::plan::{plan_one, Outcome};
 use super::units::Units;
-use super::{plan_one, Error, Outcome};
+use super::Error;
 use crate::client::Replicas;
 use crate::frames::{CarrierState, UavState};
 use crate::planner::{Method, PlanRequest};

@@ -240,32 +240,17 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 "already captured: range {range_m:.3} m is within the capture radius"
             ));
             let sample = world_sample(&problem, scenario, 0.0, &s0, 0.0);
-            return Ok(Plan {
-                method_used: req.method,
-                method_reason: "already within the capture radius".into(),
-                time_to_intercept_s: 0.0,
-                cost: 0.0,
-                collision_heading_rad: scenario.uav.heading_rad,
-                miss_distance_m: Some(range_m),
-                captured: true,
-                diagnostics: Diagnostics {
-                    delta: delta_of(p.turn_radius_m, range_m),
-                    layer_ratio: 0.0,
-                    hard_bound_active: false,
-                    turn_direction: TurnDirection::Straight,
-                    turn_duration_s: 0.0,
-                    heading_error_rad: 0.0,
-                    predicted_time_s: 0.0,
-                    predicted_cost: 0.0,
-                    tangent: false,
-                },
-                optimal: None,
-                optimality_gap: None,
-                trajectory: sample_times(req.trajectory_samples.min(1), 0.0)
+            return Ok(unturned_plan(
+                req,
+                "already within the capture radius",
+                0.0,
+                delta_of(p.turn_radius_m, range_m),
+                range_m,
+                sample_times(req.trajectory_samples.min(1), 0.0)
                     .map(|_| sample)
                     .collect(),
                 warnings,
-            });
+            ));
         }
         Feasibility::Intercept(c) => c,
     };
@@ -422,16 +407,38 @@ fn stationary_plan(
         x_m: s0.x_m + vd * time_s,
         ..s0
     };
+    unturned_plan(
+        req,
+        "a stationary UAV cannot turn: every method waits",
+        time_s,
+        delta_of(problem.params.turn_radius_m, s0.range_m()),
+        end.range_m(),
+        trajectory,
+        warnings,
+    )
+}
+
+/// A plan that makes no turn (already captured, or a UAV that cannot move): the method asked
+/// for answers as it is, the cost is the time, and the diagnostics are those of no turn.
+fn unturned_plan(
+    req: &PlanRequest,
+    reason: &str,
+    time_s: f64,
+    delta: f64,
+    miss_distance_m: f64,
+    trajectory: Vec<Sample>,
+    warnings: Vec<String>,
+) -> Plan {
     Plan {
         method_used: req.method,
-        method_reason: "a stationary UAV cannot turn: every method waits".into(),
+        method_reason: reason.into(),
         time_to_intercept_s: time_s,
         cost: time_s,
         collision_heading_rad: req.scenario.uav.heading_rad,
-        miss_distance_m: Some(end.range_m()),
+        miss_distance_m: Some(miss_distance_m),
         captured: true,
         diagnostics: Diagnostics {
-            delta: delta_of(problem.params.turn_radius_m, s0.range_m()),
+            delta,
             layer_ratio: 0.0,
             hard_bound_active: false,
             turn_direction: TurnDirection::Straight,

@@ -1,0 +1,170 @@
+//! The completeness search: Newton from the fixed point's seeds and from a grid of seeds on all
+//! four branches; every extremal found, cheapest first.
+
+use super::family::{self, Branch, Converged, Sense, Shape, Unknowns};
+use super::fixed_point;
+use super::follow::follow;
+use super::WarmStart;
+use crate::dynamics::integrators::past_deadline;
+use crate::frames::{wrap_angle, RelativeState};
+use crate::problem::Params;
+use nalgebra::{Matrix2, Vector2};
+use std::f64::consts::TAU;
+
+/// Seeds per branch of the completeness search: headings `theta_c` around the circle, and
+/// `z = ln tan(a/4)` from a final error near `pi` down to `~1e-10` (below that the tail is long
+/// and Newton walks `z` linearly, since the endpoint is then affine in `z`).
+const SEED_HEADINGS: usize = 32;
+/// Seeds of `zeta` (`tan(a/4) = tan(a_max/4) e^zeta`, `family::unknowns_from_relative`): from a
+/// path that starts at its turning point (`zeta = 0`) to a final error `~1e-10` of the largest.
+const SEED_LOG_ERRORS: [f64; 7] = [-0.02, -0.4, -1.2, -2.5, -5.0, -10.0, -22.0];
+/// Newton starts per branch, from the grid's best local minima of the miss.
+const STARTS_PER_BRANCH: usize = 6;
+/// Newton starts per branch from grid points whose linear model puts a root near them, and how
+/// near (in grid cells).
+const CELL_STARTS: usize = 4;
+const CELL_REACH: f64 = 1.0;
+
+fn seed_from_fixed_point(
+    p: &Params,
+    s: &RelativeState,
+    heading_offset_rad: f64,
+) -> Option<(Branch, Unknowns)> {
+    let fp = fixed_point::solve(p, s, heading_offset_rad).ok()?;
+    let l = &fp.layer;
+    let d0 = fp.heading_error0_rad;
+    if d0 == 0.0 || !l.layer_rate_radps.is_finite() {
+        return None;
+    }
+    // D_f ~ 8 tan(D_exit / 4) exp(-omega t): the separatrix matched to its turning point.
+    let ln_df = (8.0 * (0.25 * l.exit_error_rad).tan()).ln()
+        - l.layer_rate_radps * (fp.time_s - l.saturated_s).max(0.0);
+    let sense = if d0 > 0.0 { Sense::Right } else { Sense::Left };
+    Some((
+        Branch::new(sense, Shape::Monotone),
+        Unknowns {
+            collision_heading_rad: fp.heading_rad,
+            log_tan_quarter_final_error: (ln_df - 4f64.ln()).min(-0.05),
+        },
+    ))
+}
+
+/// Newton's starts on every branch, from the grid: the points whose linear model (a Jacobian
+/// from their grid neighbours) puts a root within `CELL_REACH` cells, nearest first, at most
+/// `CELL_STARTS` a branch; then the local minima of the miss, smallest first, at most
+/// `STARTS_PER_BRANCH`. The four branches share each grid point's evaluation
+/// (`family::grid_endpoints`).
+fn grid_starts(p: &Params, s: &RelativeState, out: &mut Vec<(Branch, Unknowns)>) {
+    let r0 = s.range_m();
+    let nz = SEED_LOG_ERRORS.len();
+    let mut ends = [[[None::<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS]; 4];
+    let heading = |i: f64| s.heading_rad + TAU * (i + 0.5) / SEED_HEADINGS as f64;
+    let points = (0..SEED_HEADINGS).flat_map(|i| (0..nz).map(move |j| (i, j)));
+    for (i, j) in points {
+        let e = family::grid_endpoints(p, s, heading(i as f64), SEED_LOG_ERRORS[j]);
+        for (b, e) in e.iter().enumerate() {
+            ends[b][i][j] = e.map(|e| e.miss_m / r0);
+        }
+    }
+    let zeta_at = |j: f64| {
+        let lo = (j.floor().max(0.0) as usize).min(nz - 2);
+        let f = j - lo as f64;
+        SEED_LOG_ERRORS[lo] + f * (SEED_LOG_ERRORS[lo + 1] - SEED_LOG_ERRORS[lo])
+    };
+    for (branch, ends) in Branch::ALL.into_iter().zip(&ends) {
+        let at = |i: i64, j: i64| -> Option<Vector2<f64>> {
+            if !(0..nz as i64).contains(&j) {
+                return None;
+            }
+            ends[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
+        };
+        let mut predicted = vec![];
+        let mut minima = vec![];
+        for i in 0..SEED_HEADINGS as i64 {
+            for j in 0..nz as i64 {
+                let Some(r) = at(i, j) else { continue };
+                // The derivative along each grid direction in index units: central where both
+                // neighbours exist, one-sided otherwise.
+                let diff = |lo: Option<Vector2<f64>>, hi: Option<Vector2<f64>>| match (lo, hi) {
+                    (Some(l), Some(h)) => Some(0.5 * (h - l)),
+                    (None, Some(h)) => Some(h - r),
+                    (Some(l), None) => Some(r - l),
+                    (None, None) => None,
+                };
+                if let (Some(di), Some(dj)) = (
+                    diff(at(i - 1, j), at(i + 1, j)),
+                    diff(at(i, j - 1), at(i, j + 1)),
+                ) {
+                    if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
+                        let reach = step.amax();
+                        if reach <= CELL_REACH {
+                            predicted.push((
+                                reach,
+                                i as f64 + step.x,
+                                (j as f64 + step.y).max(0.0),
+                            ));
+                        }
+                    }
+                }
+                let m = r.norm();
+                let lower = (-1i64..=1)
+                    .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
+                    .filter(|&d| d != (0, 0))
+                    .any(|(di, dj)| at(i + di, j + dj).is_some_and(|n| n.norm() < m));
+                if !lower {
+                    minima.push((m, i as f64, j as f64));
+                }
+            }
+        }
+        predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let starts = predicted
+            .into_iter()
+            .take(CELL_STARTS)
+            .chain(minima.into_iter().take(STARTS_PER_BRANCH));
+        out.extend(starts.map(|(_, i, j)| {
+            (
+                branch,
+                family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)),
+            )
+        }));
+    }
+}
+
+fn same_extremal(a: &Converged, b: &Converged) -> bool {
+    a.branch == b.branch
+        && wrap_angle(a.unknowns.collision_heading_rad - b.unknowns.collision_heading_rad).abs()
+            < 1e-7
+        && (a.endpoint.cost - b.endpoint.cost).abs() <= 1e-9 * a.endpoint.cost
+}
+
+/// Every extremal found from `s`, cheapest first, duplicates removed.
+pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec<Converged> {
+    let mut found: Vec<Converged> = vec![];
+    let push = |c: Converged, found: &mut Vec<Converged>| {
+        if !found.iter().any(|f| same_extremal(f, &c)) {
+            found.push(c);
+        }
+    };
+    if let Some(w) = warm {
+        if let Some(c) = follow(p, s, w) {
+            push(c, &mut found);
+            return found;
+        }
+    }
+    let mut seeds = vec![];
+    for heading_offset_rad in [0.0, -TAU, TAU] {
+        seeds.extend(seed_from_fixed_point(p, s, heading_offset_rad));
+    }
+    grid_starts(p, s, &mut seeds);
+    for (b, u) in seeds {
+        if past_deadline() {
+            break;
+        }
+        if let Some(c) = family::newton(p, s, b, u, family::Start::Seed) {
+            push(c, &mut found);
+        }
+    }
+    found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
+    found
+}

@@ -205,7 +205,7 @@ fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
     }
 }
 
-pub fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
+fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
     let mut v = Violations::default();
     check_trajectory_samples(&mut v, req.trajectory_samples);
     match (req.scenario.validate(), v.into_result(())) {
@@ -218,10 +218,36 @@ pub fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
     }
 }
 
+/// A plan request checked once (at the edge, or by `plan`): the planner trusts it and checks
+/// nothing again. Only `new` makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidPlanRequest {
+    request: PlanRequest,
+    problem: Problem,
+}
+
+impl ValidPlanRequest {
+    /// Every field checked, every violation listed.
+    pub fn new(request: PlanRequest) -> Result<Self, InvalidInput> {
+        let problem = validate(&request)?;
+        Ok(Self { request, problem })
+    }
+
+    pub fn request(&self) -> &PlanRequest {
+        &self.request
+    }
+}
+
 /// Plans an intercept. An impossible intercept is an `Err(PlanError::NoIntercept)`, a normal
 /// answer with its reason.
 pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
-    let problem = validate(req).map_err(PlanError::Invalid)?;
+    let valid = ValidPlanRequest::new(*req).map_err(PlanError::Invalid)?;
+    plan_valid(&valid)
+}
+
+/// Plans a request validated before (`ValidPlanRequest::new`).
+pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
+    let (req, problem) = (&valid.request, &valid.problem);
     let p: Params = problem.params;
     let s0 = problem.initial;
     let scenario = &req.scenario;
@@ -239,7 +265,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
             warnings.push(format!(
                 "already captured: range {range_m:.3} m is within the capture radius"
             ));
-            let sample = world_sample(&problem, scenario, 0.0, &s0, 0.0);
+            let sample = world_sample(problem, scenario, 0.0, &s0, 0.0);
             return Ok(unturned_plan(
                 req,
                 "already within the capture radius",
@@ -255,7 +281,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         Feasibility::Intercept(c) => c,
     };
     if p.uav_speed_mps == 0.0 {
-        return Ok(stationary_plan(req, &problem, course.time_s, warnings));
+        return Ok(stationary_plan(req, problem, course.time_s, warnings));
     }
     let pred = spt::predict(&p, &s0).map_err(PlanError::NoIntercept)?;
     let (method, reason) = match req.method {
@@ -305,7 +331,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         let trajectory = times
             .iter()
             .zip(sol.sample(&p, &s0, &times))
-            .map(|(&t, (s, c))| world_sample(&problem, scenario, t, &s, c))
+            .map(|(&t, (s, c))| world_sample(problem, scenario, t, &s, c))
             .collect();
         return Ok(Plan {
             method_used: method,
@@ -363,7 +389,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 Form::OpenLoop => law_pred.layer.control_at(t),
                 Form::ClosedLoop => spt::feedback(&p, &s).control,
             };
-            world_sample(&problem, scenario, t, &s, c)
+            world_sample(problem, scenario, t, &s, c)
         })
         .collect();
     Ok(Plan {
@@ -452,5 +478,28 @@ fn unturned_plan(
         optimality_gap: None,
         trajectory,
         warnings,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_is_validated_once_and_planned_as_validated() {
+        let req = PlanRequest {
+            scenario: crate::examples::paper_scenario(0.08),
+            method: Method::Optimal,
+            trajectory_samples: 3,
+            compare_with_optimal: false,
+        };
+        let valid = ValidPlanRequest::new(req).unwrap();
+        assert_eq!(valid.request(), &req);
+        assert_eq!(plan_valid(&valid), plan(&req));
+        let mut bad = req;
+        bad.scenario.control_weight = -1.0;
+        let e = ValidPlanRequest::new(bad).unwrap_err();
+        assert_eq!(e.violations[0].field, "control_weight");
+        assert_eq!(plan(&bad), Err(PlanError::Invalid(e)));
     }
 }

@@ -41,9 +41,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(setup) = convert::session_setup(setup) else {
         return;
     };
-    let Ok((mut session, _)) = Session::new(setup) else {
-        return;
-    };
+    let mut session = Session::from_valid(&setup);
     for m in rest {
         let Ok(m) = pb::GuidanceRequest::decode(*m) else {
             continue;

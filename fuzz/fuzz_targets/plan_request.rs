@@ -28,7 +28,7 @@ fuzz_target!(|data: &[u8]| {
         }
     };
     let deadline = Instant::now() + common::SOLVE_BUDGET;
-    match with_deadline(Some(deadline), || planner::plan(&plan_req)) {
+    match with_deadline(Some(deadline), || planner::plan_valid(&plan_req)) {
         Ok(plan) => common::assert_finite("a plan", &convert::plan_response(&plan)),
         Err(e) => {
             let status = tonic::Status::from(ServiceError::from(e));

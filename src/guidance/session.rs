@@ -47,6 +47,35 @@ impl SessionSetup {
     }
 }
 
+/// A setup checked once, with what validation decided on the client's behalf: a session trusts
+/// it and checks nothing again. Only `SessionSetup::validated` makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidSetup {
+    setup: SessionSetup,
+    warnings: Vec<String>,
+}
+
+impl ValidSetup {
+    pub fn setup(&self) -> &SessionSetup {
+        &self.setup
+    }
+
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
+
+impl SessionSetup {
+    /// Every field checked, every violation listed.
+    pub fn validated(self) -> Result<ValidSetup, InvalidInput> {
+        let warnings = self.validate()?;
+        Ok(ValidSetup {
+            setup: self,
+            warnings,
+        })
+    }
+}
+
 /// Why a telemetry message was not used (the session goes on).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejection {
@@ -73,16 +102,18 @@ pub struct Session {
 
 impl Session {
     pub fn new(setup: SessionSetup) -> Result<(Self, Vec<String>), InvalidInput> {
-        let warnings = setup.validate()?;
-        Ok((
-            Self {
-                setup,
-                law: None,
-                start_time_s: 0.0,
-                last_time_s: None,
-            },
-            warnings,
-        ))
+        let valid = setup.validated()?;
+        Ok((Self::from_valid(&valid), valid.warnings))
+    }
+
+    /// A session from a setup validated before (`SessionSetup::validated`).
+    pub fn from_valid(valid: &ValidSetup) -> Self {
+        Self {
+            setup: valid.setup,
+            law: None,
+            start_time_s: 0.0,
+            last_time_s: None,
+        }
     }
 
     pub fn setup(&self) -> &SessionSetup {

@@ -4,12 +4,14 @@
 use super::pb;
 use crate::dynamics::point_mass::Vehicle;
 use crate::frames::{CarrierState, UavState};
-use crate::guidance::session::{SessionSetup, WorldCommand};
+use crate::guidance::session::{SessionSetup, ValidSetup, WorldCommand};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
-use crate::planner::{Method, Plan, PlanRequest, Sample};
+use crate::planner::{Method, Plan, PlanRequest, Sample, ValidPlanRequest};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
-use crate::simulation::scenario::{Model, SimulationEnd, SimulationRequest, SimulationSample};
+use crate::simulation::scenario::{
+    Model, SimulationEnd, SimulationRequest, SimulationSample, ValidSimulationRequest,
+};
 use crate::spt::TurnDirection;
 use nalgebra::Vector2;
 
@@ -146,7 +148,8 @@ pub fn law_to_pb(l: LawKind) -> pb::Law {
     }
 }
 
-pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<PlanRequest, InvalidInput> {
+/// The request read and validated once: the planner trusts what this returns.
+pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<ValidPlanRequest, InvalidInput> {
     let mut r = Reader::default();
     let scenario = Scenario {
         uav: r.uav("uav", req.uav),
@@ -163,8 +166,7 @@ pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<PlanRequest, Invali
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
     };
-    let checked = crate::planner::validate(&plan).map(|_| plan);
-    r.finish(checked)
+    r.finish(ValidPlanRequest::new(plan))
 }
 
 fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
@@ -257,7 +259,8 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
     }
 }
 
-pub fn session_setup(s: pb::GuidanceSetup) -> Result<SessionSetup, InvalidInput> {
+/// The setup read and validated once: a session trusts what this returns.
+pub fn session_setup(s: pb::GuidanceSetup) -> Result<ValidSetup, InvalidInput> {
     let mut r = Reader::default();
     let setup = SessionSetup {
         min_turn_radius_m: r.turn_radius("setup.limits", s.limits),
@@ -266,8 +269,7 @@ pub fn session_setup(s: pb::GuidanceSetup) -> Result<SessionSetup, InvalidInput>
         law: r.law("setup.law", s.law),
         capture_radius_m: s.capture_radius_m,
     };
-    let checked = setup.validate().map(|_| setup);
-    r.finish(checked)
+    r.finish(setup.validated())
 }
 
 /// Telemetry, or the violations that make it unusable (as one line of text for the reply).
@@ -339,9 +341,10 @@ pub fn rejected(time_s: f64, detail: impl std::fmt::Display) -> pb::GuidanceComm
     }
 }
 
+/// The request read and validated once: a simulation trusts what this returns.
 pub fn simulation_request(
     req: pb::SimulateInterceptRequest,
-) -> Result<SimulationRequest, InvalidInput> {
+) -> Result<ValidSimulationRequest, InvalidInput> {
     let mut r = Reader::default();
     let model = match pb::Model::try_from(req.model) {
         Ok(pb::Model::Kinematic) => Model::Kinematic,
@@ -368,8 +371,7 @@ pub fn simulation_request(
         sample_period_s: req.sample_period_s,
         max_duration_s: req.max_duration_s,
     };
-    let checked = sim.validate().map(|_| sim);
-    r.finish(checked)
+    r.finish(sim.validated())
 }
 
 pub fn uav_pb(u: &UavState) -> pb::UavState {

@@ -155,7 +155,7 @@ impl InterceptService {
         let outcome = self
             .pool
             .run(Lane::Interactive, deadline, move || {
-                planner::plan(&plan_req)
+                planner::plan_valid(&plan_req)
             })
             .await
             .map_err(|e| pool_error(e, "too many solves queued", budget))?;
@@ -247,11 +247,12 @@ impl InterceptService {
                 return Err(ServiceError::Invalid(e).into());
             }
         };
-        let (session, warnings) = Session::new(setup).map_err(ServiceError::Invalid)?;
+        let session = Session::from_valid(&setup);
         // GuidanceCommand has no place for them (its `detail` is for rejections): logged.
-        for w in warnings {
+        for w in setup.warnings() {
             tracing::info!(warning = %w, "guidance setup");
         }
+        let setup = *setup.setup();
         // The optimal law solves the exact problem each step: on the pool, under the same
         // admission and budget as a plan. The session waits there between steps.
         let heavy = setup.law == LawKind::OptimalFeedback;
@@ -337,7 +338,7 @@ impl InterceptService {
         let inner = req.into_inner();
         let realtime = inner.realtime;
         let sim_req = convert::simulation_request(inner).map_err(ServiceError::Invalid)?;
-        let sim = Simulation::new(&sim_req).map_err(ServiceError::Invalid)?;
+        let sim = Simulation::from_valid(&sim_req);
         let max_realtime_s = self.limits.max_realtime.as_secs_f64();
         if realtime {
             // A realtime flight holds its stream for its duration, and a sample comes each period.
@@ -351,7 +352,7 @@ impl InterceptService {
                     ),
                 );
             }
-            if sim_req.sample_period_s > max_realtime_s {
+            if sim_req.request().sample_period_s > max_realtime_s {
                 v.add(
                     "sample_period_s",
                     format!("must be <= {max_realtime_s} s in a realtime simulation"),

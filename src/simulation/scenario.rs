@@ -5,7 +5,7 @@ use super::closed_loop::segment_min_range;
 use crate::dynamics::point_mass::{Actuation, PointMassState, Vehicle};
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
-use crate::guidance::session::{Session, SessionSetup};
+use crate::guidance::session::{Session, SessionSetup, ValidSetup};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::problem::{check_carrier, check_uav, InvalidInput, Violations};
 use nalgebra::{Vector2, Vector4};
@@ -72,16 +72,39 @@ pub struct Simulation {
     samples: u64,
 }
 
+/// A simulation request checked once (its setup with it): a simulation trusts it and checks
+/// nothing again. Only `SimulationRequest::validated` makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidSimulationRequest {
+    request: SimulationRequest,
+    setup: ValidSetup,
+}
+
+impl ValidSimulationRequest {
+    pub fn request(&self) -> &SimulationRequest {
+        &self.request
+    }
+
+    pub fn setup(&self) -> &ValidSetup {
+        &self.setup
+    }
+}
+
 impl SimulationRequest {
-    pub fn validate(&self) -> Result<(), InvalidInput> {
+    /// Every field checked (the setup's named as the request's), every violation listed.
+    pub fn validated(self) -> Result<ValidSimulationRequest, InvalidInput> {
         let mut v = Violations::default();
         check_uav(&mut v, "uav", &self.uav);
         check_carrier(&mut v, "carrier", &self.carrier);
-        if let Err(e) = self.setup.validate() {
-            for f in e.violations {
-                v.add(f.field.trim_start_matches("setup."), f.rule);
+        let setup = match self.setup.validated() {
+            Ok(setup) => Some(setup),
+            Err(e) => {
+                for f in e.violations {
+                    v.add(f.field.trim_start_matches("setup."), f.rule);
+                }
+                None
             }
-        }
+        };
         if v.finite("sample_period_s", self.sample_period_s)
             && self.sample_period_s < MIN_SAMPLE_PERIOD_S
         {
@@ -97,16 +120,25 @@ impl SimulationRequest {
                 format!("must be at most {MAX_SIMULATION_SAMPLES} sample periods"),
             );
         }
-        v.into_result(())
+        v.into_result(())?;
+        Ok(ValidSimulationRequest {
+            request: self,
+            setup: setup.expect("no violation: the setup is valid"),
+        })
     }
 }
 
 impl Simulation {
     pub fn new(req: &SimulationRequest) -> Result<Self, InvalidInput> {
-        req.validate()?;
-        let (session, warnings) = Session::new(req.setup)?;
+        Ok(Self::from_valid(&req.validated()?))
+    }
+
+    /// A simulation of a request validated before (`SimulationRequest::validated`).
+    pub fn from_valid(valid: &ValidSimulationRequest) -> Self {
+        let req = &valid.request;
+        let session = Session::from_valid(&valid.setup);
         // A simulation's samples have no place for them: logged.
-        for w in warnings {
+        for w in valid.setup.warnings() {
             tracing::info!(warning = %w, "simulation setup");
         }
         let rel = req.carrier.position_m - req.uav.position_m;
@@ -121,7 +153,7 @@ impl Simulation {
             (3.0 * course + 4.0 * std::f64::consts::TAU * req.setup.min_turn_radius_m / vu + 1.0)
                 .min(MAX_SIMULATION_SAMPLES * req.sample_period_s)
         };
-        Ok(Self {
+        Self {
             session,
             model: req.model,
             period_s: req.sample_period_s,
@@ -136,7 +168,7 @@ impl Simulation {
             done: false,
             pending: None,
             samples: 0,
-        })
+        }
     }
 
     fn sample(
@@ -332,6 +364,25 @@ mod tests {
             sample_period_s: 0.1,
             max_duration_s: 0.0,
         }
+    }
+
+    #[test]
+    fn a_request_is_validated_once_with_its_setup() {
+        let mut r = req(Model::Kinematic, LawKind::SptClosedLoop);
+        let valid = r.validated().unwrap();
+        assert_eq!(valid.request(), &r);
+        assert_eq!(valid.setup().setup(), &r.setup);
+        // The setup's fields are named as the request's.
+        r.setup.capture_radius_m = 0.0;
+        r.sample_period_s = -1.0;
+        let fields: Vec<String> = r
+            .validated()
+            .unwrap_err()
+            .violations
+            .into_iter()
+            .map(|v| v.field)
+            .collect();
+        assert_eq!(fields, ["capture_radius_m", "sample_period_s"]);
     }
 
     #[test]

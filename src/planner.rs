@@ -13,7 +13,10 @@ use crate::problem::{
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// Which method plans (also the command line's `--method`, in kebab case).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 pub enum Method {
     Auto,
     SptOpenLoop,
@@ -89,30 +92,18 @@ pub struct Plan {
     pub warnings: Vec<String>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
+    #[error(transparent)]
     Invalid(InvalidInput),
+    #[error(transparent)]
     NoIntercept(NoIntercept),
     /// No answer passed the flight check; the closest a flown candidate came, metres.
-    NotConverged {
-        best_miss_m: f64,
-    },
+    #[error("{}", optimal::not_converged(.best_miss_m))]
+    NotConverged { best_miss_m: f64 },
     /// The deadline the solve ran under passed first.
+    #[error("{}", ExactFailure::DeadlineExceeded)]
     Deadline,
-}
-
-impl std::fmt::Display for PlanError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Invalid(e) => e.fmt(f),
-            Self::NoIntercept(n) => n.fmt(f),
-            Self::NotConverged { best_miss_m } => ExactFailure::NotConverged {
-                best_miss_m: *best_miss_m,
-            }
-            .fmt(f),
-            Self::Deadline => ExactFailure::DeadlineExceeded.fmt(f),
-        }
-    }
 }
 
 impl From<ExactFailure> for PlanError {
@@ -214,7 +205,7 @@ fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
     }
 }
 
-pub fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
+fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
     let mut v = Violations::default();
     check_trajectory_samples(&mut v, req.trajectory_samples);
     match (req.scenario.validate(), v.into_result(())) {
@@ -227,10 +218,36 @@ pub fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
     }
 }
 
+/// A plan request checked once (at the edge, or by `plan`): the planner trusts it and checks
+/// nothing again. Only `new` makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidPlanRequest {
+    request: PlanRequest,
+    problem: Problem,
+}
+
+impl ValidPlanRequest {
+    /// Every field checked, every violation listed.
+    pub fn new(request: PlanRequest) -> Result<Self, InvalidInput> {
+        let problem = validate(&request)?;
+        Ok(Self { request, problem })
+    }
+
+    pub fn request(&self) -> &PlanRequest {
+        &self.request
+    }
+}
+
 /// Plans an intercept. An impossible intercept is an `Err(PlanError::NoIntercept)`, a normal
 /// answer with its reason.
 pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
-    let problem = validate(req).map_err(PlanError::Invalid)?;
+    let valid = ValidPlanRequest::new(*req).map_err(PlanError::Invalid)?;
+    plan_valid(&valid)
+}
+
+/// Plans a request validated before (`ValidPlanRequest::new`).
+pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
+    let (req, problem) = (&valid.request, &valid.problem);
     let p: Params = problem.params;
     let s0 = problem.initial;
     let scenario = &req.scenario;
@@ -248,38 +265,23 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
             warnings.push(format!(
                 "already captured: range {range_m:.3} m is within the capture radius"
             ));
-            let sample = world_sample(&problem, scenario, 0.0, &s0, 0.0);
-            return Ok(Plan {
-                method_used: req.method,
-                method_reason: "already within the capture radius".into(),
-                time_to_intercept_s: 0.0,
-                cost: 0.0,
-                collision_heading_rad: scenario.uav.heading_rad,
-                miss_distance_m: Some(range_m),
-                captured: true,
-                diagnostics: Diagnostics {
-                    delta: delta_of(p.turn_radius_m, range_m),
-                    layer_ratio: 0.0,
-                    hard_bound_active: false,
-                    turn_direction: TurnDirection::Straight,
-                    turn_duration_s: 0.0,
-                    heading_error_rad: 0.0,
-                    predicted_time_s: 0.0,
-                    predicted_cost: 0.0,
-                    tangent: false,
-                },
-                optimal: None,
-                optimality_gap: None,
-                trajectory: sample_times(req.trajectory_samples.min(1), 0.0)
+            let sample = world_sample(problem, scenario, 0.0, &s0, 0.0);
+            return Ok(unturned_plan(
+                req,
+                "already within the capture radius",
+                0.0,
+                delta_of(p.turn_radius_m, range_m),
+                range_m,
+                sample_times(req.trajectory_samples.min(1), 0.0)
                     .map(|_| sample)
                     .collect(),
                 warnings,
-            });
+            ));
         }
         Feasibility::Intercept(c) => c,
     };
     if p.uav_speed_mps == 0.0 {
-        return Ok(stationary_plan(req, &problem, course.time_s, warnings));
+        return Ok(stationary_plan(req, problem, course.time_s, warnings));
     }
     let pred = spt::predict(&p, &s0).map_err(PlanError::NoIntercept)?;
     let (method, reason) = match req.method {
@@ -329,7 +331,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
         let trajectory = times
             .iter()
             .zip(sol.sample(&p, &s0, &times))
-            .map(|(&t, (s, c))| world_sample(&problem, scenario, t, &s, c))
+            .map(|(&t, (s, c))| world_sample(problem, scenario, t, &s, c))
             .collect();
         return Ok(Plan {
             method_used: method,
@@ -387,7 +389,7 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
                 Form::OpenLoop => law_pred.layer.control_at(t),
                 Form::ClosedLoop => spt::feedback(&p, &s).control,
             };
-            world_sample(&problem, scenario, t, &s, c)
+            world_sample(problem, scenario, t, &s, c)
         })
         .collect();
     Ok(Plan {
@@ -431,16 +433,38 @@ fn stationary_plan(
         x_m: s0.x_m + vd * time_s,
         ..s0
     };
+    unturned_plan(
+        req,
+        "a stationary UAV cannot turn: every method waits",
+        time_s,
+        delta_of(problem.params.turn_radius_m, s0.range_m()),
+        end.range_m(),
+        trajectory,
+        warnings,
+    )
+}
+
+/// A plan that makes no turn (already captured, or a UAV that cannot move): the method asked
+/// for answers as it is, the cost is the time, and the diagnostics are those of no turn.
+fn unturned_plan(
+    req: &PlanRequest,
+    reason: &str,
+    time_s: f64,
+    delta: f64,
+    miss_distance_m: f64,
+    trajectory: Vec<Sample>,
+    warnings: Vec<String>,
+) -> Plan {
     Plan {
         method_used: req.method,
-        method_reason: "a stationary UAV cannot turn: every method waits".into(),
+        method_reason: reason.into(),
         time_to_intercept_s: time_s,
         cost: time_s,
         collision_heading_rad: req.scenario.uav.heading_rad,
-        miss_distance_m: Some(end.range_m()),
+        miss_distance_m: Some(miss_distance_m),
         captured: true,
         diagnostics: Diagnostics {
-            delta: delta_of(problem.params.turn_radius_m, s0.range_m()),
+            delta,
             layer_ratio: 0.0,
             hard_bound_active: false,
             turn_direction: TurnDirection::Straight,
@@ -454,5 +478,28 @@ fn stationary_plan(
         optimality_gap: None,
         trajectory,
         warnings,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_is_validated_once_and_planned_as_validated() {
+        let req = PlanRequest {
+            scenario: crate::examples::paper_scenario(0.08),
+            method: Method::Optimal,
+            trajectory_samples: 3,
+            compare_with_optimal: false,
+        };
+        let valid = ValidPlanRequest::new(req).unwrap();
+        assert_eq!(valid.request(), &req);
+        assert_eq!(plan_valid(&valid), plan(&req));
+        let mut bad = req;
+        bad.scenario.control_weight = -1.0;
+        let e = ValidPlanRequest::new(bad).unwrap_err();
+        assert_eq!(e.violations[0].field, "control_weight");
+        assert_eq!(plan(&bad), Err(PlanError::Invalid(e)));
     }
 }

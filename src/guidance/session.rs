@@ -47,6 +47,45 @@ impl SessionSetup {
     }
 }
 
+/// A setup checked once, with what validation decided on the client's behalf: a session trusts
+/// it and checks nothing again. Only `SessionSetup::validated` makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidSetup {
+    setup: SessionSetup,
+    warnings: Vec<String>,
+}
+
+impl ValidSetup {
+    pub fn setup(&self) -> &SessionSetup {
+        &self.setup
+    }
+
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
+
+impl SessionSetup {
+    /// Every field checked, every violation listed.
+    pub fn validated(self) -> Result<ValidSetup, InvalidInput> {
+        let warnings = self.validate()?;
+        Ok(ValidSetup {
+            setup: self,
+            warnings,
+        })
+    }
+}
+
+/// Why a telemetry message was not used (the session goes on).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    /// A number outside its domain, named with its rule.
+    #[error(transparent)]
+    Invalid(InvalidInput),
+    #[error("telemetry.time_s: goes backwards ({time_s} s after {last_s} s)")]
+    TimeBackwards { time_s: f64, last_s: f64 },
+}
+
 /// A command in the world frame, with the telemetry time echoed.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldCommand {
@@ -63,16 +102,18 @@ pub struct Session {
 
 impl Session {
     pub fn new(setup: SessionSetup) -> Result<(Self, Vec<String>), InvalidInput> {
-        let warnings = setup.validate()?;
-        Ok((
-            Self {
-                setup,
-                law: None,
-                start_time_s: 0.0,
-                last_time_s: None,
-            },
-            warnings,
-        ))
+        let valid = setup.validated()?;
+        Ok((Self::from_valid(&valid), valid.warnings))
+    }
+
+    /// A session from a setup validated before (`SessionSetup::validated`).
+    pub fn from_valid(valid: &ValidSetup) -> Self {
+        Self {
+            setup: valid.setup,
+            law: None,
+            start_time_s: 0.0,
+            last_time_s: None,
+        }
     }
 
     pub fn setup(&self) -> &SessionSetup {
@@ -85,19 +126,18 @@ impl Session {
         time_s: f64,
         uav: &UavState,
         carrier: &CarrierState,
-    ) -> Result<WorldCommand, String> {
+    ) -> Result<WorldCommand, Rejection> {
         let mut v = Violations::default();
         v.finite("telemetry.time_s", time_s);
         check_uav(&mut v, "telemetry.uav", uav);
         check_carrier(&mut v, "telemetry.carrier", carrier);
-        v.into_result(()).map_err(|e| e.to_string())?;
-        if let Some(last) = self.last_time_s {
-            if time_s < last {
-                return Err(format!(
-                    "telemetry.time_s: goes backwards ({time_s} s after {last} s)"
-                ));
+        v.into_result(()).map_err(Rejection::Invalid)?;
+        if let Some(last_s) = self.last_time_s {
+            if time_s < last_s {
+                return Err(Rejection::TimeBackwards { time_s, last_s });
             }
         }
+        // What the settings decided on the client's behalf was said once, at the setup.
         let mut ignored = Vec::new();
         let s = &self.setup;
         let params = settings_params(
@@ -172,11 +212,12 @@ mod tests {
         assert!(s
             .step(2.0, &bad, &carrier)
             .unwrap_err()
+            .to_string()
             .contains("telemetry.uav.speed_mps"));
-        assert!(s
-            .step(0.5, &uav, &carrier)
-            .unwrap_err()
-            .contains("backwards"));
+        assert_eq!(
+            s.step(0.5, &uav, &carrier).unwrap_err().to_string(),
+            "telemetry.time_s: goes backwards (0.5 s after 1 s)"
+        );
         assert!(s.step(2.0, &uav, &carrier).is_ok());
     }
 

@@ -15,7 +15,7 @@ pub mod pb {
     tonic::include_proto!("intercept.v1");
     /// The encoded descriptor set, for server reflection.
     pub const FILE_DESCRIPTOR_SET: &[u8] =
-        include_bytes!(concat!(env!("OUT_DIR"), "/intercept_descriptor.bin"));
+        tonic::include_file_descriptor_set!("intercept_descriptor");
 }
 
 use crate::guidance::session::Session;
@@ -37,7 +37,8 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
-/// The service's limits; every one a flag (`cli`), validated there (none may be zero).
+/// The service's limits; every one a flag (`cli`), checked by `ServerConfig::validate` (none
+/// may be zero).
 #[derive(Debug, Clone)]
 pub struct Limits {
     /// Solves (plans, simulation chunks, optimal-feedback steps) queued or running at once;
@@ -55,16 +56,10 @@ pub struct Limits {
     pub max_realtime: Duration,
 }
 
+/// The defaults are `ServerConfig::default()`'s, where every default of the server stands.
 impl Default for Limits {
     fn default() -> Self {
-        Self {
-            max_concurrent_solves: 1024,
-            max_streams: 20_000,
-            solve_budget: Duration::from_secs(10),
-            setup_timeout: Duration::from_secs(10),
-            idle_timeout: Duration::from_secs(60),
-            max_realtime: Duration::from_secs(3600),
-        }
+        server::ServerConfig::default().limits
     }
 }
 
@@ -160,7 +155,7 @@ impl InterceptService {
         let outcome = self
             .pool
             .run(Lane::Interactive, deadline, move || {
-                planner::plan(&plan_req)
+                planner::plan_valid(&plan_req)
             })
             .await
             .map_err(|e| pool_error(e, "too many solves queued", budget))?;
@@ -252,7 +247,12 @@ impl InterceptService {
                 return Err(ServiceError::Invalid(e).into());
             }
         };
-        let (session, _warnings) = Session::new(setup).map_err(ServiceError::Invalid)?;
+        let session = Session::from_valid(&setup);
+        // GuidanceCommand has no place for them (its `detail` is for rejections): logged.
+        for w in setup.warnings() {
+            tracing::info!(warning = %w, "guidance setup");
+        }
+        let setup = *setup.setup();
         // The optimal law solves the exact problem each step: on the pool, under the same
         // admission and budget as a plan. The session waits there between steps.
         let heavy = setup.law == LawKind::OptimalFeedback;
@@ -312,11 +312,11 @@ impl InterceptService {
                             Ok(Err(detail)) => convert::rejected(time_s, detail),
                             Err(PoolError::Refused { .. }) => convert::rejected(
                                 time_s,
-                                "server at capacity: too many solves queued; no command computed".into(),
+                                "server at capacity: too many solves queued; no command computed",
                             ),
                             Err(PoolError::Deadline) => convert::rejected(
                                 time_s,
-                                "the step's solve ran past the server's budget; no command computed".into(),
+                                "the step's solve ran past the server's budget; no command computed",
                             ),
                         }
                     }
@@ -338,7 +338,7 @@ impl InterceptService {
         let inner = req.into_inner();
         let realtime = inner.realtime;
         let sim_req = convert::simulation_request(inner).map_err(ServiceError::Invalid)?;
-        let sim = Simulation::new(&sim_req).map_err(ServiceError::Invalid)?;
+        let sim = Simulation::from_valid(&sim_req);
         let max_realtime_s = self.limits.max_realtime.as_secs_f64();
         if realtime {
             // A realtime flight holds its stream for its duration, and a sample comes each period.
@@ -352,7 +352,7 @@ impl InterceptService {
                     ),
                 );
             }
-            if sim_req.sample_period_s > max_realtime_s {
+            if sim_req.request().sample_period_s > max_realtime_s {
                 v.add(
                     "sample_period_s",
                     format!("must be <= {max_realtime_s} s in a realtime simulation"),

@@ -278,8 +278,8 @@ fn guidance_setup() -> pb::GuidanceSetup {
 }
 
 /// 200 plans in flight over `replicas`; `stop` is called 5 ms in. Every call must succeed with
-/// the expected cost. Returns how many each address served.
-async fn plans_while(replicas: &Replicas, expected_cost: f64, stop: impl FnOnce()) -> Vec<usize> {
+/// the expected cost.
+async fn plans_while(replicas: &Replicas, expected_cost: f64, stop: impl FnOnce()) {
     let mut calls = vec![];
     for _ in 0..200 {
         let r = replicas.clone();
@@ -287,13 +287,20 @@ async fn plans_while(replicas: &Replicas, expected_cost: f64, stop: impl FnOnce(
     }
     tokio::time::sleep(Duration::from_millis(5)).await;
     stop();
-    let mut served = vec![0usize; replicas.len()];
     for c in calls {
-        let (i, r) = c.await.unwrap().expect("no call is lost");
+        let r = c.await.unwrap().expect("no call is lost");
         assert_eq!(r.cost, expected_cost);
-        served[i] += 1;
     }
-    served
+}
+
+/// Exact solves a replica has run (its `intercept_solver_runs_total`, all methods).
+async fn solves(metrics: SocketAddr) -> f64 {
+    common::metrics_text(metrics)
+        .await
+        .lines()
+        .filter(|l| l.starts_with("intercept_solver_runs_total{"))
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -346,17 +353,22 @@ async fn three_replicas_failover_and_drain() {
     let target = live[0];
     let urls = cluster.urls();
     let pair = Replicas::new(&[urls[target].clone(), urls[live[1]].clone()]).unwrap();
-    let served = plans_while(&pair, costs[0], || {
+    let other_before = solves(cluster.metrics[live[1]]).await;
+    plans_while(&pair, costs[0], || {
         docker(&["kill", "--signal", "TERM", &cluster.names[target]]).unwrap();
     })
     .await;
+    let by_other = solves(cluster.metrics[live[1]]).await - other_before;
     assert!(
-        served[0] > 0,
-        "the draining replica served none of the calls: {served:?}"
+        by_other < 200.0,
+        "the draining replica served none of the calls (the other ran {by_other})"
     );
     let code = docker(&["wait", &cluster.names[target]]).unwrap();
     assert_eq!(code, "0", "the replica did not drain cleanly");
-    println!("SIGTERM during 200 calls: {served:?} served by (draining, other), exit code {code}");
+    println!(
+        "SIGTERM during 200 calls: {} served by the draining replica, {by_other} by the other, exit code {code}",
+        200.0 - by_other
+    );
 }
 
 /// The same failures through nginx: the client knows one address, the balancer's.
@@ -372,7 +384,7 @@ async fn through_nginx_kill_drain_and_resume() {
     let t = Instant::now();
     let expected = loop {
         match balancer.plan(paper_request()).await {
-            Ok((_, r)) => break r.cost,
+            Ok(r) => break r.cost,
             // nginx may still be starting.
             Err(_) if t.elapsed() < Duration::from_secs(10) => {
                 tokio::time::sleep(Duration::from_millis(100)).await;
@@ -381,23 +393,16 @@ async fn through_nginx_kill_drain_and_resume() {
         }
     };
     // Round-robin behind the balancer: every replica serves, all with the same answer.
-    let served = plans_while(&balancer, expected, || ()).await;
-    assert_eq!(served, vec![200]);
-    let mut solves = vec![];
+    plans_while(&balancer, expected, || ()).await;
+    let mut per_replica = vec![];
     for m in &cluster.metrics {
-        let text = common::metrics_text(*m).await;
-        let n: f64 = text
-            .lines()
-            .filter(|l| l.starts_with("intercept_solver_runs_total{"))
-            .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
-            .sum();
-        solves.push(n);
+        per_replica.push(solves(*m).await);
     }
     assert!(
-        solves.iter().all(|n| *n > 0.0),
-        "solves per replica {solves:?}"
+        per_replica.iter().all(|n| *n > 0.0),
+        "solves per replica {per_replica:?}"
     );
-    println!("through nginx: solves per replica {solves:?}");
+    println!("through nginx: solves per replica {per_replica:?}");
 
     // Guidance through the balancer; the replica serving the stream (found by its metrics) is
     // killed mid-flight, and the session re-opens through the same address.

@@ -123,7 +123,7 @@ pub(super) async fn plan_one(
         }),
         Some(r) => Ok(
             match r.plan(crate::service::convert::plan_request_pb(req)).await {
-                Ok((_, reply)) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
+                Ok(reply) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
                 Err(s)
                     if s.code() == tonic::Code::FailedPrecondition
                         || s.code() == tonic::Code::Internal =>

@@ -1,7 +1,8 @@
 //! A small client library over intercept.v1, used by the CLI and the tests: plans spread over
-//! several replicas (a call that finds its replica gone is retried on the next), and a guidance
-//! session that moves to another replica when the one it uses goes away. Guidance depends only
-//! on the setup and the latest telemetry, so the new replica resumes from the next message.
+//! several replicas (tonic's balanced channel; a call that finds its replica gone is retried by
+//! tower's retry), and a guidance session that moves to another replica when the one it uses
+//! goes away. Guidance depends only on the setup and the latest telemetry, so the new replica
+//! resumes from the next message.
 
 use crate::service::pb::{
     self, guidance_request::Kind, intercept_planner_client::InterceptPlannerClient, GuidanceRequest,
@@ -52,35 +53,68 @@ pub fn is_replica_failure(s: &Status) -> bool {
     )
 }
 
-/// Attempts of an idempotent unary call at least, even over one address: behind a balancer one
-/// address is many replicas, and a retry reaches another one.
+/// Attempts of an idempotent unary call: at least this many, and one more than there are
+/// replicas, even over one address (behind a balancer one address is many replicas).
 pub const MIN_ATTEMPTS: usize = 3;
-/// The pause before the k-th retry is k times this (a balancer needs a moment to mark a dead
-/// replica down).
+/// The pause before the k-th retry is k times this (a balancer needs a moment to see a replica
+/// go).
 const RETRY_BACKOFF: Duration = Duration::from_millis(20);
 
-/// Several replicas, used round-robin.
+/// tower's retry policy for idempotent calls: a replica failure (`is_replica_failure`) is
+/// retried, `RETRY_BACKOFF` x k later, until `attempts` calls have been made.
+#[derive(Clone, Copy)]
+struct RetryReplicaFailures {
+    attempts_left: usize,
+    retries: u32,
+}
+
+impl<Req: Clone, Res> tower::retry::Policy<Req, Res, Status> for RetryReplicaFailures {
+    type Future = tokio::time::Sleep;
+
+    fn retry(&mut self, _req: &mut Req, result: &mut Result<Res, Status>) -> Option<Self::Future> {
+        match result {
+            Err(s) if is_replica_failure(s) && self.attempts_left > 1 => {
+                self.attempts_left -= 1;
+                self.retries += 1;
+                Some(tokio::time::sleep(RETRY_BACKOFF * self.retries))
+            }
+            _ => None,
+        }
+    }
+
+    fn clone_request(&mut self, req: &Req) -> Option<Req> {
+        Some(req.clone())
+    }
+}
+
+/// Several replicas: unary calls over tonic's balanced channel (tower's power-of-two-choices
+/// balancer over all of them) with tower's retry, and one channel per replica for the streams
+/// that must stay on one (a guidance session).
 #[derive(Clone)]
 pub struct Replicas {
     urls: Vec<String>,
     channels: Vec<Channel>,
+    balanced: Channel,
     next: std::sync::Arc<AtomicUsize>,
 }
 
 impl Replicas {
-    /// Lazily connected channels, one per URL.
+    /// Lazily connected channels, one per URL, and the balanced one over all (call from within
+    /// a tokio runtime: the balancer runs as a task).
     pub fn new<S: AsRef<str>>(urls: &[S]) -> Result<Self, Error> {
         let urls: Vec<String> = urls.iter().map(|u| u.as_ref().to_string()).collect();
         if urls.is_empty() {
             return Err("no server URL given".into());
         }
-        let channels = urls
+        let endpoints = urls
             .iter()
-            .map(|u| endpoint(u).map(|e| e.connect_lazy()))
-            .collect::<Result<_, _>>()?;
+            .map(|u| endpoint(u))
+            .collect::<Result<Vec<_>, _>>()?;
+        let channels = endpoints.iter().map(Endpoint::connect_lazy).collect();
         Ok(Self {
             urls,
             channels,
+            balanced: Channel::balance_list(endpoints.into_iter()),
             next: Default::default(),
         })
     }
@@ -97,6 +131,7 @@ impl Replicas {
         &self.urls[i % self.urls.len()]
     }
 
+    /// A client on replica `i` alone.
     pub fn client(&self, i: usize) -> InterceptPlannerClient<Channel> {
         InterceptPlannerClient::new(self.channels[i % self.channels.len()].clone())
     }
@@ -105,27 +140,24 @@ impl Replicas {
         self.next.fetch_add(1, Ordering::Relaxed) % self.urls.len()
     }
 
-    /// Plans on the next replica; a replica failure is retried on the next one, every replica
-    /// once and at least `MIN_ATTEMPTS` calls in all. Planning is idempotent, so a retry cannot
-    /// do harm.
+    /// Plans on the balanced channel; a replica failure is retried (`MIN_ATTEMPTS` calls at
+    /// least, one more than there are replicas). Planning is idempotent, so a retry cannot do
+    /// harm.
     pub async fn plan(
         &self,
         req: pb::PlanInterceptRequest,
-    ) -> Result<(usize, pb::PlanInterceptResponse), Status> {
-        let first = self.pick();
-        let mut last = Status::unavailable("no replica answered");
-        for k in 0..self.len().max(MIN_ATTEMPTS) {
-            if k >= self.len() {
-                tokio::time::sleep(RETRY_BACKOFF * k as u32).await;
-            }
-            let i = (first + k) % self.len();
-            match self.client(i).plan_intercept(req).await {
-                Ok(r) => return Ok((i, r.into_inner())),
-                Err(s) if is_replica_failure(&s) => last = s,
-                Err(s) => return Err(s),
-            }
-        }
-        Err(last)
+    ) -> Result<pb::PlanInterceptResponse, Status> {
+        use tower::ServiceExt;
+        let client = InterceptPlannerClient::new(self.balanced.clone());
+        let call = tower::service_fn(move |r: pb::PlanInterceptRequest| {
+            let mut c = client.clone();
+            async move { c.plan_intercept(r).await.map(tonic::Response::into_inner) }
+        });
+        let policy = RetryReplicaFailures {
+            attempts_left: (self.len() + 1).max(MIN_ATTEMPTS),
+            retries: 0,
+        };
+        tower::retry::Retry::new(policy, call).oneshot(req).await
     }
 }
 
@@ -239,5 +271,39 @@ impl GuidanceSession {
             }
         }
         Err(last)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tower::retry::Policy;
+
+    #[tokio::test]
+    async fn retries_replica_failures_only_and_stops_after_the_attempts() {
+        let mut p = RetryReplicaFailures {
+            attempts_left: 3,
+            retries: 0,
+        };
+        let mut req = ();
+        let mut gone: Result<(), Status> = Err(Status::unavailable("replica gone"));
+        assert!(Policy::<(), (), Status>::retry(&mut p, &mut req, &mut gone).is_some());
+        assert!(Policy::<(), (), Status>::retry(&mut p, &mut req, &mut gone).is_some());
+        // Three calls made: no fourth.
+        assert!(Policy::<(), (), Status>::retry(&mut p, &mut req, &mut gone).is_none());
+        let mut fresh = RetryReplicaFailures {
+            attempts_left: 3,
+            retries: 0,
+        };
+        for s in [
+            Status::invalid_argument("bad"),
+            Status::failed_precondition("no intercept"),
+            Status::deadline_exceeded("late"),
+        ] {
+            let mut r: Result<(), Status> = Err(s);
+            assert!(Policy::<(), (), Status>::retry(&mut fresh, &mut req, &mut r).is_none());
+        }
+        let mut ok: Result<(), Status> = Ok(());
+        assert!(Policy::<(), (), Status>::retry(&mut fresh, &mut req, &mut ok).is_none());
     }
 }

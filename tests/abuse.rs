@@ -154,15 +154,11 @@ async fn magnitudes_outside_the_domain_are_invalid_argument() {
 
 fn setup_msg() -> GuidanceRequest {
     GuidanceRequest {
-        kind: Some(Kind::Setup(pb::GuidanceSetup {
-            limits: Some(pb::UavLimits {
-                min_turn_radius_m: 40.0,
-            }),
-            control_weight: 1.0,
-            hard_control_bound: false,
-            law: pb::Law::SptClosedLoop as i32,
-            capture_radius_m: 1.0,
-        })),
+        kind: Some(Kind::Setup(common::guidance_setup(
+            pb::Law::SptClosedLoop,
+            false,
+            1.0,
+        ))),
     }
 }
 

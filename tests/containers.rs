@@ -265,16 +265,9 @@ where
     }
 }
 
+/// Optimal feedback, hard bound, beta 2, capture within 2 m.
 fn guidance_setup() -> pb::GuidanceSetup {
-    pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: 2.0,
-        hard_control_bound: true,
-        law: pb::Law::OptimalFeedback as i32,
-        capture_radius_m: 2.0,
-    }
+    common::guidance_setup(pb::Law::OptimalFeedback, true, 2.0)
 }
 
 /// 200 plans in flight over `replicas`; `stop` is called 5 ms in. Every call must succeed with

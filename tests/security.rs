@@ -58,6 +58,20 @@ async fn channel(
         .await
 }
 
+/// A server with TLS (no client certificates) and the tokens of `TOKENS`.
+async fn tls_server_with_tokens(pki: &Pki) -> TestServer {
+    TestServer::start(ServerConfig {
+        tls: Some(TlsPem {
+            cert: pki.server.0.clone(),
+            key: pki.server.1.clone(),
+            client_ca: None,
+        }),
+        tokens: Some(Tokens::parse(TOKENS).unwrap()),
+        ..ServerConfig::default()
+    })
+    .await
+}
+
 /// `msg` with `authorization: Bearer <token>` when a token is given.
 fn with_token<T>(msg: T, token: Option<&str>) -> tonic::Request<T> {
     let mut r = tonic::Request::new(msg);
@@ -75,16 +89,7 @@ fn plan() -> intercept_planner::service::pb::PlanInterceptRequest {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_with_tokens_authenticates_every_call_but_health() {
     let pki = pki();
-    let server = TestServer::start(ServerConfig {
-        tls: Some(TlsPem {
-            cert: pki.server.0.clone(),
-            key: pki.server.1.clone(),
-            client_ca: None,
-        }),
-        tokens: Some(Tokens::parse(TOKENS).unwrap()),
-        ..ServerConfig::default()
-    })
-    .await;
+    let server = tls_server_with_tokens(&pki).await;
     let ch = channel(&server, &pki, false).await.unwrap();
     let mut c = InterceptPlannerClient::new(ch.clone());
     let ok = c
@@ -133,16 +138,7 @@ async fn tls_with_tokens_authenticates_every_call_but_health() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn plaintext_health_port_beside_tls_serves_health_alone() {
     let pki = pki();
-    let mut server = TestServer::start(ServerConfig {
-        tls: Some(TlsPem {
-            cert: pki.server.0.clone(),
-            key: pki.server.1.clone(),
-            client_ca: None,
-        }),
-        tokens: Some(Tokens::parse(TOKENS).unwrap()),
-        ..ServerConfig::default()
-    })
-    .await;
+    let mut server = tls_server_with_tokens(&pki).await;
     assert!(intercept_planner::client::health(&server.health_url)
         .await
         .unwrap());

@@ -2,6 +2,7 @@
 
 mod common;
 
+use common::guidance_setup as setup;
 use common::server::TestServer;
 use intercept_planner::client;
 use intercept_planner::planner::{self, Method, PlanRequest};
@@ -14,18 +15,6 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic_types::StatusExt;
-
-fn setup(law: pb::Law, hard: bool, capture_radius_m: f64) -> pb::GuidanceSetup {
-    pb::GuidanceSetup {
-        limits: Some(pb::UavLimits {
-            min_turn_radius_m: 40.0,
-        }),
-        control_weight: if hard { 2.0 } else { 1.0 },
-        hard_control_bound: hard,
-        law: law as i32,
-        capture_radius_m,
-    }
-}
 
 fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })

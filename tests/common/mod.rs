@@ -15,6 +15,19 @@ pub fn paper_request(delta: f64, method: Method, samples: u32) -> pb::PlanInterc
     })
 }
 
+/// A guidance setup with a 40 m turn radius; `beta` 2 under the hard bound, 1 without.
+pub fn guidance_setup(law: pb::Law, hard: bool, capture_radius_m: f64) -> pb::GuidanceSetup {
+    pb::GuidanceSetup {
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: 40.0,
+        }),
+        control_weight: if hard { 2.0 } else { 1.0 },
+        hard_control_bound: hard,
+        law: law as i32,
+        capture_radius_m,
+    }
+}
+
 /// A closed-loop flight from 400 m off a slow carrier (the SPT closed-loop law, hard bound).
 pub fn simulation_request(
     model: pb::Model,

@@ -17,6 +17,10 @@ import grpc
 from intercept.v1 import intercept_pb2 as pb, intercept_pb2_grpc as rpc
 
 
+# Metres in a foot: the paper states its case in feet; the fields are in metres.
+FT = 0.3048
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -48,10 +52,11 @@ def main():
             traceback.print_exc()
 
     def paper(delta, method):
-        r0 = math.hypot(28.666, 32.569)
+        r0 = math.hypot(28.666 * FT, 32.569 * FT)
         return pb.PlanInterceptRequest(
-            uav=pb.UavState(position_m=pb.Vec2(x=0, y=0), heading_rad=0, speed_mps=80),
-            carrier=pb.CarrierState(position_m=pb.Vec2(x=28.666, y=32.569), velocity_mps=pb.Vec2(x=45, y=0)),
+            uav=pb.UavState(position_m=pb.Vec2(x=0, y=0), heading_rad=0, speed_mps=80 * FT),
+            carrier=pb.CarrierState(position_m=pb.Vec2(x=28.666 * FT, y=32.569 * FT),
+                                    velocity_mps=pb.Vec2(x=45 * FT, y=0)),
             limits=pb.UavLimits(min_turn_radius_m=delta * r0),
             control_weight=3.5, method=method, trajectory_samples=5)
 
@@ -65,13 +70,13 @@ def main():
         assert o.solver == "extremal" and o.solver_kind == pb.SOLVER_KIND_EXTREMAL, o
         assert o.shape == pb.EXTREMAL_SHAPE_MONOTONE_TURN, o
         assert o.extremals_found >= 1 and o.boundary_residual <= 1e-6 and o.cost_error <= 1e-6, o
-        assert 0 < o.lower_bound_cost <= o.cost and abs(r.trajectory[-1].range_m) <= 1e-6 * 43.3875
+        assert 0 < o.lower_bound_cost <= o.cost and abs(r.trajectory[-1].range_m) <= 1e-6 * 43.3875 * FT
         r = stub.PlanIntercept(paper(0.08, pb.METHOD_SPT_OPEN_LOOP), timeout=10)
-        assert abs(r.cost - 1.052683) < 1e-6 and abs(r.miss_distance_m - 2.263) < 1e-3
+        assert abs(r.cost - 1.052683) < 1e-6 and abs(r.miss_distance_m - 2.263 * FT) < 1e-3 * FT
 
     def table_one_error_details():
         req = paper(0.02, pb.METHOD_AUTO)
-        req.uav.speed_mps, req.carrier.velocity_mps.x = 45, 80
+        req.uav.speed_mps, req.carrier.velocity_mps.x = 45 * FT, 80 * FT
         try:
             stub.PlanIntercept(req, timeout=10)
             raise AssertionError("expected FAILED_PRECONDITION")

@@ -20,10 +20,11 @@ from intercept_planner_client import Carrier, Client, Uav, field_violations, gui
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 BINARY = os.environ.get("INTERCEPT_PLANNER_BIN", str(ROOT / "target" / "debug" / "intercept-planner"))
 
-# The paper's case (feet and feet per second, as the paper states it; the planner is unit-free).
-PAPER_CARRIER = Carrier(28.666, 32.569, vx_mps=45.0)
-PAPER_UAV = Uav(0.0, 0.0, heading_rad=0.0, speed_mps=80.0)
-PAPER_RANGE = math.hypot(28.666, 32.569)
+# The paper's case, stated in feet and feet per second; sent in metres, as the fields say.
+FT = 0.3048
+PAPER_CARRIER = Carrier(28.666 * FT, 32.569 * FT, vx_mps=45.0 * FT)
+PAPER_UAV = Uav(0.0, 0.0, heading_rad=0.0, speed_mps=80.0 * FT)
+PAPER_RANGE = math.hypot(28.666 * FT, 32.569 * FT)
 
 
 def free_port() -> int:
@@ -114,7 +115,7 @@ class PlainServer(unittest.TestCase):
     def test_no_intercept_is_failed_precondition(self):
         # A faster carrier moving away (Table I of the paper as printed).
         with self.assertRaises(grpc.RpcError) as e:
-            self.client.plan(Uav(0, 0, 0, speed_mps=45), Carrier(28.666, 32.569, vx_mps=80),
+            self.client.plan(Uav(0, 0, 0, speed_mps=45 * FT), Carrier(28.666 * FT, 32.569 * FT, vx_mps=80 * FT),
                              min_turn_radius_m=0.02 * PAPER_RANGE, control_weight=3.5)
         self.assertEqual(e.exception.code(), grpc.StatusCode.FAILED_PRECONDITION)
 

@@ -18,7 +18,14 @@ use intercept_planner::examples::{paper_relative as paper, paper_scenario as sce
 fn benches(c: &mut Criterion) {
     let (p, s) = paper(0.08);
     c.bench_function("baseline/collision_course", |b| {
-        b.iter(|| collision_course(black_box(80.0), 45.0, black_box(s.x_m), s.y_m))
+        b.iter(|| {
+            collision_course(
+                black_box(p.uav_speed_mps),
+                p.carrier_speed_mps,
+                black_box(s.x_m),
+                s.y_m,
+            )
+        })
     });
     c.bench_function("spt/predict (plan without samples)", |b| {
         b.iter(|| spt::predict(black_box(&p), black_box(&s)))

@@ -1,10 +1,15 @@
-//! Built-in scenarios. The paper's case is in feet: Table I's geometry with its two speeds
+//! Built-in scenarios. The paper states its case in feet: Table I's geometry with its two speeds
 //! swapped (as printed, `v_u = 45`, `v_d = 80` ft/s, no intercept exists), `beta = 3.5`,
-//! `theta0 = 0`, and the turn radius set by `delta = R_c / R0`.
+//! `theta0 = 0`, and the turn radius set by `delta = R_c / R0`. The `_FT`/`_FTPS` constants are
+//! the paper's printed numbers; the scenarios built from them are in metres, like every field
+//! named `_m`/`_mps` (times, costs and angles do not change with the unit of length).
 
 use crate::frames::{CarrierState, RelativeState, UavState};
 use crate::problem::{Params, Scenario};
 use nalgebra::Vector2;
+
+/// Metres in one foot (exact, by definition): the one conversion of the paper's feet.
+pub const METRES_PER_FOOT: f64 = 0.3048;
 
 pub const PAPER_X0_FT: f64 = 28.666;
 pub const PAPER_Y0_FT: f64 = 32.569;
@@ -12,21 +17,44 @@ pub const PAPER_UAV_SPEED_FTPS: f64 = 80.0;
 pub const PAPER_CARRIER_SPEED_FTPS: f64 = 45.0;
 pub const PAPER_CONTROL_WEIGHT: f64 = 3.5;
 
-/// `R0` of the paper's case, in feet.
+/// `R0` of the paper's case, in feet (the paper's number, 43.3875 ft).
 pub fn paper_range_ft() -> f64 {
     PAPER_X0_FT.hypot(PAPER_Y0_FT)
 }
 
-/// The paper's case in the relative frame.
+/// `R0` of the paper's case, in metres.
+pub fn paper_range_m() -> f64 {
+    paper_x0_m().hypot(paper_y0_m())
+}
+
+/// The carrier's initial position relative to the UAV, in metres.
+pub fn paper_x0_m() -> f64 {
+    PAPER_X0_FT * METRES_PER_FOOT
+}
+
+pub fn paper_y0_m() -> f64 {
+    PAPER_Y0_FT * METRES_PER_FOOT
+}
+
+/// The two speeds of the paper's case (swapped from Table I), in metres per second.
+pub fn paper_uav_speed_mps() -> f64 {
+    PAPER_UAV_SPEED_FTPS * METRES_PER_FOOT
+}
+
+pub fn paper_carrier_speed_mps() -> f64 {
+    PAPER_CARRIER_SPEED_FTPS * METRES_PER_FOOT
+}
+
+/// The paper's case in the relative frame, in metres.
 pub fn paper_relative(delta: f64) -> (Params, RelativeState) {
     let s = RelativeState {
-        x_m: PAPER_X0_FT,
-        y_m: PAPER_Y0_FT,
+        x_m: paper_x0_m(),
+        y_m: paper_y0_m(),
         heading_rad: 0.0,
     };
     let p = Params {
-        uav_speed_mps: PAPER_UAV_SPEED_FTPS,
-        carrier_speed_mps: PAPER_CARRIER_SPEED_FTPS,
+        uav_speed_mps: paper_uav_speed_mps(),
+        carrier_speed_mps: paper_carrier_speed_mps(),
         turn_radius_m: delta * s.range_m(),
         control_weight: PAPER_CONTROL_WEIGHT,
         hard_bound: false,
@@ -34,20 +62,20 @@ pub fn paper_relative(delta: f64) -> (Params, RelativeState) {
     (p, s)
 }
 
-/// The paper's case in the world frame: the UAV at the origin heading along +x, the carrier
-/// moving along +x. Capture radius 0: flights end at the closest approach.
+/// The paper's case in the world frame, in metres: the UAV at the origin heading along +x, the
+/// carrier moving along +x. Capture radius 0: flights end at the closest approach.
 pub fn paper_scenario(delta: f64) -> Scenario {
     Scenario {
         uav: UavState {
             position_m: Vector2::zeros(),
             heading_rad: 0.0,
-            speed_mps: PAPER_UAV_SPEED_FTPS,
+            speed_mps: paper_uav_speed_mps(),
         },
         carrier: CarrierState {
-            position_m: Vector2::new(PAPER_X0_FT, PAPER_Y0_FT),
-            velocity_mps: Vector2::new(PAPER_CARRIER_SPEED_FTPS, 0.0),
+            position_m: Vector2::new(paper_x0_m(), paper_y0_m()),
+            velocity_mps: Vector2::new(paper_carrier_speed_mps(), 0.0),
         },
-        min_turn_radius_m: delta * paper_range_ft(),
+        min_turn_radius_m: delta * paper_range_m(),
         control_weight: PAPER_CONTROL_WEIGHT,
         hard_control_bound: false,
         capture_radius_m: 0.0,

@@ -235,19 +235,23 @@ mod tests {
         }
     }
 
+    /// Metres in a foot: the paper's case below is in feet, the arguments in metres.
+    const FT: f64 = crate::examples::METRES_PER_FOOT;
+
     #[test]
     fn table_one_as_printed_has_no_intercept() {
-        let e = collision_course(45.0, 80.0, 28.666, 32.569).unwrap_err();
+        let e = collision_course(45.0 * FT, 80.0 * FT, 28.666 * FT, 32.569 * FT).unwrap_err();
         assert_eq!(e, NoIntercept::CarrierFasterMovingAway);
         assert!(e.to_string().contains("faster") && e.to_string().contains("moving away"));
     }
 
     #[test]
     fn paper_case_swapped_speeds() {
-        let c = collision_course(80.0, 45.0, 28.666, 32.569).unwrap();
+        let c = collision_course(80.0 * FT, 45.0 * FT, 28.666 * FT, 32.569 * FT).unwrap();
         assert!((c.time_s - 1.014029).abs() < 1e-6);
         assert!((c.heading_rad - 0.413132).abs() < 1e-6);
-        assert!((c.costate_scale_spm - 0.0257825).abs() < 1e-7);
+        // 0.0257825 s/ft (1 / (v_u - v_d cos theta*)), in s/m.
+        assert!((c.costate_scale_spm - 0.0257825 / FT).abs() < 1e-7 / FT);
     }
 
     #[test]

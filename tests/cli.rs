@@ -7,6 +7,9 @@ use intercept_planner::optimal;
 use intercept_planner::planner::{self, Method, PlanRequest};
 use std::time::Duration;
 
+/// Metres in a foot: the paper's case is printed in feet.
+const FT: f64 = intercept_planner::examples::METRES_PER_FOOT;
+
 fn bin() -> Command {
     Command::cargo_bin("intercept-planner").unwrap()
 }
@@ -75,7 +78,7 @@ fn plan_json_matches_the_library() {
         ft["miss_distance"].as_f64().unwrap(),
         m["miss_distance"].as_f64().unwrap(),
     );
-    assert!((mf * 0.3048 - mm).abs() < 1e-9 * mm, "{mf} ft vs {mm} m");
+    assert!((mf * FT - mm).abs() < 1e-9 * mm, "{mf} ft vs {mm} m");
     assert!((mf - 2.263).abs() < 1e-3);
 }
 
@@ -149,14 +152,20 @@ fn batch(contents: &str) -> std::process::Output {
 
 #[test]
 fn batch_keeps_every_row() {
-    let out = batch(
+    // The second row is Table I as printed (feet), in metres.
+    let out = batch(&format!(
         "uav_x,uav_y,uav_heading_rad,uav_speed,carrier_x,carrier_y,carrier_vx,carrier_vy,turn_radius,beta,hard,capture_radius\n\
          0,0,0,20,1000,0,10,0,50,1,false,1\n\
-         0,0,0,45,28.666,32.569,80,0,1,3.5,false,0\n\
+         0,0,0,{},{},{},{},0,{},3.5,false,0\n\
          0,0,0,-3,1000,0,10,0,50,1,false,1\n\
          0,0,zero,20,1000,0,10,0,50,1,false,1\n\
          0,0,1.5,20,0,1000,10,0,50,1,true,2\n",
-    );
+        45.0 * FT,
+        28.666 * FT,
+        32.569 * FT,
+        80.0 * FT,
+        FT,
+    ));
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     let rows: Vec<&str> = text.lines().skip(1).collect();
@@ -353,7 +362,8 @@ fn plan_and_guide_against_a_server() {
         compare_with_optimal: false,
     })
     .unwrap();
-    // Feet in, feet out: the same numbers as the library's (which ran in feet too).
+    // Feet in, feet out: the same numbers as the library's (which runs in metres, as the CLI
+    // does inside).
     assert!((a["cost"].as_f64().unwrap() - core.cost).abs() < 1e-9);
     for law in ["spt-closed-loop", "optimal-feedback"] {
         let out = bin()

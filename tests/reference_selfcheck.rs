@@ -117,8 +117,9 @@ fn abeam_minimum_time_is_the_dubins_tangent() {
 
 #[test]
 fn paper_case_matches_the_notes() {
-    // Notes section 7: feet and seconds, speeds swapped, beta = 3.5, theta0 = 0.
-    let (x0, y0) = (28.666f64, 32.569f64);
+    // Notes section 7: feet and seconds, speeds swapped, beta = 3.5, theta0 = 0; in metres here.
+    const FT: f64 = 0.3048;
+    let (x0, y0) = (28.666 * FT, 32.569 * FT);
     let r0 = x0.hypot(y0);
     for (delta, tf, j) in [(0.08, 1.0209949, 1.0291181), (0.02, 1.0157806, 1.0175966)] {
         for hard in [false, true] {
@@ -126,8 +127,8 @@ fn paper_case_matches_the_notes() {
                 x0_m: x0,
                 y0_m: y0,
                 theta0_rad: 0.0,
-                uav_speed_mps: 80.0,
-                carrier_speed_mps: 45.0,
+                uav_speed_mps: 80.0 * FT,
+                carrier_speed_mps: 45.0 * FT,
                 turn_radius_m: delta * r0,
                 beta: 3.5,
                 hard_bound: hard,
@@ -142,8 +143,8 @@ fn paper_case_matches_the_notes() {
         x0_m: x0,
         y0_m: y0,
         theta0_rad: 0.0,
-        uav_speed_mps: 45.0,
-        carrier_speed_mps: 80.0,
+        uav_speed_mps: 45.0 * FT,
+        carrier_speed_mps: 80.0 * FT,
         turn_radius_m: 0.08 * r0,
         beta: 3.5,
         hard_bound: false,

@@ -11,6 +11,9 @@ use intercept_planner::service::Limits;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
+
+/// Metres in a foot: the paper's case is printed in feet.
+const FT: f64 = intercept_planner::examples::METRES_PER_FOOT;
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic_types::StatusExt;
@@ -66,17 +69,17 @@ async fn plan_matches_the_core_library_for_every_method() {
         assert_eq!(r.trajectory.len(), 11);
         assert_eq!(r.trajectory[0].time_s, 0.0);
         assert_eq!(r.trajectory[10].time_s, r.time_to_intercept_s);
-        let r0 = 28.666f64.hypot(32.569);
+        let r0 = (28.666 * FT).hypot(32.569 * FT);
         assert!((r.trajectory[0].range_m - r0).abs() < 1e-12);
         // Every flown or optimal path ends at the carrier (the open loop misses by 2.263 ft).
         let miss = r.trajectory[10].range_m;
         let expected_miss = if m == pb::Method::SptOpenLoop {
-            2.263
+            2.263 * FT
         } else {
             0.0
         };
         assert!(
-            (miss - expected_miss).abs() < 1e-3,
+            (miss - expected_miss).abs() < 1e-3 * FT,
             "{m:?}: final range {miss}"
         );
         let d = r.diagnostics.unwrap();
@@ -111,8 +114,8 @@ async fn table_one_as_printed_is_failed_precondition_with_error_info() {
     let server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let mut req = paper_request(0.02, pb::Method::Auto);
-    req.uav.as_mut().unwrap().speed_mps = 45.0;
-    req.carrier.as_mut().unwrap().velocity_mps = v(80.0, 0.0);
+    req.uav.as_mut().unwrap().speed_mps = 45.0 * FT;
+    req.carrier.as_mut().unwrap().velocity_mps = v(80.0 * FT, 0.0);
     let e = c.plan_intercept(req).await.unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(

@@ -9,7 +9,7 @@ use crate::optimal;
 use crate::spt::{self, Form};
 use std::path::{Path, PathBuf};
 
-use crate::examples::paper_relative as paper;
+use crate::examples::{paper_relative as paper, METRES_PER_FOOT};
 
 const N: usize = 300;
 
@@ -116,7 +116,8 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, super::Error> {
                 "x (ft)",
                 "y (ft)",
                 &h,
-                |(_, s, _)| (s.x_m, s.y_m),
+                // In feet, as the paper draws it.
+                |(_, s, _)| (s.x_m / METRES_PER_FOOT, s.y_m / METRES_PER_FOOT),
             ),
         )?;
         write(

@@ -10,7 +10,7 @@ use nalgebra::Vector2;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
 enum Example {
-    /// The paper's geometry (feet) with Table I's two speeds swapped: as printed it admits no
+    /// The paper's geometry (stated in feet) with Table I's two speeds swapped: as printed it admits no
     /// intercept.
     Paper,
 }
@@ -64,16 +64,8 @@ impl ScenarioArgs {
         if self.example.is_some() && self.uav_speed.is_none() && self.carrier_vx.is_none() {
             notes.push("example paper: Table I as printed (v_u = 45, v_d = 80 ft/s) admits no intercept; the two speeds are swapped (v_u = 80, v_d = 45 ft/s)".to_string());
         }
-        // The example is in feet; in metres here, like everything inside.
-        let ex = self.example.map(|_| {
-            let mut s = crate::examples::paper_scenario(0.08);
-            let ft = Units::Ft;
-            s.uav.position_m = s.uav.position_m.map(|v| ft.to_m(v));
-            s.uav.speed_mps = ft.to_m(s.uav.speed_mps);
-            s.carrier.position_m = s.carrier.position_m.map(|v| ft.to_m(v));
-            s.carrier.velocity_mps = s.carrier.velocity_mps.map(|v| ft.to_m(v));
-            s
-        });
+        // The example is in metres already, like everything inside.
+        let ex = self.example.map(|_| crate::examples::paper_scenario(0.08));
         let pick = |flag: Option<f64>, example: Option<f64>, name: &str| -> Result<f64, Error> {
             flag.map(|x| u.to_m(x))
                 .or(example)

@@ -9,7 +9,7 @@ pub enum Units {
     Ft,
 }
 
-pub const METRES_PER_FOOT: f64 = 0.3048;
+pub use crate::examples::METRES_PER_FOOT;
 
 impl Units {
     /// Metres per unit.

@@ -163,6 +163,7 @@ pub(crate) mod tests {
     use crate::dynamics::kinematic::FlightEnd;
 
     pub use crate::examples::paper_relative as paper;
+    use crate::examples::METRES_PER_FOOT as FT;
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()
@@ -172,7 +173,7 @@ pub(crate) mod tests {
     fn paper_prediction_matches_notes() {
         let (p, s) = paper(0.08);
         let pr = predict(&p, &s).unwrap();
-        assert!((s.range_m() - 43.3875).abs() < 1e-4);
+        assert!((s.range_m() - 43.3875 * FT).abs() < 1e-4 * FT);
         assert!((pr.layer.gain - 1.085647).abs() < 1e-6);
         assert!((pr.layer.control_at(0.0) - 0.222667).abs() < 1e-6);
         assert_eq!(pr.turn_direction, TurnDirection::Left);
@@ -186,8 +187,8 @@ pub(crate) mod tests {
         // path can be. 1.0175972 is the optimum plus the third-order error the notes state
         // (5.2e-5 (0.02 / 0.08)^3 = 8e-7); the optimal tests check the order independently.
         for &(delta, miss, j_open, j_closed) in &[
-            (0.08, 2.263, 1.052683, 1.029170),
-            (0.02, 0.5657, 1.023692, 1.0175972),
+            (0.08, 2.263 * FT, 1.052683, 1.029170),
+            (0.02, 0.5657 * FT, 1.023692, 1.0175972),
         ] {
             let (p, s) = paper(delta);
             let pr = predict(&p, &s).unwrap();
@@ -204,7 +205,11 @@ pub(crate) mod tests {
                 open.cost
             );
             let closed = fly_spt(&p, &s, &pr, Form::ClosedLoop, 0.0, false);
-            assert!(closed.range_m < 1e-3, "closed range {}", closed.range_m);
+            assert!(
+                closed.range_m < 1e-3 * FT,
+                "closed range {}",
+                closed.range_m
+            );
             assert!(
                 rel(closed.cost, j_closed) < 1e-6,
                 "closed J {} vs {j_closed}",

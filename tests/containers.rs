@@ -287,11 +287,17 @@ async fn plans_while(replicas: &Replicas, expected_cost: f64, stop: impl FnOnce(
 }
 
 /// Exact solves a replica has run (its `intercept_solver_runs_total`, all methods).
-async fn solves(metrics: SocketAddr) -> f64 {
+/// Plans a replica has answered OK, from its metrics (one count per call, whatever solvers the
+/// plan ran).
+async fn plans_answered(metrics: SocketAddr) -> f64 {
     common::metrics_text(metrics)
         .await
         .lines()
-        .filter(|l| l.starts_with("intercept_solver_runs_total{"))
+        .filter(|l| {
+            l.starts_with("grpc_server_handled_total{")
+                && l.contains("grpc_method=\"PlanIntercept\"")
+                && l.contains("grpc_code=\"OK\"")
+        })
         .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
         .sum()
 }
@@ -346,12 +352,12 @@ async fn three_replicas_failover_and_drain() {
     let target = live[0];
     let urls = cluster.urls();
     let pair = Replicas::new(&[urls[target].clone(), urls[live[1]].clone()]).unwrap();
-    let other_before = solves(cluster.metrics[live[1]]).await;
+    let other_before = plans_answered(cluster.metrics[live[1]]).await;
     plans_while(&pair, costs[0], || {
         docker(&["kill", "--signal", "TERM", &cluster.names[target]]).unwrap();
     })
     .await;
-    let by_other = solves(cluster.metrics[live[1]]).await - other_before;
+    let by_other = plans_answered(cluster.metrics[live[1]]).await - other_before;
     assert!(
         by_other < 200.0,
         "the draining replica served none of the calls (the other ran {by_other})"
@@ -389,13 +395,13 @@ async fn through_nginx_kill_drain_and_resume() {
     plans_while(&balancer, expected, || ()).await;
     let mut per_replica = vec![];
     for m in &cluster.metrics {
-        per_replica.push(solves(*m).await);
+        per_replica.push(plans_answered(*m).await);
     }
     assert!(
         per_replica.iter().all(|n| *n > 0.0),
-        "solves per replica {per_replica:?}"
+        "plans per replica {per_replica:?}"
     );
-    println!("through nginx: solves per replica {per_replica:?}");
+    println!("through nginx: plans per replica {per_replica:?}");
 
     // Guidance through the balancer; the replica serving the stream (found by its metrics) is
     // killed mid-flight, and the session re-opens through the same address.

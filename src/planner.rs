@@ -236,6 +236,14 @@ impl ValidPlanRequest {
     pub fn request(&self) -> &PlanRequest {
         &self.request
     }
+
+    /// Whether the plan runs the exact solver (AUTO, OPTIMAL, or an SPT plan compared with the
+    /// optimum): milliseconds at worst, against the SPT's microseconds. (A tangent case, measure
+    /// zero, is answered by the exact solver whatever was asked: a straight line, quick too.)
+    pub fn runs_exact_solver(&self) -> bool {
+        matches!(self.request.method, Method::Auto | Method::Optimal)
+            || self.request.compare_with_optimal
+    }
 }
 
 /// Plans an intercept. An impossible intercept is an `Err(PlanError::NoIntercept)`, a normal

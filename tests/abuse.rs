@@ -303,3 +303,51 @@ async fn every_call_is_counted_with_its_spec_code_cancelled_ones_too() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn spt_plans_overtake_a_queue_of_exact_plans() {
+    // Issue 9.1: "cheap calls are not starved by expensive ones". 800 exact plans (half a
+    // millisecond each or more, on two workers: >= 200 ms of queued work, inside the queue's
+    // 1,024) are sent at once over four connections; SPT plans sent behind them go first (the
+    // pool's quick lane).
+    use intercept_planner::planner::Method;
+    let server = TestServer::start(ServerConfig::default()).await;
+    let mut flood = tokio::task::JoinSet::new();
+    for _ in 0..4 {
+        let c = client::connect(&server.url).await.unwrap();
+        for _ in 0..200 {
+            let mut c = c.clone();
+            flood.spawn(async move {
+                let r = c.plan_intercept(common::paper_request(0.08, Method::Optimal, 0));
+                r.await.expect("an exact plan answers OK");
+            });
+        }
+    }
+    // Let the flood reach the server's queue.
+    tokio::time::sleep(Duration::from_millis(30)).await;
+    let mut c = client::connect(&server.url).await.unwrap();
+    let mut spt = common::paper_request(0.08, Method::SptClosedLoop, 0);
+    spt.compare_with_optimal = false;
+    let mut slowest = Duration::ZERO;
+    for _ in 0..10 {
+        let t0 = Instant::now();
+        c.plan_intercept(spt).await.expect("an SPT plan");
+        slowest = slowest.max(t0.elapsed());
+    }
+    // Each SPT plan waits at most for the job each worker is running (a few ms); 100 ms allows
+    // for this machine's timer and scheduling noise (tens of ms at p99) and is still half the
+    // queue it overtook.
+    let exact_pending = flood.len();
+    assert!(
+        slowest < Duration::from_millis(100),
+        "an SPT plan took {slowest:?}"
+    );
+    // And they did overtake: most exact plans were still queued when the last SPT plan answered.
+    assert!(
+        exact_pending > 200,
+        "only {exact_pending} exact plans still pending"
+    );
+    while let Some(r) = flood.join_next().await {
+        r.unwrap();
+    }
+}

@@ -152,11 +152,15 @@ impl InterceptService {
         // and the solve's integrations stop at the same instant (a cooperative cancellation),
         // as they do when the caller goes away.
         let deadline = Instant::now() + limit;
+        // An SPT plan never waits behind queued exact solves.
+        let lane = if plan_req.runs_exact_solver() {
+            Lane::Solve
+        } else {
+            Lane::Quick
+        };
         let outcome = self
             .pool
-            .run(Lane::Interactive, deadline, move || {
-                planner::plan_valid(&plan_req)
-            })
+            .run(lane, deadline, move || planner::plan_valid(&plan_req))
             .await
             .map_err(|e| pool_error(e, "too many solves queued", budget))?;
         let plan = outcome?;
@@ -302,8 +306,7 @@ impl InterceptService {
                             }
                         };
                         let r = if heavy {
-                            pool.run(Lane::Interactive, Instant::now() + budget, step)
-                                .await
+                            pool.run(Lane::Quick, Instant::now() + budget, step).await
                         } else {
                             Ok(step())
                         };

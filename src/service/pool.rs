@@ -7,8 +7,12 @@
 //! job time, per worker) already passes its deadline, or that finds the queue full, is refused
 //! with the wait to retry after. A job whose caller goes away (cancelled, or past its deadline)
 //! is skipped if it has not started, and told to stop if it has (`integrators::with_stop`).
-//! Two lanes: interactive work (plans, guidance steps) is taken before batch work (simulation
-//! chunks), so a crowd of simulations never delays a plan by more than one chunk per worker.
+//! Three lanes, each taken before the next: quick work (guidance steps, which a vehicle waits for
+//! in real time, and plans that need no exact search: microseconds each), then exact solves, then
+//! batch work (simulation chunks). So a queue of exact plans never delays a guidance step or an
+//! SPT plan by more than the job each worker is running, and a crowd of simulations never delays
+//! a plan by more than one chunk per worker. A lane's expected wait counts the jobs ahead of it
+//! in its own and the earlier lanes, each at its lane's mean job time.
 
 use crate::dynamics::integrators::with_stop;
 use std::collections::VecDeque;
@@ -16,10 +20,27 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
+/// The pool's lanes in the order they are served.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Lane {
-    Interactive,
+    /// Guidance steps and plans that need no exact search.
+    Quick,
+    /// Plans that run the exact solver.
+    Solve,
+    /// Simulation chunks.
     Batch,
+}
+
+impl Lane {
+    const COUNT: usize = 3;
+
+    fn index(self) -> usize {
+        match self {
+            Self::Quick => 0,
+            Self::Solve => 1,
+            Self::Batch => 2,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,16 +55,22 @@ type Job = Box<dyn FnOnce() + Send>;
 
 #[derive(Default)]
 struct Queues {
-    interactive: VecDeque<Job>,
-    batch: VecDeque<Job>,
+    /// One queue per lane, in `Lane::index` order.
+    lanes: [VecDeque<Job>; Lane::COUNT],
     closed: bool,
+}
+
+impl Queues {
+    fn len(&self) -> usize {
+        self.lanes.iter().map(VecDeque::len).sum()
+    }
 }
 
 struct Shared {
     queues: Mutex<Queues>,
     ready: Condvar,
-    /// Exponentially weighted mean of job run times, nanoseconds.
-    mean_job_ns: AtomicU64,
+    /// Exponentially weighted mean of job run times per lane, nanoseconds.
+    mean_job_ns: [AtomicU64; Lane::COUNT],
 }
 
 pub struct WorkerPool {
@@ -67,7 +94,7 @@ impl WorkerPool {
         let shared = Arc::new(Shared {
             queues: Mutex::new(Queues::default()),
             ready: Condvar::new(),
-            mean_job_ns: AtomicU64::new(100_000),
+            mean_job_ns: std::array::from_fn(|_| AtomicU64::new(100_000)),
         });
         for i in 0..workers.max(1) {
             let shared = shared.clone();
@@ -93,8 +120,15 @@ impl WorkerPool {
         self.workers
     }
 
-    fn mean_job(&self) -> Duration {
-        Duration::from_nanos(self.shared.mean_job_ns.load(Ordering::Relaxed))
+    /// The expected wait of a job queued now in `lane`: the jobs ahead of it (its lane and the
+    /// lanes served before it) at their lanes' mean times, shared by the workers.
+    fn expected_wait(&self, q: &Queues, lane: Lane) -> Duration {
+        let ns: f64 = (0..=lane.index())
+            .map(|l| {
+                q.lanes[l].len() as f64 * self.shared.mean_job_ns[l].load(Ordering::Relaxed) as f64
+            })
+            .sum();
+        Duration::from_nanos((ns / self.workers as f64) as u64)
     }
 
     /// Runs `f` on a worker by `deadline`; the returned future may be dropped (the job is then
@@ -114,16 +148,10 @@ impl WorkerPool {
         let _cancel = CancelOnDrop(cancelled.clone());
         {
             let mut q = self.shared.queues.lock().expect("pool lock");
-            let ahead = match lane {
-                Lane::Interactive => q.interactive.len(),
-                Lane::Batch => q.interactive.len() + q.batch.len(),
-            };
             // The wait for the jobs ahead (a job that cannot finish in its own time is a matter
             // for its deadline, not for admission).
-            let wait = self.mean_job().mul_f64(ahead as f64 / self.workers as f64);
-            if q.interactive.len() + q.batch.len() >= self.capacity
-                || (!wait.is_zero() && now + wait > deadline)
-            {
+            let wait = self.expected_wait(&q, lane);
+            if q.len() >= self.capacity || (!wait.is_zero() && now + wait > deadline) {
                 return Err(PoolError::Refused { retry_after: wait });
             }
             let shared = self.shared.clone();
@@ -135,18 +163,14 @@ impl WorkerPool {
                 let out = with_stop(Some(deadline), cancelled, f);
                 let ns = t0.elapsed().as_nanos().min(u64::MAX as u128) as u64;
                 // One read-modify-write: two workers finishing at once both count.
-                let _ =
-                    shared
-                        .mean_job_ns
-                        .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |mean| {
-                            Some(mean - mean / 8 + ns / 8)
-                        });
+                let _ = shared.mean_job_ns[lane.index()].fetch_update(
+                    Ordering::Relaxed,
+                    Ordering::Relaxed,
+                    |mean| Some(mean - mean / 8 + ns / 8),
+                );
                 let _ = tx.send(out);
             });
-            match lane {
-                Lane::Interactive => q.interactive.push_back(job),
-                Lane::Batch => q.batch.push_back(job),
-            }
+            q.lanes[lane.index()].push_back(job);
         }
         self.shared.ready.notify_one();
         match tokio::time::timeout_at(deadline.into(), rx).await {
@@ -169,7 +193,7 @@ fn worker(shared: &Shared) {
         let job = {
             let mut q = shared.queues.lock().expect("pool lock");
             loop {
-                if let Some(j) = q.interactive.pop_front().or_else(|| q.batch.pop_front()) {
+                if let Some(j) = q.lanes.iter_mut().find_map(VecDeque::pop_front) {
                     break j;
                 }
                 if q.closed {
@@ -194,7 +218,7 @@ mod tests {
     #[tokio::test]
     async fn runs_jobs_and_returns_their_values() {
         let pool = WorkerPool::new(2, 8);
-        let v = pool.run(Lane::Interactive, soon(5000), || 6 * 7).await;
+        let v = pool.run(Lane::Solve, soon(5000), || 6 * 7).await;
         assert_eq!(v, Ok(42));
     }
 
@@ -220,7 +244,7 @@ mod tests {
             }
         }
         let t0 = Instant::now();
-        let r = pool.run(Lane::Interactive, soon(10_000), || ()).await;
+        let r = pool.run(Lane::Solve, soon(10_000), || ()).await;
         assert!(matches!(r, Err(PoolError::Refused { .. })), "{r:?}");
         assert!(t0.elapsed() < Duration::from_millis(100));
         gate.store(true, Ordering::Relaxed);
@@ -234,7 +258,7 @@ mod tests {
         let pool = WorkerPool::new(1, 8);
         let stopped = Arc::new(AtomicBool::new(false));
         let s = stopped.clone();
-        let call = pool.run(Lane::Interactive, soon(60_000), move || {
+        let call = pool.run(Lane::Solve, soon(60_000), move || {
             // A solve polls past_deadline(); it stops once the caller has gone.
             while !past_deadline() {
                 std::thread::sleep(Duration::from_millis(1));
@@ -250,35 +274,104 @@ mod tests {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
         // And the worker is free for the next job.
-        assert_eq!(pool.run(Lane::Interactive, soon(5000), || 1).await, Ok(1));
+        assert_eq!(pool.run(Lane::Solve, soon(5000), || 1).await, Ok(1));
     }
 
     #[tokio::test]
     async fn a_deadline_that_the_wait_would_pass_is_refused() {
         let pool = WorkerPool::new(1, 100);
-        // Teach the pool that jobs take ~20 ms.
+        // Teach the pool that exact solves take ~20 ms.
         for _ in 0..40 {
-            pool.run(Lane::Batch, soon(5000), || {
+            pool.run(Lane::Solve, soon(5000), || {
                 std::thread::sleep(Duration::from_millis(20))
             })
             .await
             .unwrap();
         }
         // With the queue empty, a short deadline is admitted (and met by a quick job).
-        assert_eq!(pool.run(Lane::Interactive, soon(5), || 3).await, Ok(3));
+        assert_eq!(pool.run(Lane::Solve, soon(5), || 3).await, Ok(3));
         // Three jobs ahead: ~60 ms of wait, more than a 5 ms deadline.
         let mut ahead = vec![];
         for _ in 0..4 {
-            let mut p = Box::pin(pool.run(Lane::Interactive, soon(10_000), || {
+            let mut p = Box::pin(pool.run(Lane::Solve, soon(10_000), || {
                 std::thread::sleep(Duration::from_millis(20))
             }));
             assert!(futures_poll_once(&mut p).await.is_none());
             ahead.push(p);
             tokio::time::sleep(Duration::from_millis(2)).await;
         }
-        let r = pool.run(Lane::Interactive, soon(5), || ()).await;
+        let r = pool.run(Lane::Solve, soon(5), || ()).await;
         assert!(
             matches!(r, Err(PoolError::Refused { retry_after }) if retry_after >= Duration::from_millis(30)),
+            "{r:?}"
+        );
+        for p in ahead {
+            assert_eq!(p.await, Ok(()));
+        }
+    }
+
+    #[tokio::test]
+    async fn quick_jobs_go_before_queued_solves_and_solves_before_batch_work() {
+        let pool = WorkerPool::new(1, 100);
+        let gate = Arc::new(AtomicBool::new(false));
+        let order = Arc::new(Mutex::new(vec![]));
+        // The worker is held; then batch, solve and quick jobs queue, in that order.
+        let g = gate.clone();
+        let mut hold = Box::pin(pool.run(Lane::Batch, soon(10_000), move || {
+            while !g.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }));
+        assert!(futures_poll_once(&mut hold).await.is_none());
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let mut queued = vec![];
+        for (lane, name) in [
+            (Lane::Batch, "batch"),
+            (Lane::Solve, "solve"),
+            (Lane::Solve, "solve"),
+            (Lane::Quick, "quick"),
+        ] {
+            let order = order.clone();
+            let mut p = Box::pin(pool.run(lane, soon(10_000), move || {
+                order.lock().unwrap().push(name);
+            }));
+            assert!(futures_poll_once(&mut p).await.is_none());
+            queued.push(p);
+        }
+        gate.store(true, Ordering::Relaxed);
+        assert_eq!(hold.await, Ok(()));
+        for p in queued {
+            assert_eq!(p.await, Ok(()));
+        }
+        assert_eq!(*order.lock().unwrap(), ["quick", "solve", "solve", "batch"]);
+    }
+
+    #[tokio::test]
+    async fn a_quick_job_waits_for_no_queued_solve() {
+        let pool = WorkerPool::new(1, 100);
+        // Exact solves of ~20 ms each, learnt, and ten of them queued behind a running one.
+        for _ in 0..8 {
+            pool.run(Lane::Solve, soon(5000), || {
+                std::thread::sleep(Duration::from_millis(20))
+            })
+            .await
+            .unwrap();
+        }
+        let mut ahead = vec![];
+        for _ in 0..10 {
+            let mut p = Box::pin(pool.run(Lane::Solve, soon(10_000), || {
+                std::thread::sleep(Duration::from_millis(20))
+            }));
+            assert!(futures_poll_once(&mut p).await.is_none());
+            ahead.push(p);
+        }
+        // ~200 ms of solves queued: a quick job with a 100 ms deadline is admitted (its wait is
+        // the running job at most) and answered in time.
+        assert_eq!(pool.run(Lane::Quick, soon(100), || 5).await, Ok(5));
+        // A solve with the same deadline is refused at once, with the wait to retry after.
+        let r = pool.run(Lane::Solve, soon(100), || ()).await;
+        assert!(
+            matches!(r, Err(PoolError::Refused { retry_after }) if retry_after >= Duration::from_millis(100)),
             "{r:?}"
         );
         for p in ahead {

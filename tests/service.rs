@@ -178,7 +178,8 @@ async fn a_passed_deadline_is_deadline_exceeded() {
         .unwrap_err();
     assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
     assert!(e.message().contains("budget"));
-    // The client's own deadline: the server answers at it.
+    // The client's own deadline through tonic's client: its own timer may answer first
+    // (CANCELLED, from the client); the server's own answer is read in tests/deadline.rs.
     let server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let mut req = tonic::Request::new(paper_request(0.3, pb::Method::Optimal));

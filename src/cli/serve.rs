@@ -51,6 +51,10 @@ pub struct Args {
     health_listen: Option<SocketAddr>,
     #[arg(long, env = "INTERCEPT_LOG_FORMAT", value_enum, default_value = "text")]
     log_format: LogFormat,
+    /// Export each call's span (method, code, time) over OTLP/gRPC to this collector, e.g.
+    /// http://collector:4317; no export by default.
+    #[arg(long, env = "INTERCEPT_OTLP_ENDPOINT")]
+    otlp_endpoint: Option<String>,
     #[command(flatten)]
     limits: ServeLimits,
 }
@@ -63,10 +67,15 @@ impl Args {
             no_metrics,
             health_listen,
             log_format,
+            otlp_endpoint,
             limits,
         } = self;
-        init_logging(log_format);
         // Every file and limit checked before anything binds.
+        let otlp = otlp_endpoint
+            .as_deref()
+            .map(crate::service::otlp::OtlpExport::new)
+            .transpose()?;
+        init_logging(log_format, otlp.as_ref());
         let config = limits.config()?;
         let listener = tokio::net::TcpListener::bind(listen).await?;
         let metrics = match metrics_listen {
@@ -89,19 +98,32 @@ impl Args {
         };
         serve(listeners, config, shutdown_signal(), None).await?;
         tracing::info!("stopped");
+        if let Some(otlp) = otlp {
+            // The last batch of spans, sent before the process ends.
+            match tokio::task::spawn_blocking(move || otlp.shutdown()).await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => eprintln!("OTLP export: the last spans were not sent: {e}"),
+                Err(e) => eprintln!("OTLP export: {e}"),
+            }
+        }
         Ok(0)
     }
 }
 
-fn init_logging(format: LogFormat) {
+/// Logs to stderr (text or JSON lines), filtered by `RUST_LOG` (default `info`); and the spans to
+/// the OTLP export when there is one.
+fn init_logging(format: LogFormat, otlp: Option<&crate::service::otlp::OtlpExport>) {
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
     let filter =
         tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
+    let logs = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+    let registry = tracing_subscriber::registry()
+        .with(filter)
+        .with(otlp.map(|o| o.layer()));
     match format {
-        LogFormat::Text => builder.init(),
-        LogFormat::Json => builder.json().init(),
+        LogFormat::Text => registry.with(logs).init(),
+        LogFormat::Json => registry.with(logs.json()).init(),
     }
 }
 

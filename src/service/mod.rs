@@ -5,6 +5,7 @@ pub mod auth;
 pub mod convert;
 pub mod incoming;
 pub mod metrics;
+pub mod otlp;
 pub mod pool;
 pub mod rpc_layer;
 pub mod server;

@@ -122,6 +122,7 @@ fn benches(c: &mut Criterion) {
             hard_control_bound: true,
             law: intercept_planner::guidance::LawKind::SptClosedLoop,
             capture_radius_m: 2.0,
+            navigation_constant: None,
         },
         model: Model::PointMass(Vehicle::default()),
         sample_period_s: 0.1,

@@ -15,7 +15,7 @@ mod reference;
 
 use intercept_planner::examples::domain_case;
 use intercept_planner::frames::{CarrierState, RelativeState, UavState};
-use intercept_planner::guidance::OptimalFeedback;
+use intercept_planner::guidance::{OptimalFeedback, ProportionalNavigation};
 use intercept_planner::optimal::{self, ExactFailure, ExactSolution};
 use intercept_planner::planner::{plan, Method, PlanRequest};
 use intercept_planner::problem::{Params, Scenario};
@@ -305,5 +305,68 @@ fn optimal_feedback_at_100_hz_captures_at_the_planned_cost() {
         }
         Ok(())
     });
+    assert_none_failed(&failures, n);
+}
+
+/// Proportional navigation (N = 3) flown at 100 Hz over the domain: never cheaper than the exact
+/// optimum (any flown path is a candidate of the same problem, so a cheaper one would expose the
+/// solver; the law is independent of it). PN need not capture (a turn circle wider than the
+/// range, a faster carrier): the share that does is printed, not asserted.
+#[test]
+fn proportional_navigation_is_never_cheaper_than_the_optimum() {
+    let n = cases(2000) / 10;
+    let captured = std::sync::atomic::AtomicU64::new(0);
+    let compared = std::sync::atomic::AtomicU64::new(0);
+    let ratios = std::sync::Mutex::new(vec![]);
+    let failures = over_domain(n, |seed| {
+        let (p, s) = domain_case(seed);
+        let Ok(sol) = optimal::solve(&p, &s) else {
+            return Ok(());
+        };
+        if sol.time_s > 400.0 {
+            return Ok(());
+        }
+        compared.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let radius = 1e-3 * s.range_m();
+        let mut law = ProportionalNavigation {
+            params: p,
+            capture_radius_m: radius,
+            navigation_constant: 3.0,
+        };
+        let r = run(
+            &p,
+            &s,
+            &mut law,
+            radius,
+            0.01,
+            3.0 * sol.time_s + 10.0,
+            false,
+        );
+        if r.end != RunEnd::Captured {
+            return Ok(());
+        }
+        captured.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        ratios.lock().unwrap().push(r.cost / sol.cost);
+        // As for optimal feedback: stopping at the capture radius saves at most radius over
+        // the slowest closing speed; the integration's own error is far below 1e-6.
+        let slack = radius / (p.uav_speed_mps - p.carrier_speed_mps).abs().max(1.0);
+        if r.cost < sol.cost - slack - 1e-6 * sol.cost {
+            return Err(format!(
+                "PN flew J {} below the optimum {}",
+                r.cost, sol.cost
+            ));
+        }
+        Ok(())
+    });
+    let mut ratios = ratios.into_inner().unwrap();
+    ratios.sort_by(f64::total_cmp);
+    let at = |q: f64| ratios.get(((ratios.len().max(1) - 1) as f64 * q) as usize);
+    println!(
+        "proportional navigation captured in {} of {} cases with an optimum; flown J over the optimum: median {:?}, p90 {:?}",
+        captured.into_inner(),
+        compared.into_inner(),
+        at(0.5),
+        at(0.9)
+    );
     assert_none_failed(&failures, n);
 }

@@ -258,9 +258,13 @@ async fn fly_guidance(url: &str, law: pb::Law) -> (Vec<pb::GuidanceCommand>, f64
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn guidance_closed_loop_captures_with_both_laws() {
+async fn guidance_closed_loop_captures_with_every_feedback_law() {
     let server = TestServer::start(ServerConfig::default()).await;
-    for law in [pb::Law::SptClosedLoop, pb::Law::OptimalFeedback] {
+    for law in [
+        pb::Law::SptClosedLoop,
+        pb::Law::OptimalFeedback,
+        pb::Law::ProportionalNavigation,
+    ] {
         let (cmds, min_range) = fly_guidance(&server.url, law).await;
         let last = cmds.last().unwrap();
         assert_eq!(
@@ -360,6 +364,66 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_navigation_constant_is_checked_and_only_for_proportional_navigation() {
+    let server = TestServer::start(ServerConfig::default()).await;
+    let mut c = client::connect(&server.url).await.unwrap();
+    let pn = setup(pb::Law::ProportionalNavigation, true, 1.0);
+    for (setup, rule) in [
+        (
+            pb::GuidanceSetup {
+                navigation_constant: Some(0.5),
+                ..pn
+            },
+            "must be in [1, 10] (got 0.5)",
+        ),
+        (
+            pb::GuidanceSetup {
+                navigation_constant: Some(f64::NAN),
+                ..pn
+            },
+            "must be in [1, 10] (got NaN)",
+        ),
+        (
+            pb::GuidanceSetup {
+                navigation_constant: Some(3.0),
+                ..setup(pb::Law::SptClosedLoop, true, 1.0)
+            },
+            "only with LAW_PROPORTIONAL_NAVIGATION",
+        ),
+    ] {
+        let e = c
+            .stream_guidance(tokio_stream::iter([GuidanceRequest {
+                kind: Some(Kind::Setup(setup)),
+            }]))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument);
+        let v = e.get_details_bad_request().unwrap().field_violations;
+        assert_eq!(v.len(), 1, "{v:?}");
+        assert_eq!(v[0].field, "setup.navigation_constant");
+        assert_eq!(v[0].description, rule);
+    }
+    // The same in a simulation, its fields named without the prefix.
+    let mut sim = common::simulation_request(pb::Model::Kinematic, 2.0, 0.1, false, 0.0);
+    sim.navigation_constant = Some(20.0);
+    sim.law = pb::Law::ProportionalNavigation as i32;
+    let e = c.simulate_intercept(sim).await.unwrap_err();
+    let v = e.get_details_bad_request().unwrap().field_violations;
+    assert_eq!(v[0].field, "navigation_constant");
+    // And a valid N flies.
+    sim.navigation_constant = Some(4.0);
+    let samples: Vec<_> = c
+        .simulate_intercept(sim)
+        .await
+        .unwrap()
+        .into_inner()
+        .collect()
+        .await;
+    let last = samples.last().unwrap().as_ref().unwrap();
+    assert_eq!(last.end, pb::SimulationEnd::Captured as i32);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

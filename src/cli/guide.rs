@@ -28,14 +28,28 @@ pub struct Args {
 impl Args {
     pub async fn run(self) -> Result<i32, Error> {
         let Self {
-            flight: FlightArgs { scenario, law: l },
+            flight:
+                FlightArgs {
+                    scenario,
+                    law: l,
+                    navigation_constant,
+                },
             server,
             period_s,
             realtime,
             json,
         } = self;
         let sc = scenario.noted()?;
-        guide(&sc, scenario.units, l, &server, period_s, realtime, json).await
+        guide(
+            &sc,
+            scenario.units,
+            (l, navigation_constant),
+            &server,
+            period_s,
+            realtime,
+            json,
+        )
+        .await
     }
 }
 
@@ -46,7 +60,7 @@ fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
 async fn guide(
     sc: &Scenario,
     u: Units,
-    l: LawKind,
+    (l, navigation_constant): (LawKind, Option<f64>),
     servers: &[String],
     period_s: f64,
     realtime: bool,
@@ -61,6 +75,7 @@ async fn guide(
         hard_control_bound: sc.hard_control_bound,
         law: crate::service::convert::law_to_pb(l) as i32,
         capture_radius_m: capture,
+        navigation_constant,
     };
     let mut session = GuidanceSession::new(Replicas::new(servers)?, setup);
     let (mut pos, mut psi, speed) = (sc.uav.position_m, sc.uav.heading_rad, sc.uav.speed_mps);

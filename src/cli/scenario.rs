@@ -149,6 +149,9 @@ pub struct FlightArgs {
     pub scenario: ScenarioArgs,
     #[arg(long, value_enum, default_value = "spt-closed-loop")]
     pub law: LawKind,
+    /// Proportional navigation's N, in [1, 10] (with --law proportional-navigation; default 3).
+    #[arg(long)]
+    pub navigation_constant: Option<f64>,
 }
 
 /// The capture radius asked for, or 1% of the initial range when none is (a flight must end).

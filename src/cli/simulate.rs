@@ -39,7 +39,12 @@ pub struct Args {
 impl Args {
     pub async fn run(self) -> Result<i32, Error> {
         let Self {
-            flight: FlightArgs { scenario, law: l },
+            flight:
+                FlightArgs {
+                    scenario,
+                    law: l,
+                    navigation_constant,
+                },
             model,
             period_s,
             max_duration_s,
@@ -53,7 +58,7 @@ impl Args {
         let samples = simulate(
             &sc,
             capture,
-            l,
+            (l, navigation_constant),
             model,
             period_s,
             max_duration_s,
@@ -77,7 +82,7 @@ impl Args {
 async fn simulate(
     sc: &Scenario,
     capture_radius_m: f64,
-    l: LawKind,
+    (l, navigation_constant): (LawKind, Option<f64>),
     model: ModelArg,
     period_s: f64,
     max_duration_s: f64,
@@ -98,6 +103,7 @@ async fn simulate(
                     hard_control_bound: sc.hard_control_bound,
                     law: l,
                     capture_radius_m,
+                    navigation_constant,
                 },
                 model: m,
                 sample_period_s: period_s,
@@ -127,6 +133,7 @@ async fn simulate(
                 sample_period_s: period_s,
                 realtime: false,
                 max_duration_s,
+                navigation_constant,
             };
             let mut stream = c.simulate_intercept(req).await?.into_inner();
             let mut out = vec![];

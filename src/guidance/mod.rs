@@ -3,9 +3,11 @@
 //! only speeds it up), so a session can move between servers without losing anything.
 
 mod laws;
+pub mod proportional_navigation;
 pub mod session;
 
 pub use laws::{OptimalFeedback, SptClosedLoop, SptOpenLoop};
+pub use proportional_navigation::ProportionalNavigation;
 
 use crate::frames::RelativeState;
 use crate::problem::Params;
@@ -96,13 +98,17 @@ pub enum LawKind {
     SptOpenLoop,
     SptClosedLoop,
     OptimalFeedback,
+    /// The classical baseline (`proportional_navigation`).
+    ProportionalNavigation,
 }
 
-/// Builds a law; the open loop is fixed by the state it starts from.
+/// Builds a law; the open loop is fixed by the state it starts from. `navigation_constant` is
+/// proportional navigation's `N` (the other laws have none).
 pub fn make_law(
     kind: LawKind,
     p: Params,
     capture_radius_m: f64,
+    navigation_constant: f64,
     s0: &RelativeState,
 ) -> Box<dyn GuidanceLaw> {
     match kind {
@@ -112,5 +118,10 @@ pub fn make_law(
             capture_radius_m,
         }),
         LawKind::OptimalFeedback => Box::new(OptimalFeedback::new(p, capture_radius_m)),
+        LawKind::ProportionalNavigation => Box::new(ProportionalNavigation {
+            params: p,
+            capture_radius_m,
+            navigation_constant,
+        }),
     }
 }

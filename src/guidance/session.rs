@@ -1,6 +1,7 @@
 //! A guidance session: a validated setup, then one command per telemetry message. Bad telemetry
 //! is rejected with a reason and never ends the session.
 
+use super::proportional_navigation::{DEFAULT_NAVIGATION_CONSTANT, NAVIGATION_CONSTANT_RANGE};
 use super::{make_law, Command, GuidanceLaw, LawKind};
 use crate::frames::{CarrierState, RelativeFrame, UavState};
 use crate::problem::{
@@ -14,6 +15,9 @@ pub struct SessionSetup {
     pub hard_control_bound: bool,
     pub law: LawKind,
     pub capture_radius_m: f64,
+    /// Proportional navigation's `N`: only with that law; none means
+    /// `DEFAULT_NAVIGATION_CONSTANT`.
+    pub navigation_constant: Option<f64>,
 }
 
 impl SessionSetup {
@@ -31,6 +35,20 @@ impl SessionSetup {
         );
         if self.capture_radius_m == 0.0 {
             v.add("setup.capture_radius_m", "must be > 0");
+        }
+        if let Some(n) = self.navigation_constant {
+            let (lo, hi) = NAVIGATION_CONSTANT_RANGE.into_inner();
+            if self.law != LawKind::ProportionalNavigation {
+                v.add(
+                    "setup.navigation_constant",
+                    "only with LAW_PROPORTIONAL_NAVIGATION",
+                );
+            } else if !NAVIGATION_CONSTANT_RANGE.contains(&n) {
+                v.add(
+                    "setup.navigation_constant",
+                    format!("must be in [{lo}, {hi}] (got {n})"),
+                );
+            }
         }
         let mut warnings = Vec::new();
         if v.is_empty() {
@@ -163,7 +181,9 @@ impl Session {
             None => false,
         };
         if !keep {
-            self.law = Some((params, make_law(s.law, params, s.capture_radius_m, &rel)));
+            let n = s.navigation_constant.unwrap_or(DEFAULT_NAVIGATION_CONSTANT);
+            let law = make_law(s.law, params, s.capture_radius_m, n, &rel);
+            self.law = Some((params, law));
             self.start_time_s = time_s;
         }
         self.last_time_s = Some(time_s);
@@ -187,6 +207,7 @@ mod tests {
             hard_control_bound: true,
             law,
             capture_radius_m: 5.0,
+            navigation_constant: None,
         }
     }
 

@@ -87,8 +87,9 @@ impl Reader {
             Ok(pb::Law::SptClosedLoop) => LawKind::SptClosedLoop,
             Ok(pb::Law::OptimalFeedback) => LawKind::OptimalFeedback,
             Ok(pb::Law::SptOpenLoop) => LawKind::SptOpenLoop,
+            Ok(pb::Law::ProportionalNavigation) => LawKind::ProportionalNavigation,
             Ok(pb::Law::Unspecified) => {
-                self.0.push(FieldViolation { field: field.into(), rule: "must be set (LAW_SPT_CLOSED_LOOP, LAW_OPTIMAL_FEEDBACK or LAW_SPT_OPEN_LOOP)".into() });
+                self.0.push(FieldViolation { field: field.into(), rule: "must be set (LAW_SPT_CLOSED_LOOP, LAW_OPTIMAL_FEEDBACK, LAW_SPT_OPEN_LOOP or LAW_PROPORTIONAL_NAVIGATION)".into() });
                 LawKind::SptClosedLoop
             }
             Err(_) => {
@@ -145,6 +146,7 @@ pub fn law_to_pb(l: LawKind) -> pb::Law {
         LawKind::SptClosedLoop => pb::Law::SptClosedLoop,
         LawKind::OptimalFeedback => pb::Law::OptimalFeedback,
         LawKind::SptOpenLoop => pb::Law::SptOpenLoop,
+        LawKind::ProportionalNavigation => pb::Law::ProportionalNavigation,
     }
 }
 
@@ -268,6 +270,7 @@ pub fn session_setup(s: pb::GuidanceSetup) -> Result<ValidSetup, InvalidInput> {
         hard_control_bound: s.hard_control_bound,
         law: r.law("setup.law", s.law),
         capture_radius_m: s.capture_radius_m,
+        navigation_constant: s.navigation_constant,
     };
     r.finish(setup.validated())
 }
@@ -366,6 +369,7 @@ pub fn simulation_request(
             hard_control_bound: req.hard_control_bound,
             law: r.law("law", req.law),
             capture_radius_m: req.capture_radius_m,
+            navigation_constant: req.navigation_constant,
         },
         model,
         sample_period_s: req.sample_period_s,

@@ -359,6 +359,7 @@ mod tests {
                 hard_control_bound: true,
                 law,
                 capture_radius_m: 2.0,
+                navigation_constant: None,
             },
             model,
             sample_period_s: 0.1,

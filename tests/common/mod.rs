@@ -25,6 +25,7 @@ pub fn guidance_setup(law: pb::Law, hard: bool, capture_radius_m: f64) -> pb::Gu
         hard_control_bound: hard,
         law: law as i32,
         capture_radius_m,
+        navigation_constant: None,
     }
 }
 
@@ -58,6 +59,7 @@ pub fn simulation_request(
         sample_period_s,
         realtime,
         max_duration_s,
+        navigation_constant: None,
     }
 }
 

@@ -141,6 +141,25 @@ class PlainServer(unittest.TestCase):
             self.assertAlmostEqual(c.control, -math.sqrt(3.0) * math.sin(0.5), delta=1e-12)
         self.assertAlmostEqual(commands[0].time_to_go_s, 30.0, delta=1e-12)
 
+    def test_proportional_navigation_turns_at_n_times_the_line_of_sight_rate(self):
+        # Carrier 300 m dead ahead at 5 m/s, UAV heading 1 rad at 15 m/s: the line of sight turns
+        # at (x y' - y x') / r^2 with x' = 5 - 15 cos 1, y' = -15 sin 1; N = 4, and c is the turn
+        # rate over v_u / R_c = 15 / 40.
+        setup = guidance_setup(min_turn_radius_m=40, control_weight=1, law=pb.LAW_PROPORTIONAL_NAVIGATION,
+                               hard_bound=True, capture_radius_m=1, navigation_constant=4)
+        commands = list(self.client.guidance(setup, [telemetry(0, Uav(0, 0, 1.0, 15), Carrier(300, 0, vx_mps=5))],
+                                             timeout_s=10))
+        x, y, xd, yd = 300.0, 0.0, 5 - 15 * math.cos(1.0), -15 * math.sin(1.0)
+        los_rate = (x * yd - y * xd) / (x * x + y * y)
+        self.assertAlmostEqual(commands[0].control, 4 * los_rate / (15 / 40), delta=1e-12)
+        # N set with another law is refused, naming the field.
+        bad = guidance_setup(min_turn_radius_m=40, control_weight=1, law=pb.LAW_SPT_CLOSED_LOOP, capture_radius_m=1,
+                             navigation_constant=4)
+        with self.assertRaises(grpc.RpcError) as e:
+            list(self.client.guidance(bad, [], timeout_s=10))
+        self.assertEqual(field_violations(e.exception),
+                         [("setup.navigation_constant", "only with LAW_PROPORTIONAL_NAVIGATION")])
+
     def test_closed_loop_session_captures(self):
         setup = guidance_setup(min_turn_radius_m=40, control_weight=2, hard_bound=True, capture_radius_m=2)
         with self.client.session(setup) as session:

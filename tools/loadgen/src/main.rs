@@ -169,6 +169,7 @@ async fn streams(url: &str, n: usize, connections: usize, seconds: f64, pid: u32
                 hard_control_bound: true,
                 law: pb::Law::SptClosedLoop as i32,
                 capture_radius_m: 1.0,
+                navigation_constant: None,
             };
             tx.send(GuidanceRequest {
                 kind: Some(Kind::Setup(setup)),

@@ -50,10 +50,15 @@ class Carrier:
 
 
 def guidance_setup(*, min_turn_radius_m: float, control_weight: float, law: int = pb.LAW_OPTIMAL_FEEDBACK,
-                   hard_bound: bool = False, capture_radius_m: float = 0.0) -> pb.GuidanceSetup:
-    """A guidance stream's setup (the proto's defaults where not given)."""
-    return pb.GuidanceSetup(limits=pb.UavLimits(min_turn_radius_m=min_turn_radius_m), control_weight=control_weight,
-                            hard_control_bound=hard_bound, law=law, capture_radius_m=capture_radius_m)
+                   hard_bound: bool = False, capture_radius_m: float = 0.0,
+                   navigation_constant: Optional[float] = None) -> pb.GuidanceSetup:
+    """A guidance stream's setup (the proto's defaults where not given; `navigation_constant`
+    only with LAW_PROPORTIONAL_NAVIGATION)."""
+    setup = pb.GuidanceSetup(limits=pb.UavLimits(min_turn_radius_m=min_turn_radius_m), control_weight=control_weight,
+                             hard_control_bound=hard_bound, law=law, capture_radius_m=capture_radius_m)
+    if navigation_constant is not None:
+        setup.navigation_constant = navigation_constant
+    return setup
 
 
 def telemetry(time_s: float, uav: Uav, carrier: Carrier) -> pb.Telemetry:
@@ -155,7 +160,8 @@ class Client:
     def simulate(self, uav: Uav, carrier: Carrier, *, min_turn_radius_m: float, control_weight: float,
                  law: int = pb.LAW_OPTIMAL_FEEDBACK, model: int = pb.MODEL_KINEMATIC, hard_bound: bool = False,
                  capture_radius_m: float = 0.0, sample_period_s: float = 0.1, max_duration_s: float = 0.0,
-                 realtime: bool = False, timeout_s: Optional[float] = None) -> Iterator[pb.SimulationSample]:
+                 realtime: bool = False, navigation_constant: Optional[float] = None,
+                 timeout_s: Optional[float] = None) -> Iterator[pb.SimulationSample]:
         """A closed-loop flight in the server's simulator, sample by sample; the last sample has
         `end` set."""
         request = pb.SimulateInterceptRequest(
@@ -163,6 +169,8 @@ class Client:
             control_weight=control_weight, hard_control_bound=hard_bound, law=law,
             capture_radius_m=capture_radius_m, model=model, sample_period_s=sample_period_s,
             realtime=realtime, max_duration_s=max_duration_s)
+        if navigation_constant is not None:
+            request.navigation_constant = navigation_constant
         timeout = self.timeout_s if timeout_s is None else timeout_s
         yield from self.stub.SimulateIntercept(request, timeout=timeout, metadata=self.metadata)
 

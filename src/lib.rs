@@ -5,6 +5,7 @@
 
 // The core, in the order of its imports (each module uses only those above it):
 pub mod dynamics;
+pub mod estimation;
 pub mod feasibility;
 pub mod frames;
 pub mod guidance;

@@ -14,7 +14,6 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::StreamExt;
 use tonic::Code;
-use tonic_types::StatusExt;
 
 fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })
@@ -51,12 +50,6 @@ async fn plans_still_answer(url: &str, n: usize, within: Duration) {
         assert!(r.into_inner().optimal.is_some());
         assert!(t0.elapsed() < within);
     }
-}
-
-fn violation_fields(e: &tonic::Status) -> Vec<String> {
-    e.get_details_bad_request()
-        .map(|b| b.field_violations.into_iter().map(|f| f.field).collect())
-        .unwrap_or_default()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -112,7 +105,7 @@ async fn sample_periods_that_underflow_or_overflow_are_refused() {
             .unwrap_err();
         assert_eq!(e.code(), Code::InvalidArgument, "{period}: {e:?}");
         assert!(
-            violation_fields(&e).iter().any(|f| f == field),
+            common::violation_fields(&e).iter().any(|f| f == field),
             "{period}: {e:?}"
         );
     }
@@ -121,7 +114,7 @@ async fn sample_periods_that_underflow_or_overflow_are_refused() {
         .simulate_intercept(simulation(1.0, true, 1e5))
         .await
         .unwrap_err();
-    assert_eq!(violation_fields(&e), ["max_duration_s"], "{e:?}");
+    assert_eq!(common::violation_fields(&e), ["max_duration_s"], "{e:?}");
     // The sample cap holds whatever the period: a flight at the shortest period ends, marked.
     let samples: Vec<_> = c
         .simulate_intercept(simulation(1e-4, false, 0.0))
@@ -146,7 +139,7 @@ async fn magnitudes_outside_the_domain_are_invalid_argument() {
     let e = c.plan_intercept(req).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     assert_eq!(
-        violation_fields(&e),
+        common::violation_fields(&e),
         ["uav.speed_mps", "carrier.position_m.x"],
         "{e:?}"
     );
@@ -313,13 +306,15 @@ async fn spt_plans_overtake_a_queue_of_exact_plans() {
     use intercept_planner::planner::Method;
     let server = TestServer::start(ServerConfig::default()).await;
     let mut flood = tokio::task::JoinSet::new();
+    let answered = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     for _ in 0..4 {
         let c = client::connect(&server.url).await.unwrap();
         for _ in 0..200 {
-            let mut c = c.clone();
+            let (mut c, answered) = (c.clone(), answered.clone());
             flood.spawn(async move {
                 let r = c.plan_intercept(common::paper_request(0.08, Method::Optimal, 0));
                 r.await.expect("an exact plan answers OK");
+                answered.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
             });
         }
     }
@@ -337,7 +332,10 @@ async fn spt_plans_overtake_a_queue_of_exact_plans() {
     // Each SPT plan waits at most for the job each worker is running (a few ms); 100 ms allows
     // for this machine's timer and scheduling noise (tens of ms at p99) and is still half the
     // queue it overtook.
-    let exact_pending = flood.len();
+    let exact_pending = 800 - answered.load(std::sync::atomic::Ordering::SeqCst);
+    println!(
+        "ten SPT plans, the slowest {slowest:?}, with {exact_pending} exact plans still pending"
+    );
     assert!(
         slowest < Duration::from_millis(100),
         "an SPT plan took {slowest:?}"

@@ -170,6 +170,12 @@ impl GuidanceLaw for OptimalFeedback {
         true
     }
 
+    /// With no extremal carried (the first step, or after no intercept or a failed solve). A
+    /// follow that fails and ends in a search is not foreseen: it is rare.
+    fn next_step_searches(&self) -> bool {
+        self.carried.is_none()
+    }
+
     fn command(&mut self, t_s: f64, s: &RelativeState) -> Command {
         let p = self.params;
         if s.range_m() <= self.capture_radius_m {

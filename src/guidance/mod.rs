@@ -79,6 +79,13 @@ pub trait GuidanceLaw: Send {
     fn retune(&mut self, _p: Params) -> bool {
         false
     }
+
+    /// Whether the next command will search every extremal (an exact solve, milliseconds) rather
+    /// than follow or evaluate a law in closed form (microseconds). The service queues the two
+    /// apart.
+    fn next_step_searches(&self) -> bool {
+        false
+    }
 }
 
 /// The phase from a heading error, once capture and feasibility are settled.

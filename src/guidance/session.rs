@@ -138,6 +138,15 @@ impl Session {
         &self.setup
     }
 
+    /// Whether the next step will search every extremal (`GuidanceLaw::next_step_searches`; the
+    /// optimal-feedback law's first step does).
+    pub fn next_step_searches(&self) -> bool {
+        match &self.law {
+            Some((_, law)) => law.next_step_searches(),
+            None => self.setup.law == LawKind::OptimalFeedback,
+        }
+    }
+
     /// One telemetry message. `Err` is a rejection: the message was not used; why.
     pub fn step(
         &mut self,

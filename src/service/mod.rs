@@ -307,7 +307,15 @@ impl InterceptService {
                             }
                         };
                         let r = if heavy {
-                            pool.run(Lane::Quick, Instant::now() + budget, step).await
+                            // A step that follows its extremal is microseconds; one that
+                            // searches every extremal (the first, or after a change of
+                            // speeds) is an exact solve and queues with them.
+                            let searches = session
+                                .lock()
+                                .expect("a guidance step does not panic")
+                                .next_step_searches();
+                            let lane = if searches { Lane::Solve } else { Lane::Quick };
+                            pool.run(lane, Instant::now() + budget, step).await
                         } else {
                             Ok(step())
                         };

@@ -7,12 +7,15 @@
 //! job time, per worker) already passes its deadline, or that finds the queue full, is refused
 //! with the wait to retry after. A job whose caller goes away (cancelled, or past its deadline)
 //! is skipped if it has not started, and told to stop if it has (`integrators::with_stop`).
-//! Three lanes, each taken before the next: quick work (guidance steps, which a vehicle waits for
-//! in real time, and plans that need no exact search: microseconds each), then exact solves, then
-//! batch work (simulation chunks). So a queue of exact plans never delays a guidance step or an
-//! SPT plan by more than the job each worker is running, and a crowd of simulations never delays
-//! a plan by more than one chunk per worker. A lane's expected wait counts the jobs ahead of it
-//! in its own and the earlier lanes, each at its lane's mean job time.
+//! Three lanes, each taken before the next: quick work (guidance steps that follow their
+//! extremal, which a vehicle waits for in real time, and plans that need no exact search:
+//! microseconds each), then exact solves (plans, and guidance steps that search), then batch work
+//! (simulation chunks). So a queue of exact plans never delays a quick job by more than the job
+//! each worker is running, and a crowd of simulations never delays a plan by more than one chunk
+//! per worker. Admission looks only at the jobs ahead of a new one (its own lane and the earlier
+//! ones): the capacity bounds them, and the expected wait counts them, each at its lane's mean job
+//! time. Strict priority: a sustained flood of quick work would hold back the later lanes (their
+//! callers' deadlines then answer for them).
 
 use crate::dynamics::integrators::with_stop;
 use std::collections::VecDeque;
@@ -61,8 +64,9 @@ struct Queues {
 }
 
 impl Queues {
-    fn len(&self) -> usize {
-        self.lanes.iter().map(VecDeque::len).sum()
+    /// The jobs queued ahead of a new one in `lane`: its own and the lanes served before it.
+    fn ahead_of(&self, lane: Lane) -> usize {
+        self.lanes[..=lane.index()].iter().map(VecDeque::len).sum()
     }
 }
 
@@ -151,7 +155,7 @@ impl WorkerPool {
             // The wait for the jobs ahead (a job that cannot finish in its own time is a matter
             // for its deadline, not for admission).
             let wait = self.expected_wait(&q, lane);
-            if q.len() >= self.capacity || (!wait.is_zero() && now + wait > deadline) {
+            if q.ahead_of(lane) >= self.capacity || (!wait.is_zero() && now + wait > deadline) {
                 return Err(PoolError::Refused { retry_after: wait });
             }
             let shared = self.shared.clone();
@@ -230,7 +234,7 @@ mod tests {
         // One job holds the worker; two fill the queue.
         for _ in 0..3 {
             let g = gate.clone();
-            pending.push(Box::pin(pool.run(Lane::Batch, soon(10_000), move || {
+            pending.push(Box::pin(pool.run(Lane::Solve, soon(10_000), move || {
                 while !g.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(1));
                 }
@@ -247,7 +251,11 @@ mod tests {
         let r = pool.run(Lane::Solve, soon(10_000), || ()).await;
         assert!(matches!(r, Err(PoolError::Refused { .. })), "{r:?}");
         assert!(t0.elapsed() < Duration::from_millis(100));
+        // A quick job has none ahead of it: queued (it runs once the worker is free).
+        let mut quick = Box::pin(pool.run(Lane::Quick, soon(10_000), || 7));
+        assert!(futures_poll_once(&mut quick).await.is_none());
         gate.store(true, Ordering::Relaxed);
+        assert_eq!(quick.await, Ok(7));
         for p in pending {
             assert_eq!(p.await, Ok(()));
         }
@@ -349,14 +357,24 @@ mod tests {
     #[tokio::test]
     async fn a_quick_job_waits_for_no_queued_solve() {
         let pool = WorkerPool::new(1, 100);
-        // Exact solves of ~20 ms each, learnt, and ten of them queued behind a running one.
-        for _ in 0..8 {
+        // Exact solves of ~20 ms each, learnt (the mean moves an eighth of the way each time:
+        // sixteen make it ~17.6 ms).
+        for _ in 0..16 {
             pool.run(Lane::Solve, soon(5000), || {
                 std::thread::sleep(Duration::from_millis(20))
             })
             .await
             .unwrap();
         }
+        // The worker held by a gate, and ten solves queued behind it: they stay queued.
+        let gate = Arc::new(AtomicBool::new(false));
+        let g = gate.clone();
+        let mut hold = Box::pin(pool.run(Lane::Batch, soon(10_000), move || {
+            while !g.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }));
+        assert!(futures_poll_once(&mut hold).await.is_none());
         let mut ahead = vec![];
         for _ in 0..10 {
             let mut p = Box::pin(pool.run(Lane::Solve, soon(10_000), || {
@@ -365,15 +383,23 @@ mod tests {
             assert!(futures_poll_once(&mut p).await.is_none());
             ahead.push(p);
         }
-        // ~200 ms of solves queued: a quick job with a 100 ms deadline is admitted (its wait is
-        // the running job at most) and answered in time.
-        assert_eq!(pool.run(Lane::Quick, soon(100), || 5).await, Ok(5));
-        // A solve with the same deadline is refused at once, with the wait to retry after.
+        // ~176 ms of solves queued: a solve with a 100 ms deadline is refused at once, with the
+        // wait to retry after; a quick job with the same deadline is admitted (nothing ahead of
+        // it) and, the gate opened, runs before the ten.
         let r = pool.run(Lane::Solve, soon(100), || ()).await;
         assert!(
-            matches!(r, Err(PoolError::Refused { retry_after }) if retry_after >= Duration::from_millis(100)),
+            matches!(r, Err(PoolError::Refused { retry_after }) if retry_after > Duration::from_millis(100)),
             "{r:?}"
         );
+        let order = Arc::new(AtomicU64::new(0));
+        let o = order.clone();
+        let mut quick = Box::pin(pool.run(Lane::Quick, soon(10_000), move || {
+            o.fetch_add(1, Ordering::Relaxed)
+        }));
+        assert!(futures_poll_once(&mut quick).await.is_none());
+        gate.store(true, Ordering::Relaxed);
+        assert_eq!(hold.await, Ok(()));
+        assert_eq!(quick.await, Ok(0));
         for p in ahead {
             assert_eq!(p.await, Ok(()));
         }

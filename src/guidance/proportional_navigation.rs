@@ -48,9 +48,13 @@ pub fn line_of_sight(p: &Params, s: &RelativeState) -> LineOfSight {
 }
 
 impl ProportionalNavigation {
-    /// The control `c` (`theta' = (v_u / R_c) c`), in `[-1, 1]`.
+    /// The control `c` (`theta' = (v_u / R_c) c`), in `[-1, 1]`; zero where it is undefined (a
+    /// UAV at rest turns at no rate; at zero range there is no line of sight).
     pub fn control(&self, s: &RelativeState) -> f64 {
         let p = &self.params;
+        if p.uav_speed_mps == 0.0 || s.range_m() == 0.0 {
+            return 0.0;
+        }
         let los = line_of_sight(p, s);
         let off_boresight = wrap_angle(los.angle_rad - s.heading_rad);
         if off_boresight.abs() > std::f64::consts::FRAC_PI_2 {
@@ -138,9 +142,9 @@ mod tests {
 
     #[test]
     fn the_command_saturates_at_the_turn_rate_bound() {
-        // Close abeam: the line of sight turns fast.
+        // Close, nearly abeam (inside the beam): the line of sight turns fast.
         let s = RelativeState {
-            x_m: 0.0,
+            x_m: 10.0,
             y_m: 30.0,
             heading_rad: 0.0,
         };
@@ -166,6 +170,29 @@ mod tests {
             // atan2(1, 1000) - pi wraps to just above -pi: turn clockwise (c < 0).
             assert_eq!(l.control(&s), sense, "y {y}");
         }
+    }
+
+    #[test]
+    fn a_uav_at_rest_or_at_the_carrier_gets_a_finite_command() {
+        // v_u = 0 makes the turn-rate gain zero, and the line of sight still (carrier on the
+        // course line): 0 / 0 before the guard.
+        let mut l = law(3.0);
+        l.params.uav_speed_mps = 0.0;
+        let s = RelativeState {
+            x_m: 100.0,
+            y_m: 0.0,
+            heading_rad: 0.0,
+        };
+        assert_eq!(l.control(&s), 0.0);
+        let cmd = l.command(0.0, &s);
+        assert!(cmd.control.is_finite() && cmd.turn_rate_radps.is_finite());
+        assert!(cmd.normal_accel_mps2.is_finite() && cmd.time_to_go_s.is_finite());
+        let at = RelativeState {
+            x_m: 0.0,
+            y_m: 0.0,
+            heading_rad: 0.0,
+        };
+        assert_eq!(law(3.0).control(&at), 0.0);
     }
 
     #[test]

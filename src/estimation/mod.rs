@@ -117,9 +117,18 @@ impl Estimate {
 pub enum EstimatorError {
     #[error("telemetry.time_s: goes backwards ({time_s} s after {last_s} s)")]
     TimeBackwards { time_s: f64, last_s: f64 },
+    #[error("telemetry: a time, position or velocity that is not a finite number")]
+    NotFinite,
 }
 
 const MODELS: [Motion; 2] = [Motion::ConstantVelocity, Motion::ConstantTurn];
+
+/// The chance of being in the other mode `dt_s` later, for a symmetric two-state Markov chain
+/// that switches at the rate `1 / mean_sojourn_s`: `(1 - exp(-2 dt / tau)) / 2`. It tends to 1/2
+/// over a long gap (the gap evens the modes out, never swaps them).
+fn switch_probability(dt_s: f64, mean_sojourn_s: f64) -> f64 {
+    -0.5 * (-2.0 * dt_s / mean_sojourn_s).exp_m1()
+}
 
 #[derive(Debug, Clone, Copy)]
 struct Filter {
@@ -150,8 +159,16 @@ impl CarrierEstimator {
         }
     }
 
-    /// The estimate after `m`.
+    /// The estimate after `m`. A measurement with a number that is not finite, or earlier than
+    /// the last, is refused and leaves the filter as it was.
     pub fn update(&mut self, m: &Measurement) -> Result<Estimate, EstimatorError> {
+        let finite = |v: &Vector2<f64>| v.x.is_finite() && v.y.is_finite();
+        if !m.time_s.is_finite()
+            || !finite(&m.position_m)
+            || !m.velocity_mps.as_ref().is_none_or(finite)
+        {
+            return Err(EstimatorError::NotFinite);
+        }
         let Some(last_s) = self.time_s else {
             self.start(m);
             return Ok(self.estimate());
@@ -164,8 +181,7 @@ impl CarrierEstimator {
         }
         let dt = m.time_s - last_s;
         let s = &self.settings;
-        // Mixing: the chance of switching within dt from a mean sojourn.
-        let switch = 1.0 - (-dt / s.mean_sojourn_s).exp();
+        let switch = switch_probability(dt, s.mean_sojourn_s);
         let pi = [[1.0 - switch, switch], [switch, 1.0 - switch]];
         let cbar = [
             pi[0][0] * self.mu[0] + pi[1][0] * self.mu[1],
@@ -362,8 +378,8 @@ mod tests {
         let mut sums = vec![0.0; steps];
         let mut turn_probability = 0.0;
         for _ in 0..runs {
-            // The truth's start drawn from the filter's own prior (a consistent filter needs
-            // it): velocity N(0, initial_speed_sigma^2) per axis.
+            // The truth's velocity drawn from the filter's own prior (a consistent filter
+            // needs it): N(0, initial_speed_sigma^2) per axis; its turn rate is given.
             let mut truth = State::new(
                 0.0,
                 0.0,
@@ -493,8 +509,8 @@ mod tests {
         // An IMM is consistent only in the large: conservative while straight (the turn model's
         // spread widens the mixture: mean NEES about 3.3 of 4 here), overconfident while it
         // has not yet seen a manoeuvre (the turn begins at step 100; a 3 deg/s turn departs
-        // from the straight line by v omega t^2 / 2, a metre of noise after about 1.5 s at
-        // these speeds), then consistent in the turn. Asserted: never overconfident outside
+        // from the straight line by v omega t^2 / 2, a metre of noise after about 1 s at the
+        // mean speed here, ~38 m/s), then consistent in the turn. Asserted: never overconfident outside
         // the 3 s after the turn begins (the mean NEES below the 95% region's upper end in
         // 90% of those steps), consistent in the last 10 s (two-sided, 90%), and the turn
         // model believed at the end.
@@ -520,6 +536,27 @@ mod tests {
     }
 
     #[test]
+    fn a_long_gap_evens_the_modes_out() {
+        // The two-state chain's transition: p(dt) = (1 - exp(-2 dt / tau)) / 2 solves
+        // p' = (1 - 2p) / tau, p(0) = 0 (at rate 1/tau out of each mode). Checked against that
+        // equation by the semigroup property p(2dt) = 2 p(dt) (1 - p(dt)), against its slope
+        // 1/tau at zero, and its limit 1/2.
+        let tau = 20.0;
+        assert_eq!(switch_probability(0.0, tau), 0.0);
+        // p = dt/tau - (dt/tau)^2 + ...
+        let x = 1e-6 / tau;
+        assert!((switch_probability(1e-6, tau) - x).abs() <= x * x);
+        for dt in [0.1, 1.0, 20.0, 100.0] {
+            let p = switch_probability(dt, tau);
+            let p2 = switch_probability(2.0 * dt, tau);
+            assert!((p2 - 2.0 * p * (1.0 - p)).abs() < 1e-15, "dt {dt}");
+            assert!(p < 0.5);
+        }
+        assert!((switch_probability(1e4, tau) - 0.5).abs() < 1e-15);
+        assert_eq!(switch_probability(1.0, f64::INFINITY), 0.0);
+    }
+
+    #[test]
     fn time_going_backwards_is_refused_and_bad_settings_are_named() {
         let mut f = CarrierEstimator::new(EstimatorSettings::default());
         let m = |t: f64| Measurement {
@@ -535,6 +572,26 @@ mod tests {
                 last_s: 1.0
             })
         );
+        assert_eq!(
+            f.update(&Measurement {
+                position_m: Vector2::new(f64::NAN, 0.0),
+                ..m(2.0)
+            }),
+            Err(EstimatorError::NotFinite)
+        );
+        assert_eq!(
+            f.update(&Measurement {
+                velocity_mps: Some(Vector2::new(0.0, f64::INFINITY)),
+                ..m(2.0)
+            }),
+            Err(EstimatorError::NotFinite)
+        );
+        assert!(f
+            .update(&m(2.0))
+            .unwrap()
+            .state
+            .iter()
+            .all(|x| x.is_finite()));
         let bad = EstimatorSettings {
             position_sigma_m: 0.0,
             mean_sojourn_s: f64::NAN,

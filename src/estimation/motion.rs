@@ -17,7 +17,8 @@ pub enum Motion {
 }
 
 /// Below this `|omega T|` the turn's transition takes its series (`sin(wT)/w -> T`): the closed
-/// form loses digits as `omega -> 0`, the series' first omitted term is `(wT)^4 T / 120`.
+/// form loses digits as `omega -> 0`. The series' first omitted terms are relative
+/// `(wT)^4 / 120` in the transition and `(wT)^4 / 840` in the derivatives: below 1e-14 here.
 const SERIES_BELOW: f64 = 1e-3;
 
 /// `(sin(wT)/w, (1 - cos(wT))/w)` and their derivatives in `w`.
@@ -25,9 +26,10 @@ fn turn_terms(w: f64, t: f64) -> ([f64; 2], [f64; 2]) {
     let wt = w * t;
     if wt.abs() < SERIES_BELOW {
         let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
+        let (w2, t5) = (w * w, t4 * t);
         (
-            [t - w * w * t3 / 6.0, w * t2 / 2.0 - w * w * w * t4 / 24.0],
-            [-w * t3 / 3.0, t2 / 2.0 - w * w * t4 / 8.0],
+            [t - w2 * t3 / 6.0, w * t2 / 2.0 - w2 * w * t4 / 24.0],
+            [-w * t3 / 3.0 + w2 * w * t5 / 30.0, t2 / 2.0 - w2 * t4 / 8.0],
         )
     } else {
         let (s, c) = wt.sin_cos();
@@ -131,6 +133,30 @@ mod tests {
                 (y.xy() - straight.xy()).norm() <= bound,
                 "w {w}: {y} vs {straight}"
             );
+        }
+    }
+
+    #[test]
+    fn the_series_and_the_closed_form_agree_at_the_switch() {
+        // On either side of |wT| = 1e-3 the two forms must agree to the series' truncation
+        // (relative 1e-14) plus the closed form's cancellation (about 1e-16 / (wT)^2 = 1e-10).
+        let t = 2.0;
+        for w in [0.999e-3 / t, -0.999e-3 / t] {
+            let (series, d_series) = turn_terms(w, t);
+            let wt = w * t;
+            let (s, c) = wt.sin_cos();
+            let closed = [s / w, (1.0 - c) / w];
+            let d_closed = [t * c / w - s / (w * w), t * s / w - (1.0 - c) / (w * w)];
+            for k in 0..2 {
+                assert!(
+                    (series[k] - closed[k]).abs() <= 1e-10 * t,
+                    "{k}: {series:?} {closed:?}"
+                );
+                assert!(
+                    (d_series[k] - d_closed[k]).abs() <= 1e-7 * t * t,
+                    "{k}: {d_series:?} {d_closed:?}"
+                );
+            }
         }
     }
 

@@ -35,6 +35,17 @@ impl TraceService for Collector {
     }
 }
 
+struct KillOnDrop(Option<std::process::Child>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 fn attribute<'a>(attrs: &'a [KeyValue], key: &str) -> Option<&'a Value> {
     attrs
         .iter()
@@ -69,7 +80,7 @@ async fn serve_exports_each_calls_span_to_the_collector() {
         .unwrap()
         .port();
     let url = format!("http://127.0.0.1:{port}");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_intercept-planner"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_intercept-planner"))
         .args([
             "serve",
             "--listen",
@@ -81,6 +92,8 @@ async fn serve_exports_each_calls_span_to_the_collector() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
+    // Killed if the test fails before its SIGTERM.
+    let mut child = KillOnDrop(Some(child));
     let mut c = None;
     for _ in 0..100 {
         if let Ok(ok) = client::connect(&url).await {
@@ -106,6 +119,7 @@ async fn serve_exports_each_calls_span_to_the_collector() {
 
     // SIGTERM: the server drains, then sends the spans still batched (the batch's own delay
     // is 5 s: these are sent at shutdown).
+    let mut child = child.0.take().unwrap();
     let term = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

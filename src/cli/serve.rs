@@ -96,7 +96,7 @@ impl Args {
             metrics,
             health,
         };
-        serve(listeners, config, shutdown_signal(), None).await?;
+        let served = serve(listeners, config, shutdown_signal(), None).await;
         tracing::info!("stopped");
         if let Some(otlp) = otlp {
             // The last batch of spans, sent before the process ends.
@@ -106,25 +106,31 @@ impl Args {
                 Err(e) => eprintln!("OTLP export: {e}"),
             }
         }
+        served?;
         Ok(0)
     }
 }
 
-/// Logs to stderr (text or JSON lines), filtered by `RUST_LOG` (default `info`); and the spans to
-/// the OTLP export when there is one.
+/// Logs to stderr (text or JSON lines), filtered by `RUST_LOG` (default `info`); and to the OTLP
+/// export when there is one, the service's own spans at info and above whatever `RUST_LOG` says
+/// (not the transport's, nor the exporter's own calls).
 fn init_logging(format: LogFormat, otlp: Option<&crate::service::otlp::OtlpExport>) {
-    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::layer::{Layer, SubscriberExt};
     use tracing_subscriber::util::SubscriberInitExt;
     let filter =
-        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+        || tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
     let logs = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
-    let registry = tracing_subscriber::registry()
-        .with(filter)
-        .with(otlp.map(|o| o.layer()));
-    match format {
-        LogFormat::Text => registry.with(logs).init(),
-        LogFormat::Json => registry.with(logs.json()).init(),
-    }
+    let logs = match format {
+        LogFormat::Text => logs.with_filter(filter()).boxed(),
+        LogFormat::Json => logs.json().with_filter(filter()).boxed(),
+    };
+    let spans = otlp.map(|o| {
+        o.layer().with_filter(
+            tracing_subscriber::filter::Targets::new()
+                .with_target("intercept_planner", tracing::Level::INFO),
+        )
+    });
+    tracing_subscriber::registry().with(logs).with(spans).init();
 }
 
 fn defaults() -> ServerConfig {

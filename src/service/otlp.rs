@@ -17,16 +17,23 @@ pub struct OtlpExport {
 }
 
 impl OtlpExport {
-    /// An export to `endpoint`, an `http://` or `https://` URL such as `http://collector:4317`.
-    /// Call within a tokio runtime: the exporter's channel runs on it (and connects lazily, so
-    /// a collector that is down costs dropped batches, never a failed start).
+    /// An export to `endpoint`, an `http://` URL such as `http://collector:4317` (plaintext: the
+    /// usual target is a collector agent beside the server; the exporter is built without TLS,
+    /// so `https://` is refused here rather than failing later). Call within a tokio runtime:
+    /// the exporter's channel runs on it (and connects lazily, so a collector that is down costs
+    /// dropped batches, never a failed start).
     pub fn new(endpoint: &str) -> Result<Self, String> {
         let uri: http::Uri = endpoint
             .parse()
             .map_err(|e| format!("--otlp-endpoint {endpoint:?}: {e}"))?;
-        if !matches!(uri.scheme_str(), Some("http" | "https")) || uri.authority().is_none() {
+        if uri.scheme_str() == Some("https") {
             return Err(format!(
-                "--otlp-endpoint {endpoint:?}: an http:// or https:// URL with a host, such as http://collector:4317"
+                "--otlp-endpoint {endpoint:?}: https is not supported (no TLS in the exporter): send to a collector agent over http://"
+            ));
+        }
+        if uri.scheme_str() != Some("http") || uri.authority().is_none() {
+            return Err(format!(
+                "--otlp-endpoint {endpoint:?}: an http:// URL with a host, such as http://collector:4317"
             ));
         }
         let exporter = opentelemetry_otlp::SpanExporter::builder()

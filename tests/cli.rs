@@ -216,45 +216,43 @@ fn batch_finds_columns_by_name_and_quotes_what_needs_it() {
     );
 }
 
+/// The scenario flags of the flights below: the UAV at the origin at 15 m/s, the carrier 400 m
+/// along x at 6 m/s, a 40 m turn radius, beta 2 under the hard bound, capture within 2 m.
+fn flight<'a>(uav_heading_rad: &'a str, carrier_y_m: &'a str) -> [&'a str; 23] {
+    [
+        "--uav-x",
+        "0",
+        "--uav-y",
+        "0",
+        "--uav-heading-rad",
+        uav_heading_rad,
+        "--uav-speed",
+        "15",
+        "--carrier-x",
+        "400",
+        "--carrier-y",
+        carrier_y_m,
+        "--carrier-vx",
+        "6",
+        "--carrier-vy",
+        "0",
+        "--turn-radius",
+        "40",
+        "--beta",
+        "2",
+        "--hard",
+        "--capture-radius",
+        "2",
+    ]
+}
+
 #[test]
 fn simulate_both_models() {
     for model in ["kinematic", "point-mass"] {
         let out = bin()
-            .args([
-                "simulate",
-                "--uav-x",
-                "0",
-                "--uav-y",
-                "0",
-                "--uav-heading-rad",
-                "1",
-                "--uav-speed",
-                "15",
-            ])
-            .args([
-                "--carrier-x",
-                "400",
-                "--carrier-y",
-                "50",
-                "--carrier-vx",
-                "6",
-                "--carrier-vy",
-                "0",
-            ])
-            .args([
-                "--turn-radius",
-                "40",
-                "--beta",
-                "2",
-                "--hard",
-                "--capture-radius",
-                "2",
-                "--model",
-                model,
-                "--period-s",
-                "0.1",
-                "--json",
-            ])
+            .arg("simulate")
+            .args(flight("1", "50"))
+            .args(["--model", model, "--period-s", "0.1", "--json"])
             .output()
             .unwrap();
         assert!(
@@ -365,44 +363,15 @@ fn plan_and_guide_against_a_server() {
     // Feet in, feet out: the same numbers as the library's (which runs in metres, as the CLI
     // does inside).
     assert!((a["cost"].as_f64().unwrap() - core.cost).abs() < 1e-9);
-    for law in ["spt-closed-loop", "optimal-feedback"] {
+    for law in [
+        "spt-closed-loop",
+        "optimal-feedback",
+        "proportional-navigation",
+    ] {
         let out = bin()
-            .args([
-                "guide",
-                "--server",
-                &s.1,
-                "--law",
-                law,
-                "--uav-x",
-                "0",
-                "--uav-y",
-                "0",
-                "--uav-heading-rad",
-                "2",
-                "--uav-speed",
-                "15",
-            ])
-            .args([
-                "--carrier-x",
-                "400",
-                "--carrier-y",
-                "-150",
-                "--carrier-vx",
-                "6",
-                "--carrier-vy",
-                "0",
-            ])
-            .args([
-                "--turn-radius",
-                "40",
-                "--beta",
-                "2",
-                "--hard",
-                "--capture-radius",
-                "2",
-                "--period-s",
-                "0.1",
-            ])
+            .args(["guide", "--server", &s.1, "--law", law])
+            .args(flight("2", "-150"))
+            .args(["--period-s", "0.1"])
             .output()
             .unwrap();
         assert!(

@@ -216,7 +216,6 @@ where
     F: FnOnce(Option<usize>) -> Fut,
     Fut: std::future::Future<Output = usize>,
 {
-    let v = |x, y| Some(pb::Vec2 { x, y });
     let (speed, dt) = (15.0, 0.1);
     let (mut x, mut y, mut psi) = (0.0f64, 0.0f64, 2.0f64);
     let mut kill = Some(kill);
@@ -225,18 +224,8 @@ where
     let mut captured = false;
     for k in 0..3000 {
         let t = k as f64 * dt;
-        let telemetry = pb::Telemetry {
-            time_s: t,
-            uav: Some(pb::UavState {
-                position_m: v(x, y),
-                heading_rad: psi,
-                speed_mps: speed,
-            }),
-            carrier: Some(pb::CarrierState {
-                position_m: v(400.0 + 6.0 * t, -150.0),
-                velocity_mps: v(6.0, 0.0),
-            }),
-        };
+        let telemetry =
+            common::telemetry(t, [x, y], psi, speed, [400.0 + 6.0 * t, -150.0], [6.0, 0.0]);
         let cmd = session.command(telemetry).await.expect("guidance goes on");
         if let Some((_, at)) = killed {
             resumed_after.get_or_insert(at.elapsed());

@@ -64,8 +64,11 @@ async fn the_server_answers_an_expired_deadline_with_deadline_exceeded() {
     // millisecond (cut short). Only a stall of more than 2 ms between the request's arrival
     // and the handler's answer lets tonic's timer win; on this machine timers and threads stall
     // 5 ms or more at about the 99th percentile, so about 1% of answers may still be CANCELLED
-    // "Timeout expired", from tonic (0-4 of each 100 in 8 runs here). The test allows 10 (a
-    // noisier machine), far below what it was, and nothing else: never OK, never another code.
+    // "Timeout expired", from tonic (0-4 of each 100 in 8 runs here). The test allows 10 of
+    // 100: at a true rate of 4% more than 10 happen with probability 0.2% (binomial), and the
+    // old behaviour (60-80%) fails at once. Nothing else is allowed: never OK, never another
+    // code. (Should the exact plan ever take under 0.1 ms, "2100u" would answer OK: correct,
+    // and this test would say so.)
     let server = TestServer::start(ServerConfig::default()).await;
     let path = "/intercept.v1.InterceptPlanner/PlanIntercept";
     let req = common::paper_request(0.3, Method::Optimal, 11);

@@ -129,14 +129,7 @@ async fn bad_input_lists_every_field() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
-    let fields: Vec<String> = e
-        .get_details_bad_request()
-        .unwrap()
-        .field_violations
-        .into_iter()
-        .map(|f| f.field)
-        .collect();
-    assert_eq!(fields, ["uav", "carrier", "limits"]);
+    assert_eq!(common::violation_fields(&e), ["uav", "carrier", "limits"]);
 
     let mut req = paper_request(0.08, pb::Method::Auto);
     req.uav.as_mut().unwrap().speed_mps = -1.0;
@@ -214,18 +207,7 @@ async fn fly_guidance(url: &str, law: pb::Law) -> (Vec<pb::GuidanceCommand>, f64
     let mut min_range = f64::INFINITY;
     for k in 0..2000 {
         let t = k as f64 * dt;
-        let telemetry = pb::Telemetry {
-            time_s: t,
-            uav: Some(pb::UavState {
-                position_m: v(x, y),
-                heading_rad: psi,
-                speed_mps: speed,
-            }),
-            carrier: Some(pb::CarrierState {
-                position_m: v(cx0 + cvx * t, cy0),
-                velocity_mps: v(cvx, 0.0),
-            }),
-        };
+        let telemetry = common::telemetry(t, [x, y], psi, speed, [cx0 + cvx * t, cy0], [cvx, 0.0]);
         tx.send(GuidanceRequest {
             kind: Some(Kind::Telemetry(telemetry)),
         })
@@ -283,18 +265,7 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
     let server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
-    let good = |t: f64| pb::Telemetry {
-        time_s: t,
-        uav: Some(pb::UavState {
-            position_m: v(0.0, 0.0),
-            heading_rad: 0.0,
-            speed_mps: 15.0,
-        }),
-        carrier: Some(pb::CarrierState {
-            position_m: v(500.0, 0.0),
-            velocity_mps: v(5.0, 0.0),
-        }),
-    };
+    let good = |t: f64| common::telemetry(t, [0.0, 0.0], 0.0, 15.0, [500.0, 0.0], [5.0, 0.0]);
     let mut nan = good(2.0);
     nan.uav.as_mut().unwrap().heading_rad = f64::NAN;
     let msgs = vec![
@@ -349,14 +320,10 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
-    let fields: Vec<String> = e
-        .get_details_bad_request()
-        .unwrap()
-        .field_violations
-        .into_iter()
-        .map(|f| f.field)
-        .collect();
-    assert_eq!(fields, ["setup.law", "setup.capture_radius_m"]);
+    assert_eq!(
+        common::violation_fields(&e),
+        ["setup.law", "setup.capture_radius_m"]
+    );
     let e = c
         .stream_guidance(tokio_stream::iter([GuidanceRequest {
             kind: Some(Kind::Telemetry(good(0.0))),

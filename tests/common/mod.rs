@@ -63,6 +63,39 @@ pub fn simulation_request(
     }
 }
 
+/// Telemetry: the UAV at `uav_m` heading `heading_rad` at `speed_mps`, the carrier at
+/// `carrier_m` moving at `carrier_mps` (world frame).
+pub fn telemetry(
+    time_s: f64,
+    uav_m: [f64; 2],
+    heading_rad: f64,
+    speed_mps: f64,
+    carrier_m: [f64; 2],
+    carrier_mps: [f64; 2],
+) -> pb::Telemetry {
+    let v = |[x, y]: [f64; 2]| Some(pb::Vec2 { x, y });
+    pb::Telemetry {
+        time_s,
+        uav: Some(pb::UavState {
+            position_m: v(uav_m),
+            heading_rad,
+            speed_mps,
+        }),
+        carrier: Some(pb::CarrierState {
+            position_m: v(carrier_m),
+            velocity_mps: v(carrier_mps),
+        }),
+    }
+}
+
+/// The fields an INVALID_ARGUMENT's google.rpc.BadRequest names, in order (none without one).
+pub fn violation_fields(e: &tonic::Status) -> Vec<String> {
+    use tonic_types::StatusExt;
+    e.get_details_bad_request()
+        .map(|b| b.field_violations.into_iter().map(|f| f.field).collect())
+        .unwrap_or_default()
+}
+
 /// The metrics page's text.
 pub async fn metrics_text(addr: std::net::SocketAddr) -> String {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};

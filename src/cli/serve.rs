@@ -148,8 +148,9 @@ pub struct ServeLimits {
     /// Open guidance and simulation streams at most; past it, RESOURCE_EXHAUSTED.
     #[arg(long, env = "INTERCEPT_MAX_STREAMS", default_value_t = defaults().limits.max_streams as u64, value_parser = at_least_one())]
     max_streams: u64,
-    /// Solves queued or running at once at most (plans, simulation chunks, optimal-feedback
-    /// steps, on one worker per core); past it, RESOURCE_EXHAUSTED with a retry delay.
+    /// Jobs queued ahead of a new one at most (plans, optimal-feedback steps, simulation chunks,
+    /// on one worker per core; ahead: in its lane and the lanes served before it); past it,
+    /// RESOURCE_EXHAUSTED with a retry delay.
     #[arg(long, env = "INTERCEPT_MAX_CONCURRENT_SOLVES", default_value_t = defaults().limits.max_concurrent_solves as u64, value_parser = at_least_one())]
     max_concurrent_solves: u64,
     /// Per-request solve budget in milliseconds (also when the client sets no deadline).

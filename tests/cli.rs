@@ -18,23 +18,18 @@ fn json(out: &[u8]) -> serde_json::Value {
     serde_json::from_slice(out).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(out)))
 }
 
+/// `plan --example paper --units <units>` followed by `flags`, run to completion.
+fn plan_paper(units: &str, flags: &[&str]) -> std::process::Output {
+    bin()
+        .args(["plan", "--example", "paper", "--units", units])
+        .args(flags)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn plan_json_matches_the_library() {
-    let out = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--method",
-            "optimal",
-            "--json",
-            "--samples",
-            "5",
-        ])
-        .output()
-        .unwrap();
+    let out = plan_paper("ft", &["--method", "optimal", "--json", "--samples", "5"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("swapped"));
     let v = json(&out.stdout);
@@ -46,32 +41,8 @@ fn plan_json_matches_the_library() {
     assert_eq!(v["trajectory"].as_array().unwrap().len(), 5);
     assert_eq!(v["units"], "Ft");
     // The same case in metres: times and costs unchanged, lengths scaled.
-    let ft = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--method",
-            "spt-open-loop",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    let m = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "m",
-            "--method",
-            "spt-open-loop",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    let ft = plan_paper("ft", &["--method", "spt-open-loop", "--json"]);
+    let m = plan_paper("m", &["--method", "spt-open-loop", "--json"]);
     let (ft, m) = (json(&ft.stdout), json(&m.stdout));
     assert!((ft["cost"].as_f64().unwrap() - m["cost"].as_f64().unwrap()).abs() < 1e-9);
     let (mf, mm) = (
@@ -84,47 +55,18 @@ fn plan_json_matches_the_library() {
 
 #[test]
 fn plan_table_csv_and_table_one() {
-    let out = bin()
-        .args(["plan", "--example", "paper", "--units", "ft"])
-        .output()
-        .unwrap();
+    let out = plan_paper("ft", &[]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("time to intercept") && text.contains("Optimal"),
         "{text}"
     );
-    let out = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--csv",
-            "--samples",
-            "4",
-        ])
-        .output()
-        .unwrap();
+    let out = plan_paper("ft", &["--csv", "--samples", "4"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(text.lines().count(), 5);
     assert!(text.starts_with("time_s,uav_x_ft"));
     // Table I as printed.
-    let out = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--uav-speed",
-            "45",
-            "--carrier-vx",
-            "80",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    let out = plan_paper("ft", &["--uav-speed", "45", "--carrier-vx", "80", "--json"]);
     assert_eq!(out.status.code(), Some(3));
     let v = json(&out.stdout);
     assert_eq!(v["status"], "no_intercept");
@@ -318,34 +260,11 @@ fn server() -> Server {
 #[test]
 fn plan_and_guide_against_a_server() {
     let s = server();
-    let offline = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--method",
-            "spt-closed-loop",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    let online = bin()
-        .args([
-            "plan",
-            "--example",
-            "paper",
-            "--units",
-            "ft",
-            "--method",
-            "spt-closed-loop",
-            "--json",
-            "--server",
-            &s.1,
-        ])
-        .output()
-        .unwrap();
+    let offline = plan_paper("ft", &["--method", "spt-closed-loop", "--json"]);
+    let online = plan_paper(
+        "ft",
+        &["--method", "spt-closed-loop", "--json", "--server", &s.1],
+    );
     assert!(
         online.status.success(),
         "{}",

@@ -269,29 +269,35 @@ fn plans_are_invariant_under_rigid_motions_and_the_mirror() {
 /// optimum, and never below it by more than the capture radius allows.
 /// 200 cases in CI (a tenth of `INTERCEPT_DOMAIN_CASES`); flights over 400 s (speeds nearly
 /// equal) are left to the longer runs.
+/// The domain case of `seed` and its exact optimum, when there is one that takes under 400 s
+/// (longer flights, speeds nearly equal, are flown in the longer runs only).
+fn flyable_optimum(seed: u64) -> Option<(Params, RelativeState, ExactSolution)> {
+    let (p, s) = domain_case(seed);
+    let sol = optimal::solve(&p, &s).ok()?;
+    (sol.time_s <= 400.0).then_some((p, s, sol))
+}
+
+/// A closed-loop flight under `law` at 100 Hz until capture within `radius_m` or `t_max_s`.
+fn fly_at_100_hz(
+    p: &Params,
+    s: &RelativeState,
+    law: &mut dyn intercept_planner::guidance::GuidanceLaw,
+    radius_m: f64,
+    t_max_s: f64,
+) -> intercept_planner::simulation::closed_loop::Run {
+    run(p, s, law, radius_m, 0.01, t_max_s, false)
+}
+
 #[test]
 fn optimal_feedback_at_100_hz_captures_at_the_planned_cost() {
     let n = cases(2000) / 10;
     let failures = over_domain(n, |seed| {
-        let (p, s) = domain_case(seed);
-        let Ok(sol) = optimal::solve(&p, &s) else {
+        let Some((p, s, sol)) = flyable_optimum(seed) else {
             return Ok(());
         };
-        // Long flights (speeds nearly equal) are flown in the longer runs only.
-        if sol.time_s > 400.0 {
-            return Ok(());
-        }
         let radius = 1e-3 * s.range_m();
         let mut law = OptimalFeedback::new(p, radius);
-        let r = run(
-            &p,
-            &s,
-            &mut law,
-            radius,
-            0.01,
-            2.0 * sol.time_s + 10.0,
-            false,
-        );
+        let r = fly_at_100_hz(&p, &s, &mut law, radius, 2.0 * sol.time_s + 10.0);
         if r.end != RunEnd::Captured {
             return Err(format!(
                 "not captured: min range {} (optimum J {})",
@@ -319,13 +325,9 @@ fn proportional_navigation_is_never_cheaper_than_the_optimum() {
     let compared = std::sync::atomic::AtomicU64::new(0);
     let ratios = std::sync::Mutex::new(vec![]);
     let failures = over_domain(n, |seed| {
-        let (p, s) = domain_case(seed);
-        let Ok(sol) = optimal::solve(&p, &s) else {
+        let Some((p, s, sol)) = flyable_optimum(seed) else {
             return Ok(());
         };
-        if sol.time_s > 400.0 {
-            return Ok(());
-        }
         compared.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let radius = 1e-3 * s.range_m();
         let mut law = ProportionalNavigation {
@@ -333,15 +335,7 @@ fn proportional_navigation_is_never_cheaper_than_the_optimum() {
             capture_radius_m: radius,
             navigation_constant: 3.0,
         };
-        let r = run(
-            &p,
-            &s,
-            &mut law,
-            radius,
-            0.01,
-            3.0 * sol.time_s + 10.0,
-            false,
-        );
+        let r = fly_at_100_hz(&p, &s, &mut law, radius, 3.0 * sol.time_s + 10.0);
         if r.end != RunEnd::Captured {
             return Ok(());
         }

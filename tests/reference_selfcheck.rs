@@ -84,6 +84,33 @@ fn random_problem(g: &mut Lcg, hard: bool) -> RefProblem {
     }
 }
 
+/// A case of the brief (claim J = 36.874, t_f = 27.17): a faster carrier 1400 m behind and
+/// 150 m aside, a turn radius 0.14 of the first range; its extremal is an S-turn.
+fn s_turn_ahead_of_a_faster_carrier() -> RefProblem {
+    let r0 = 1400f64.hypot(150.0);
+    world(
+        0.25,
+        85.0,
+        -1400.0,
+        -150.0,
+        105.0,
+        0.0,
+        0.14 * r0,
+        4.0,
+        false,
+    )
+}
+
+/// The problem's (UAV speed, carrier speed, turn radius, beta).
+fn speeds_radius_beta(p: &RefProblem) -> (f64, f64, f64, f64) {
+    (
+        p.uav_speed_mps,
+        p.carrier_speed_mps,
+        p.turn_radius_m,
+        p.beta,
+    )
+}
+
 // ---------------------------------------------------------------------------------------------
 // Closed forms.
 
@@ -155,7 +182,6 @@ fn paper_case_matches_the_notes() {
 #[test]
 fn cases_of_the_brief() {
     // Values computed by this reference (and the claims they were checked against).
-    let r0 = 1400f64.hypot(150.0);
     let cases: [(RefProblem, f64, Option<f64>, &str, i32); 5] = [
         // claim J = 64.642136, t_f = 57.071068 (heading exactly away: both senses tie)
         (
@@ -191,17 +217,7 @@ fn cases_of_the_brief() {
         ),
         // claim J = 36.874, t_f = 27.17
         (
-            world(
-                0.25,
-                85.0,
-                -1400.0,
-                -150.0,
-                105.0,
-                0.0,
-                0.14 * r0,
-                4.0,
-                false,
-            ),
+            s_turn_ahead_of_a_faster_carrier(),
             36.87405785830,
             Some(27.16623452479),
             "s-turn",
@@ -265,12 +281,7 @@ fn no_intercept_and_bad_inputs() {
 /// The heading is carried as D = theta - theta_c: near the collision course D is tiny and
 /// theta itself would lose its digits to round-off.
 fn canonical_backward(p: &RefProblem, e: &RefExtremal, steps: usize) -> [f64; 4] {
-    let (vu, vd, r, beta) = (
-        p.uav_speed_mps,
-        p.carrier_speed_mps,
-        p.turn_radius_m,
-        p.beta,
-    );
+    let (vu, vd, r, beta) = speeds_radius_beta(p);
     let th_c = e.theta_c;
     let m = 1.0 / (vu * e.final_heading_error.cos() - vd * th_c.cos());
     let rate = |s: &[f64; 5]| -> [f64; 5] {
@@ -344,19 +355,8 @@ fn every_type_solves_the_canonical_system() {
 
 #[test]
 fn winning_extremals_solve_the_canonical_system() {
-    let r0 = 1400f64.hypot(150.0);
     let mut cases = vec![
-        world(
-            0.25,
-            85.0,
-            -1400.0,
-            -150.0,
-            105.0,
-            0.0,
-            0.14 * r0,
-            4.0,
-            false,
-        ),
+        s_turn_ahead_of_a_faster_carrier(),
         world(PI / 2.0, 20.0, 100.0, 0.0, 0.0, 0.0, 300.0, 0.5, true),
         world(1.0, 20.0, 600.0, 500.0, 8.0, 3.0, 400.0, 2.0, true),
         world(-2.0, 20.0, 300.0, -700.0, 0.0, 25.0, 150.0, 0.2, true),
@@ -388,12 +388,7 @@ fn winning_extremals_solve_the_canonical_system() {
 /// Cheapest path of the family "turn at a constant rate c, then fly the collision course",
 /// both senses, a grid of rates: a feasible path, so an upper bound on the optimum.
 fn constant_rate_family(p: &RefProblem) -> Option<f64> {
-    let (vu, vd, r, beta) = (
-        p.uav_speed_mps,
-        p.carrier_speed_mps,
-        p.turn_radius_m,
-        p.beta,
-    );
+    let (vu, vd, r, beta) = speeds_radius_beta(p);
     let r0 = p.x0_m.hypot(p.y0_m);
     let cmax = if p.hard_bound { 1.0 } else { 4.0 };
     let mut best: Option<f64> = None;

@@ -6,12 +6,15 @@ use common::guidance_setup as setup;
 use common::server::TestServer;
 use intercept_planner::client;
 use intercept_planner::planner::{self, Method, PlanRequest};
-use intercept_planner::service::pb::{self, guidance_request::Kind, GuidanceRequest};
+use intercept_planner::service::pb::{
+    self, guidance_request::Kind, intercept_planner_client::InterceptPlannerClient, GuidanceRequest,
+};
 use intercept_planner::service::server::ServerConfig;
 use intercept_planner::service::Limits;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
 
 /// Metres in a foot: the paper's case is printed in feet.
 const FT: f64 = intercept_planner::examples::METRES_PER_FOOT;
@@ -21,6 +24,58 @@ use tonic_types::StatusExt;
 
 fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })
+}
+
+/// The default server configuration with these limits.
+fn config_with_limits(limits: Limits) -> ServerConfig {
+    ServerConfig {
+        limits,
+        ..ServerConfig::default()
+    }
+}
+
+/// Sends `setup_msg` on a channel of `capacity` and opens a guidance stream on it: the sender
+/// for the telemetry to come and the server's replies.
+async fn open_guidance(
+    c: &mut InterceptPlannerClient<Channel>,
+    setup_msg: pb::GuidanceSetup,
+    capacity: usize,
+) -> (
+    mpsc::Sender<GuidanceRequest>,
+    tonic::Streaming<pb::GuidanceCommand>,
+) {
+    let (tx, rx) = mpsc::channel(capacity);
+    tx.send(GuidanceRequest {
+        kind: Some(Kind::Setup(setup_msg)),
+    })
+    .await
+    .unwrap();
+    let replies = c
+        .stream_guidance(ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    (tx, replies)
+}
+
+/// The error of a guidance stream whose one message is `kind` (the call must fail).
+async fn refused_guidance(c: &mut InterceptPlannerClient<Channel>, kind: Kind) -> tonic::Status {
+    c.stream_guidance(tokio_stream::iter([GuidanceRequest { kind: Some(kind) }]))
+        .await
+        .unwrap_err()
+}
+
+/// Every sample a simulation streams, to its end.
+async fn simulation_samples(
+    c: &mut InterceptPlannerClient<Channel>,
+    req: pb::SimulateInterceptRequest,
+) -> Vec<Result<pb::SimulationSample, tonic::Status>> {
+    c.simulate_intercept(req)
+        .await
+        .unwrap()
+        .into_inner()
+        .collect()
+        .await
 }
 
 /// The paper's case with Table I's speeds swapped, 11 samples, compared with the optimum.
@@ -156,13 +211,10 @@ async fn bad_input_lists_every_field() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_passed_deadline_is_deadline_exceeded() {
-    let config = ServerConfig {
-        limits: Limits {
-            solve_budget: Duration::from_micros(1),
-            ..Limits::default()
-        },
-        ..ServerConfig::default()
-    };
+    let config = config_with_limits(Limits {
+        solve_budget: Duration::from_micros(1),
+        ..Limits::default()
+    });
     let server = TestServer::start(config).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let e = c
@@ -188,18 +240,7 @@ async fn a_passed_deadline_is_deadline_exceeded() {
 /// command held) and sends the next telemetry, until the server says captured.
 async fn fly_guidance(url: &str, law: pb::Law) -> (Vec<pb::GuidanceCommand>, f64) {
     let mut c = client::connect(url).await.unwrap();
-    let (tx, rx) = mpsc::channel(4);
-    let setup_msg = setup(law, true, 2.0);
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup_msg)),
-    })
-    .await
-    .unwrap();
-    let mut replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
+    let (tx, mut replies) = open_guidance(&mut c, setup(law, true, 2.0), 4).await;
     let (speed, dt) = (15.0, 0.1);
     let (mut x, mut y, mut psi) = (0.0f64, 0.0f64, 2.0f64);
     let (cx0, cy0, cvx) = (400.0, -150.0, 6.0);
@@ -313,23 +354,13 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
         law: 0,
         ..setup_msg
     };
-    let e = c
-        .stream_guidance(tokio_stream::iter([GuidanceRequest {
-            kind: Some(Kind::Setup(bad_setup)),
-        }]))
-        .await
-        .unwrap_err();
+    let e = refused_guidance(&mut c, Kind::Setup(bad_setup)).await;
     assert_eq!(e.code(), Code::InvalidArgument);
     assert_eq!(
         common::violation_fields(&e),
         ["setup.law", "setup.capture_radius_m"]
     );
-    let e = c
-        .stream_guidance(tokio_stream::iter([GuidanceRequest {
-            kind: Some(Kind::Telemetry(good(0.0))),
-        }]))
-        .await
-        .unwrap_err();
+    let e = refused_guidance(&mut c, Kind::Telemetry(good(0.0))).await;
     assert_eq!(e.code(), Code::InvalidArgument);
 }
 
@@ -361,12 +392,7 @@ async fn a_navigation_constant_is_checked_and_only_for_proportional_navigation()
             "only with LAW_PROPORTIONAL_NAVIGATION",
         ),
     ] {
-        let e = c
-            .stream_guidance(tokio_stream::iter([GuidanceRequest {
-                kind: Some(Kind::Setup(setup)),
-            }]))
-            .await
-            .unwrap_err();
+        let e = refused_guidance(&mut c, Kind::Setup(setup)).await;
         assert_eq!(e.code(), Code::InvalidArgument);
         let v = e.get_details_bad_request().unwrap().field_violations;
         assert_eq!(v.len(), 1, "{v:?}");
@@ -382,13 +408,7 @@ async fn a_navigation_constant_is_checked_and_only_for_proportional_navigation()
     assert_eq!(v[0].field, "navigation_constant");
     // And a valid N flies.
     sim.navigation_constant = Some(4.0);
-    let samples: Vec<_> = c
-        .simulate_intercept(sim)
-        .await
-        .unwrap()
-        .into_inner()
-        .collect()
-        .await;
+    let samples = simulation_samples(&mut c, sim).await;
     let last = samples.last().unwrap().as_ref().unwrap();
     assert_eq!(last.end, pb::SimulationEnd::Captured as i32);
 }
@@ -399,13 +419,7 @@ async fn simulate_streams_to_capture_in_both_models() {
     let mut c = client::connect(&server.url).await.unwrap();
     for model in [pb::Model::Kinematic, pb::Model::PointMass] {
         let req = common::simulation_request(model, 2.0, 0.1, false, 0.0);
-        let samples: Vec<_> = c
-            .simulate_intercept(req)
-            .await
-            .unwrap()
-            .into_inner()
-            .collect()
-            .await;
+        let samples = simulation_samples(&mut c, req).await;
         let samples: Vec<pb::SimulationSample> = samples.into_iter().map(Result::unwrap).collect();
         let last = samples.last().unwrap();
         assert_eq!(last.end, pb::SimulationEnd::Captured as i32, "{model:?}");
@@ -474,29 +488,15 @@ async fn health_reflection_and_metrics() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn streams_past_capacity_are_resource_exhausted() {
-    let config = ServerConfig {
-        limits: Limits {
-            max_streams: 1,
-            ..Limits::default()
-        },
-        ..ServerConfig::default()
-    };
+    let config = config_with_limits(Limits {
+        max_streams: 1,
+        ..Limits::default()
+    });
     let server = TestServer::start(config).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
-    let (tx, rx) = mpsc::channel(1);
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup_msg)),
-    })
-    .await
-    .unwrap();
-    let _open = c.stream_guidance(ReceiverStream::new(rx)).await.unwrap();
-    let e = c
-        .stream_guidance(tokio_stream::iter([GuidanceRequest {
-            kind: Some(Kind::Setup(setup_msg)),
-        }]))
-        .await
-        .unwrap_err();
+    let (tx, _open) = open_guidance(&mut c, setup_msg, 1).await;
+    let e = refused_guidance(&mut c, Kind::Setup(setup_msg)).await;
     assert_eq!(e.code(), Code::ResourceExhausted);
     drop(tx);
 }
@@ -506,17 +506,7 @@ async fn shutdown_ends_streams_and_finishes_unary_calls() {
     let mut server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
-    let (tx, rx) = mpsc::channel(1);
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup_msg)),
-    })
-    .await
-    .unwrap();
-    let mut replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
+    let (tx, mut replies) = open_guidance(&mut c, setup_msg, 1).await;
     // Unary calls in flight when the signal comes still complete.
     let mut c2 = c.clone();
     let inflight = tokio::spawn(async move {

@@ -28,22 +28,17 @@ pub struct Args {
 impl Args {
     pub async fn run(self) -> Result<i32, Error> {
         let Self {
-            flight:
-                FlightArgs {
-                    scenario,
-                    law: l,
-                    navigation_constant,
-                },
+            flight,
             server,
             period_s,
             realtime,
             json,
         } = self;
-        let sc = scenario.noted()?;
+        let sc = flight.scenario.noted()?;
         guide(
             &sc,
-            scenario.units,
-            (l, navigation_constant),
+            flight.scenario.units,
+            flight.law_choice(),
             &server,
             period_s,
             realtime,

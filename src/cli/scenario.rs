@@ -154,6 +154,13 @@ pub struct FlightArgs {
     pub navigation_constant: Option<f64>,
 }
 
+impl FlightArgs {
+    /// The law and its navigation constant, as the flights take them.
+    pub fn law_choice(&self) -> (LawKind, Option<f64>) {
+        (self.law, self.navigation_constant)
+    }
+}
+
 /// The capture radius asked for, or 1% of the initial range when none is (a flight must end).
 pub fn capture_radius_or_default(sc: &Scenario) -> f64 {
     if sc.capture_radius_m > 0.0 {

@@ -39,12 +39,7 @@ pub struct Args {
 impl Args {
     pub async fn run(self) -> Result<i32, Error> {
         let Self {
-            flight:
-                FlightArgs {
-                    scenario,
-                    law: l,
-                    navigation_constant,
-                },
+            flight,
             model,
             period_s,
             max_duration_s,
@@ -52,13 +47,13 @@ impl Args {
             json,
             csv,
         } = self;
-        let sc = scenario.noted()?;
-        let u = scenario.units;
+        let sc = flight.scenario.noted()?;
+        let u = flight.scenario.units;
         let capture = capture_radius_or_default(&sc);
         let samples = simulate(
             &sc,
             capture,
-            (l, navigation_constant),
+            flight.law_choice(),
             model,
             period_s,
             max_duration_s,

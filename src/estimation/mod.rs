@@ -454,37 +454,31 @@ mod tests {
     // steps lie in its 95% region. The steps of one run are correlated, so the share wanders
     // more than a binomial's: the tests ask for 90%.
 
-    #[test]
-    fn the_constant_velocity_filter_is_consistent_on_straight_tracks() {
+    /// One model's filter on 50 tracks of its own motion, 200 steps at 10 Hz.
+    fn assert_consistent(motion: Motion, measure_velocity: bool, turn_rate_radps: f64, seed: u64) {
         let (nees, _) = average_nees(
-            only(Motion::ConstantVelocity),
-            |_| Motion::ConstantVelocity,
-            false,
-            0.0,
+            only(motion),
+            |_| motion,
+            measure_velocity,
+            turn_rate_radps,
             50,
             200,
             0.1,
-            1,
+            seed,
         );
         let share = share_within_95(&nees, 50);
-        assert!(share >= 0.9, "{share}: {nees:?}");
+        assert!(share >= 0.9, "{motion:?}: {share}: {nees:?}");
+    }
+
+    #[test]
+    fn the_constant_velocity_filter_is_consistent_on_straight_tracks() {
+        assert_consistent(Motion::ConstantVelocity, false, 0.0, 1);
     }
 
     #[test]
     fn the_turn_filter_is_consistent_on_turning_tracks() {
         // 3 deg/s, velocities measured as well.
-        let (nees, _) = average_nees(
-            only(Motion::ConstantTurn),
-            |_| Motion::ConstantTurn,
-            true,
-            3f64.to_radians(),
-            50,
-            200,
-            0.1,
-            2,
-        );
-        let share = share_within_95(&nees, 50);
-        assert!(share >= 0.9, "{share}: {nees:?}");
+        assert_consistent(Motion::ConstantTurn, true, 3f64.to_radians(), 2);
     }
 
     #[test]

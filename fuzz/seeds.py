@@ -1,7 +1,7 @@
 """Writes the fuzz targets' starting corpus: requests a user would send (the paper case, the
 regression cases of issue 8, every method and law) encoded with stubs generated from proto/.
 
-    python3 fuzz/seeds.py        # needs grpcio-tools (tests/interop/requirements.txt)
+    python3 fuzz/seeds.py        # needs grpcio-tools (pip install grpcio-tools==1.86.0)
 
 libFuzzer grows the corpus from these; `cargo fuzz cmin` keeps it small before a commit.
 """
@@ -56,7 +56,7 @@ for i, c in enumerate(CASES):
             capture_radius_m=5.0, trajectory_samples=16 if method == 3 else 0,
             compare_with_optimal=method == 1)
         write("plan_request", f"case{i}-method{method}", req.SerializeToString())
-    for law in range(1, 4):
+    for law in range(1, 5):
         setup = pb.GuidanceSetup(limits=pb.UavLimits(min_turn_radius_m=c[8]),
                                  control_weight=c[9] or 1.0, hard_control_bound=c[10],
                                  law=law, capture_radius_m=5.0)

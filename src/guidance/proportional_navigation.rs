@@ -34,16 +34,18 @@ pub struct LineOfSight {
     pub closing_speed_mps: f64,
 }
 
+/// From the unit line of sight (`r^2` would underflow at ranges below 1e-154 m and make 0 / 0):
+/// finite wherever the range is not zero.
 pub fn line_of_sight(p: &Params, s: &RelativeState) -> LineOfSight {
-    let (x, y) = (s.x_m, s.y_m);
+    let r = s.range_m();
+    let (ux, uy) = (s.x_m / r, s.y_m / r);
     let (sin_t, cos_t) = s.heading_rad.sin_cos();
     let xd = p.carrier_speed_mps - p.uav_speed_mps * cos_t;
     let yd = -p.uav_speed_mps * sin_t;
-    let r2 = x * x + y * y;
     LineOfSight {
-        angle_rad: y.atan2(x),
-        rate_radps: (x * yd - y * xd) / r2,
-        closing_speed_mps: -(x * xd + y * yd) / r2.sqrt(),
+        angle_rad: s.y_m.atan2(s.x_m),
+        rate_radps: (ux * yd - uy * xd) / r,
+        closing_speed_mps: -(ux * xd + uy * yd),
     }
 }
 
@@ -193,6 +195,19 @@ mod tests {
             heading_rad: 0.0,
         };
         assert_eq!(law(3.0).control(&at), 0.0);
+        // A range whose square underflows, the carrier dead ahead: no turn, not 0 / 0.
+        let tiny = RelativeState {
+            x_m: 1e-200,
+            y_m: 0.0,
+            heading_rad: 0.0,
+        };
+        let mut l = law(3.0);
+        l.capture_radius_m = 1e-300;
+        assert_eq!(l.control(&tiny), 0.0);
+        let cmd = l.command(0.0, &tiny);
+        assert_ne!(cmd.phase, Phase::Captured);
+        assert!(cmd.control.is_finite() && cmd.time_to_go_s.is_finite());
+        assert!(cmd.normal_accel_mps2.is_finite() && cmd.range_m.is_finite());
     }
 
     #[test]

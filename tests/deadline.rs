@@ -1,7 +1,5 @@
 //! The server's own answer to an expired deadline, read with a bare HTTP/2 client (no timer of
-//! its own). Alone in its test binary: the handler's deadline is 2 ms before the client's, and a
-//! request that waits longer than that to reach the handler (a machine busy with other tests)
-//! is answered CANCELLED by tonic's timer, not by the server's code.
+//! its own), on a quiet machine and on one kept busy.
 
 mod common;
 
@@ -36,7 +34,9 @@ async fn bare_unary(
     frame.extend((body.len() as u32).to_be_bytes());
     frame.extend(body);
     let (reply, mut send) = h2.send_request(req, false).unwrap();
-    send.send_data(bytes::Bytes::from(frame), true).unwrap();
+    // The server may answer (and close the stream) before the message is sent: its deadline
+    // can pass on the headers alone.
+    let _ = send.send_data(bytes::Bytes::from(frame), true);
     let reply = reply.await.unwrap();
     let status = |h: &http::HeaderMap| {
         let code = h.get("grpc-status")?.to_str().ok()?.parse().ok()?;
@@ -56,43 +56,73 @@ async fn bare_unary(
     status(&trailers).expect("a grpc-status")
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_server_answers_an_expired_deadline_with_deadline_exceeded() {
-    // Issue 9.8: an expired deadline was CANCELLED 60-80% of the time (tonic's own timer, which
-    // starts when the headers arrive). The handler's deadline is 2 ms before the client's: "2m"
-    // leaves it none (refused at once), "2100u" 0.1 ms, a fifth of the exact plan's half
-    // millisecond (cut short). Only a stall of more than 2 ms between the request's arrival
-    // and the handler's answer lets tonic's timer win; on this machine timers and threads stall
-    // 5 ms or more at about the 99th percentile, so about 1% of answers may still be CANCELLED
-    // "Timeout expired", from tonic (0-4 of each 100 in 8 runs here). The test allows 10 of
-    // 100: at a true rate of 4% more than 10 happen with probability 0.2% (binomial), and the
-    // old behaviour (60-80%) fails at once. Nothing else is allowed: never OK, never another
-    // code. (Should the exact plan ever take under 0.1 ms, "2100u" would answer OK: correct,
-    // and this test would say so.)
-    let server = TestServer::start(ServerConfig::default()).await;
+/// Sends `n` plans with `timeout` and returns how many were answered DEADLINE_EXCEEDED; every
+/// other answer must be the pool's refusal (RESOURCE_EXHAUSTED: the expected wait, behind the
+/// jobs the earlier calls left, passes the deadline). Never CANCELLED, never OK.
+async fn deadline_answers(url: &str, timeout: &str, n: usize) -> usize {
     let path = "/intercept.v1.InterceptPlanner/PlanIntercept";
     let req = common::paper_request(0.3, Method::Optimal, 11);
-    for timeout in ["2m", "2100u"] {
-        let mut by_tonic = 0;
-        for _ in 0..100 {
-            let (code, message) = bare_unary(&server.url, path, &req, timeout).await;
-            if code == Code::Cancelled as u32 && message == "Timeout%20expired" {
-                by_tonic += 1;
-                continue;
-            }
-            assert_eq!(
-                code,
-                Code::DeadlineExceeded as u32,
+    let mut exceeded = 0;
+    for _ in 0..n {
+        let (code, message) = bare_unary(url, path, &req, timeout).await;
+        if code == Code::DeadlineExceeded as u32 {
+            exceeded += 1;
+        } else {
+            assert!(
+                code == Code::ResourceExhausted as u32 && message.contains("too%20many%20solves"),
                 "{timeout}: {code} {message}"
             );
         }
-        assert!(
-            by_tonic <= 10,
-            "{timeout}: {by_tonic} of 100 CANCELLED by tonic's timer"
+    }
+    exceeded
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_server_answers_an_expired_deadline_with_deadline_exceeded() {
+    // Issue 9.8: an expired deadline was CANCELLED 60-80% of the time: tonic's own timer for
+    // `grpc-timeout` starts when the headers arrive and answers CANCELLED, and a handler learns
+    // its deadline only once the message has arrived. The server's deadline layer starts its
+    // timer at the same moment, 2 ms earlier, and tonic polls it first, so whenever the call is
+    // looked at after the deadline, the server's answer is the one sent; a stall of the
+    // machine changes nothing. "2m" leaves the server no time (answered on the headers alone),
+    // "2100u" 0.1 ms, a fifth of the exact plan's half millisecond (cut short). Asserted: no
+    // CANCELLED, no OK, in 100 calls of each, quiet and with two threads spinning on the two
+    // cores. (Should the exact plan ever take under 0.1 ms, "2100u" would answer OK: correct,
+    // and this test would say so.)
+    let server = TestServer::start(ServerConfig::default()).await;
+    for timeout in ["2m", "2100u"] {
+        let exceeded = deadline_answers(&server.url, timeout, 100).await;
+        println!(
+            "{timeout}, quiet: {exceeded} of 100 DEADLINE_EXCEEDED, the rest refused at admission"
         );
-        println!("{timeout}: {by_tonic} of 100 answered CANCELLED by tonic's timer, the rest DEADLINE_EXCEEDED");
+        if timeout == "2m" {
+            assert_eq!(exceeded, 100, "no time left: always DEADLINE_EXCEEDED");
+        }
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let spinners: Vec<_> = (0..2)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    std::hint::spin_loop();
+                }
+            })
+        })
+        .collect();
+    for timeout in ["2m", "2100u"] {
+        let exceeded = deadline_answers(&server.url, timeout, 100).await;
+        println!(
+            "{timeout}, busy: {exceeded} of 100 DEADLINE_EXCEEDED, the rest refused at admission"
+        );
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for s in spinners {
+        s.join().unwrap();
     }
     // The same request without a deadline is answered, so the deadline was the cause.
+    let path = "/intercept.v1.InterceptPlanner/PlanIntercept";
+    let req = common::paper_request(0.3, Method::Optimal, 11);
     let (code, message) = bare_unary(&server.url, path, &req, "10S").await;
     assert_eq!(code, 0, "{message}");
 }

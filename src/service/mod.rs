@@ -3,6 +3,7 @@
 
 pub mod auth;
 pub mod convert;
+pub mod deadline_layer;
 pub mod incoming;
 pub mod metrics;
 pub mod otlp;
@@ -80,30 +81,11 @@ impl Drop for StreamGuard {
     }
 }
 
-/// The `grpc-timeout` header: at most 8 digits and a unit (H M S m u n), per the gRPC spec; a
-/// malformed one is ignored (the server's budget applies).
+/// The `grpc-timeout` header (`deadline_layer::parse_grpc_timeout`).
 fn grpc_timeout<T>(req: &Request<T>) -> Option<Duration> {
     let v = req.metadata().get("grpc-timeout")?.to_str().ok()?;
-    let (num, unit) = v.split_at(v.len().checked_sub(1)?);
-    if num.is_empty() || num.len() > 8 || !num.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    let n: u64 = num.parse().ok()?;
-    Some(match unit {
-        "H" => Duration::from_secs(n * 3600),
-        "M" => Duration::from_secs(n * 60),
-        "S" => Duration::from_secs(n),
-        "m" => Duration::from_millis(n),
-        "u" => Duration::from_micros(n),
-        "n" => Duration::from_nanos(n),
-        _ => return None,
-    })
+    deadline_layer::parse_grpc_timeout(v)
 }
-
-/// tonic answers an expired `grpc-timeout` with CANCELLED from a timer it starts before the
-/// handler runs; the handler's own deadline is set this much earlier so that the answer is
-/// DEADLINE_EXCEEDED, as the gRPC spec has it.
-const DEADLINE_MARGIN: Duration = Duration::from_millis(2);
 
 fn method_label(m: Method) -> &'static str {
     match m {
@@ -146,7 +128,9 @@ impl InterceptService {
         let deadline = grpc_timeout(&req);
         let plan_req = convert::plan_request(req.into_inner())?;
         let (limit, budget) = match deadline {
-            Some(d) if d < self.limits.solve_budget => (d.saturating_sub(DEADLINE_MARGIN), false),
+            Some(d) if d < self.limits.solve_budget => {
+                (d.saturating_sub(deadline_layer::DEADLINE_MARGIN), false)
+            }
             _ => (self.limits.solve_budget, true),
         };
         // The solve runs on the worker pool; past the deadline the caller is answered at once

@@ -223,6 +223,7 @@ pub async fn serve(
     let server = builder
         .layer(super::rpc_layer::RpcLayer::new(metrics.clone()))
         .layer(AuthLayer::new(config.tokens.clone()))
+        .layer(super::deadline_layer::DeadlineLayer)
         .initial_connection_window_size(Some(16 << 20))
         .initial_stream_window_size(Some(1 << 20))
         .max_concurrent_streams(Some(config.max_concurrent_streams))

@@ -123,6 +123,7 @@ fn benches(c: &mut Criterion) {
             law: intercept_planner::guidance::LawKind::SptClosedLoop,
             capture_radius_m: 2.0,
             navigation_constant: None,
+            telemetry: Default::default(),
         },
         model: Model::PointMass(Vehicle::default()),
         sample_period_s: 0.1,

@@ -187,11 +187,13 @@ async fn streams_without_setup_or_gone_silent_are_ended_and_free_their_slot() {
         .await
         .unwrap()
         .into_inner();
-    let end = tokio::time::timeout(Duration::from_secs(3), replies.next())
+    let hold = tokio::time::timeout(Duration::from_secs(3), replies.next())
         .await
         .expect("the idle stream ends")
         .unwrap()
-        .unwrap_err();
+        .unwrap();
+    assert_eq!(hold.phase, pb::Phase::Hold as i32, "{hold:?}");
+    let end = replies.next().await.unwrap().unwrap_err();
     assert_eq!(end.code(), Code::DeadlineExceeded, "{end:?}");
     drop(tx);
     // And the slot is free once more.

@@ -318,6 +318,7 @@ async fn guidance_rejects_bad_telemetry_without_ending_and_bad_setup_ends() {
             time_s: 3.0,
             uav: None,
             carrier: None,
+            actuation_latency_s: None,
         }),
         Kind::Setup(setup_msg),
         Kind::Telemetry(good(4.0)),

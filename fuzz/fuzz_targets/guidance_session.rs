@@ -9,6 +9,7 @@ mod common;
 
 use intercept_planner::dynamics::integrators::with_deadline;
 use intercept_planner::guidance::session::Session;
+use intercept_planner::guidance::timing::{Arrival, DEFAULT_SILENCE_TIMEOUT_S};
 use intercept_planner::service::{convert, pb};
 use libfuzzer_sys::fuzz_target;
 use prost::Message;
@@ -38,7 +39,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(setup) = pb::GuidanceSetup::decode(*first) else {
         return;
     };
-    let Ok(setup) = convert::session_setup(setup) else {
+    let Ok(setup) = convert::session_setup(setup, DEFAULT_SILENCE_TIMEOUT_S) else {
         return;
     };
     let mut session = Session::from_valid(&setup);
@@ -47,12 +48,17 @@ fuzz_target!(|data: &[u8]| {
             continue;
         };
         let reply = match convert::guidance_message(m) {
-            Err(rejection) => rejection,
-            Ok((time_s, uav, carrier)) => {
+            Err(rejection) => *rejection,
+            Ok(t) => {
                 let deadline = Instant::now() + common::SOLVE_BUDGET;
-                match with_deadline(Some(deadline), || session.step(time_s, &uav, &carrier)) {
+                // Arrivals from the message's own numbers: every age, fresh or stale, is drawn.
+                let arrival = Arrival {
+                    stream_s: t.time_s.abs().min(1e12),
+                    unix_s: t.uav.heading_rad,
+                };
+                match with_deadline(Some(deadline), || session.step_telemetry(&t, arrival)) {
                     Ok(c) => convert::world_command(&c),
-                    Err(detail) => convert::rejected(time_s, detail),
+                    Err(detail) => convert::rejected(t.time_s, detail),
                 }
             }
         };

@@ -71,6 +71,7 @@ async fn guide(
         law: crate::service::convert::law_to_pb(l) as i32,
         capture_radius_m: capture,
         navigation_constant,
+        ..Default::default()
     };
     let mut session = GuidanceSession::new(Replicas::new(servers)?, setup);
     let (mut pos, mut psi, speed) = (sc.uav.position_m, sc.uav.heading_rad, sc.uav.speed_mps);
@@ -94,6 +95,7 @@ async fn guide(
                 position_m: vec2(carrier),
                 velocity_mps: vec2(sc.carrier.velocity_mps),
             }),
+            actuation_latency_s: None,
         };
         let cmd = session.command(tel).await?;
         if !json {

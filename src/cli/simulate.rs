@@ -99,6 +99,7 @@ async fn simulate(
                     law: l,
                     capture_radius_m,
                     navigation_constant,
+                    telemetry: Default::default(),
                 },
                 model: m,
                 sample_period_s: period_s,

@@ -13,7 +13,8 @@ use motion::{Covariance, Motion, State};
 use nalgebra::{DMatrix, DVector, Vector2};
 
 /// What the filter assumes; one place for its defaults.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct EstimatorSettings {
     /// Standard deviation of a measured position, per axis, m.
     pub position_sigma_m: f64,
@@ -130,6 +131,24 @@ fn switch_probability(dt_s: f64, mean_sojourn_s: f64) -> f64 {
     -0.5 * (-2.0 * dt_s / mean_sojourn_s).exp_m1()
 }
 
+/// The models' estimates as one: the mixture's mean and covariance (spread of the means
+/// included).
+fn combine(filters: &[Filter; 2], mu: [f64; 2], time_s: f64) -> Estimate {
+    let x: State = (0..2).map(|j| filters[j].x * mu[j]).sum();
+    let p: Covariance = (0..2)
+        .map(|j| {
+            let d = filters[j].x - x;
+            (filters[j].p + d * d.transpose()) * mu[j]
+        })
+        .sum();
+    Estimate {
+        time_s,
+        state: x,
+        covariance: p,
+        mode_probability: mu,
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Filter {
     x: State,
@@ -240,19 +259,28 @@ impl CarrierEstimator {
 
     /// The combined estimate at the last measurement.
     pub fn estimate(&self) -> Estimate {
-        let x: State = (0..2).map(|j| self.filters[j].x * self.mu[j]).sum();
-        let p: Covariance = (0..2)
-            .map(|j| {
-                let d = self.filters[j].x - x;
-                (self.filters[j].p + d * d.transpose()) * self.mu[j]
-            })
-            .sum();
-        Estimate {
-            time_s: self.time_s.unwrap_or(0.0),
-            state: x,
-            covariance: p,
-            mode_probability: self.mu,
+        combine(&self.filters, self.mu, self.time_s.unwrap_or(0.0))
+    }
+
+    /// The combined estimate predicted to `time_s` (at or after the last measurement): each
+    /// model's filter predicted without a measurement, mixed by the current probabilities (over
+    /// an actuation latency of a fraction of a second the chance of a switch, `dt / tau`, is
+    /// left out).
+    pub fn predicted(&self, time_s: f64) -> Estimate {
+        let now = self.estimate();
+        let dt = time_s - now.time_s;
+        if self.time_s.is_none() || dt <= 0.0 {
+            return now;
         }
+        let s = &self.settings;
+        let mut filters = self.filters;
+        for (f, motion) in filters.iter_mut().zip(MODELS) {
+            let jac = motion.jacobian(&f.x, dt);
+            f.p = jac * f.p * jac.transpose()
+                + motion.process_noise(dt, s.accel_psd, s.turn_rate_psd);
+            f.x = motion.predict(&f.x, dt);
+        }
+        combine(&filters, self.mu, time_s)
     }
 
     fn start(&mut self, m: &Measurement) {

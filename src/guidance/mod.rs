@@ -5,6 +5,7 @@
 mod laws;
 pub mod proportional_navigation;
 pub mod session;
+pub mod timing;
 
 pub use laws::{OptimalFeedback, SptClosedLoop, SptOpenLoop};
 pub use proportional_navigation::ProportionalNavigation;
@@ -21,6 +22,9 @@ pub enum Phase {
     OnCourse,
     Captured,
     NoIntercept,
+    /// Wings level on the present heading (`c = 0`): the telemetry was too old to act on, or
+    /// the stream fell silent. The command's detail says which.
+    Hold,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -2,7 +2,9 @@
 //! is rejected with a reason and never ends the session.
 
 use super::proportional_navigation::{DEFAULT_NAVIGATION_CONSTANT, NAVIGATION_CONSTANT_RANGE};
-use super::{make_law, Command, GuidanceLaw, LawKind};
+use super::timing::{self, AgeMeter, Arrival, TelemetrySettings};
+use super::{make_law, Command, GuidanceLaw, LawKind, Phase};
+use crate::estimation::{CarrierEstimator, Estimate, Measurement};
 use crate::frames::{CarrierState, RelativeFrame, UavState};
 use crate::problem::{
     check_carrier, check_settings, check_uav, settings_params, InvalidInput, Params, Violations,
@@ -18,6 +20,9 @@ pub struct SessionSetup {
     /// Proportional navigation's `N`: only with that law; none means
     /// `DEFAULT_NAVIGATION_CONSTANT`.
     pub navigation_constant: Option<f64>,
+    /// Latency, age limits and the carrier's estimation (`timing`).
+    #[serde(default)]
+    pub telemetry: TelemetrySettings,
 }
 
 impl SessionSetup {
@@ -50,6 +55,7 @@ impl SessionSetup {
                 );
             }
         }
+        self.telemetry.check(&mut v, "setup.");
         let mut warnings = Vec::new();
         if v.is_empty() {
             settings_params(
@@ -104,11 +110,35 @@ pub enum Rejection {
     TimeBackwards { time_s: f64, last_s: f64 },
 }
 
+/// One telemetry message, as the session reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    /// Measurement time, s, on the setup's clock.
+    pub time_s: f64,
+    pub uav: UavState,
+    pub carrier: CarrierState,
+    /// Whether the carrier's velocity was measured (with estimation, an unmeasured one is
+    /// estimated; without, it is the carrier's velocity as sent, at rest when unset).
+    pub carrier_velocity_measured: bool,
+    /// This message's actuation latency, s, in place of the setup's.
+    pub actuation_latency_s: Option<f64>,
+}
+
 /// A command in the world frame, with the telemetry time echoed.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct WorldCommand {
     pub time_s: f64,
     pub command: Command,
+    /// When the command acts (the measurement time plus the actuation latency): the law was
+    /// evaluated on both vehicles predicted to then.
+    pub valid_from_s: f64,
+    /// When it stops standing (`TelemetrySettings::valid_until_s`); a vehicle without a newer
+    /// command by then holds.
+    pub valid_until_s: f64,
+    /// How old the telemetry was when it arrived (`timing::TelemetryClock`), s.
+    pub telemetry_age_s: f64,
+    /// The carrier's estimate at `valid_from_s`, with estimation.
+    pub carrier_estimate: Option<Estimate>,
 }
 
 pub struct Session {
@@ -116,6 +146,13 @@ pub struct Session {
     law: Option<(Params, Box<dyn GuidanceLaw>)>,
     start_time_s: f64,
     last_time_s: Option<f64>,
+    ages: AgeMeter,
+    estimator: Option<CarrierEstimator>,
+    /// The control the UAV flies until the next command acts: the last command's (a hold's is
+    /// zero), straight before the first.
+    control_in_force: f64,
+    /// The last fresh telemetry, and its arrival on the stream clock.
+    last_fresh: Option<(Telemetry, f64)>,
 }
 
 impl Session {
@@ -131,6 +168,14 @@ impl Session {
             law: None,
             start_time_s: 0.0,
             last_time_s: None,
+            ages: AgeMeter::default(),
+            estimator: valid
+                .setup
+                .telemetry
+                .carrier_estimation
+                .map(CarrierEstimator::new),
+            control_in_force: 0.0,
+            last_fresh: None,
         }
     }
 
@@ -147,23 +192,110 @@ impl Session {
         }
     }
 
-    /// One telemetry message. `Err` is a rejection: the message was not used; why.
+    /// One telemetry message that arrives as it is measured, the carrier's velocity measured
+    /// (a simulation's telemetry). `Err` is a rejection: the message was not used; why.
     pub fn step(
         &mut self,
         time_s: f64,
         uav: &UavState,
         carrier: &CarrierState,
     ) -> Result<WorldCommand, Rejection> {
+        let t = Telemetry {
+            time_s,
+            uav: *uav,
+            carrier: *carrier,
+            carrier_velocity_measured: true,
+            actuation_latency_s: None,
+        };
+        self.step_telemetry(&t, Arrival::at_measurement(time_s))
+    }
+
+    /// One telemetry message that arrived at `arrival`. Telemetry older than the setup's limit
+    /// gets a hold command (the session goes on). `Err` is a rejection: the message was not
+    /// used; why.
+    pub fn step_telemetry(
+        &mut self,
+        t: &Telemetry,
+        arrival: Arrival,
+    ) -> Result<WorldCommand, Rejection> {
         let mut v = Violations::default();
-        v.finite("telemetry.time_s", time_s);
-        check_uav(&mut v, "telemetry.uav", uav);
-        check_carrier(&mut v, "telemetry.carrier", carrier);
+        v.finite("telemetry.time_s", t.time_s);
+        check_uav(&mut v, "telemetry.uav", &t.uav);
+        check_carrier(&mut v, "telemetry.carrier", &t.carrier);
+        let ts = self.setup.telemetry;
+        let latency_s = t.actuation_latency_s.unwrap_or(ts.actuation_latency_s);
+        if let Some(l) = t.actuation_latency_s {
+            timing::check_latency(&mut v, "telemetry.actuation_latency_s", l);
+            if ts.max_age_s.is_some_and(|a| l >= a) {
+                v.add(
+                    "telemetry.actuation_latency_s",
+                    "must be below setup.max_telemetry_age_s",
+                );
+            }
+        }
         v.into_result(()).map_err(Rejection::Invalid)?;
+        let time_s = t.time_s;
         if let Some(last_s) = self.last_time_s {
             if time_s < last_s {
                 return Err(Rejection::TimeBackwards { time_s, last_s });
             }
         }
+        let age_s = self.ages.age_s(ts.clock, time_s, arrival);
+        if let Some(max_s) = ts.max_age_s.filter(|&a| age_s > a) {
+            let detail = format!(
+                "telemetry {age_s:.3} s old, above max_telemetry_age_s ({max_s} s): hold; not used"
+            );
+            return Ok(self.hold(time_s, &t.uav, &t.carrier, age_s, detail));
+        }
+        self.last_time_s = Some(time_s);
+        self.last_fresh = Some((*t, arrival.stream_s));
+        let acts_s = time_s + latency_s;
+        // The carrier at the moment the command acts: estimated, or as measured, on its line.
+        let (carrier, carrier_estimate) = match &mut self.estimator {
+            Some(f) => {
+                let m = Measurement {
+                    time_s,
+                    position_m: t.carrier.position_m,
+                    velocity_mps: t
+                        .carrier_velocity_measured
+                        .then_some(t.carrier.velocity_mps),
+                };
+                // Finite and ordered (checked above): the filter takes it.
+                if f.update(&m).is_err() {
+                    return Err(Rejection::TimeBackwards {
+                        time_s,
+                        last_s: f.estimate().time_s,
+                    });
+                }
+                let e = f.predicted(acts_s);
+                let c = CarrierState {
+                    position_m: e.position_m(),
+                    velocity_mps: e.velocity_mps(),
+                };
+                (c, Some(e))
+            }
+            None => (timing::predict_carrier(&t.carrier, latency_s), None),
+        };
+        let uav = timing::predict_uav(
+            &t.uav,
+            self.control_in_force,
+            self.setup.min_turn_radius_m,
+            latency_s,
+        );
+        let command = self.command_at(acts_s, &uav, &carrier);
+        self.control_in_force = command.control;
+        Ok(WorldCommand {
+            time_s,
+            command,
+            valid_from_s: acts_s,
+            valid_until_s: ts.valid_until_s(time_s),
+            telemetry_age_s: age_s,
+            carrier_estimate,
+        })
+    }
+
+    /// The law's command from the vehicles at `time_s` (world frame).
+    fn command_at(&mut self, time_s: f64, uav: &UavState, carrier: &CarrierState) -> Command {
         // What the settings decided on the client's behalf was said once, at the setup.
         let mut ignored = Vec::new();
         let s = &self.setup;
@@ -195,13 +327,83 @@ impl Session {
             self.law = Some((params, law));
             self.start_time_s = time_s;
         }
-        self.last_time_s = Some(time_s);
         let (_, law) = self.law.as_mut().expect("built above");
         let mut command = law.command(time_s - self.start_time_s, &rel);
         command.commanded_heading_rad = frame.heading_to_world(command.commanded_heading_rad);
-        Ok(WorldCommand { time_s, command })
+        command
+    }
+
+    /// A hold command: wings level on the present heading (`c = 0`), at once, standing until
+    /// the stream would end for silence.
+    fn hold(
+        &mut self,
+        time_s: f64,
+        uav: &UavState,
+        carrier: &CarrierState,
+        age_s: f64,
+        detail: String,
+    ) -> WorldCommand {
+        self.control_in_force = 0.0;
+        let ts = self.setup.telemetry;
+        let fresh_s = self.last_fresh.map_or(time_s, |(t, _)| t.time_s);
+        WorldCommand {
+            time_s,
+            command: Command {
+                control: 0.0,
+                turn_rate_radps: 0.0,
+                commanded_heading_rad: uav.heading_rad,
+                normal_accel_mps2: 0.0,
+                time_to_go_s: 0.0,
+                range_m: (carrier.position_m - uav.position_m).norm(),
+                phase: Phase::Hold,
+                detail: Some(detail),
+            },
+            valid_from_s: time_s,
+            valid_until_s: (fresh_s + ts.silence_timeout_s).max(time_s),
+            telemetry_age_s: age_s,
+            carrier_estimate: None,
+        }
+    }
+
+    /// When, on the stream clock, the session ends for want of fresh telemetry (counted from
+    /// the stream's start, `opened_s`, until the first).
+    pub fn silence_deadline_s(&self, opened_s: f64) -> f64 {
+        self.last_fresh.map_or(opened_s, |(_, at)| at) + self.setup.telemetry.silence_timeout_s
+    }
+
+    /// The session's last command, sent when it ends for silence at `now_s` on the stream
+    /// clock: a hold from the last fresh telemetry's state, timed on the client's clock.
+    pub fn silence_hold(&mut self, now_s: f64) -> WorldCommand {
+        let timeout = self.setup.telemetry.silence_timeout_s;
+        let detail = format!(
+            "no fresh telemetry for {timeout} s (silence_timeout_s): hold; the session has ended"
+        );
+        let (t, at) = self.last_fresh.unwrap_or((
+            Telemetry {
+                time_s: 0.0,
+                uav: UavState {
+                    position_m: nalgebra::Vector2::zeros(),
+                    heading_rad: 0.0,
+                    speed_mps: 0.0,
+                },
+                carrier: CarrierState {
+                    position_m: nalgebra::Vector2::zeros(),
+                    velocity_mps: nalgebra::Vector2::zeros(),
+                },
+                carrier_velocity_measured: false,
+                actuation_latency_s: None,
+            },
+            now_s - timeout,
+        ));
+        let time_s = t.time_s + (now_s - at);
+        let mut hold = self.hold(time_s, &t.uav, &t.carrier, now_s - at, detail);
+        hold.valid_until_s = time_s;
+        hold
     }
 }
+
+#[cfg(test)]
+mod timing_tests;
 
 #[cfg(test)]
 mod tests {
@@ -217,6 +419,7 @@ mod tests {
             law,
             capture_radius_m: 5.0,
             navigation_constant: None,
+            telemetry: TelemetrySettings::default(),
         }
     }
 

@@ -3,8 +3,10 @@
 
 use super::pb;
 use crate::dynamics::point_mass::Vehicle;
+use crate::estimation::{Estimate, EstimatorSettings};
 use crate::frames::{CarrierState, UavState};
-use crate::guidance::session::{SessionSetup, ValidSetup, WorldCommand};
+use crate::guidance::session::{SessionSetup, Telemetry, ValidSetup, WorldCommand};
+use crate::guidance::timing::{TelemetryClock, TelemetrySettings};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, Plan, PlanRequest, Sample, ValidPlanRequest};
@@ -56,18 +58,37 @@ impl Reader {
         }
     }
 
+    /// An unset velocity is at rest (the proto's rule).
     pub fn carrier(&mut self, field: &str, c: Option<pb::CarrierState>) -> CarrierState {
+        self.carrier_measured(field, c).0
+    }
+
+    /// The carrier, and whether its velocity was sent (a guidance session with estimation
+    /// estimates an unsent one).
+    fn carrier_measured(
+        &mut self,
+        field: &str,
+        c: Option<pb::CarrierState>,
+    ) -> (CarrierState, bool) {
         match c {
-            Some(c) => CarrierState {
-                position_m: self.vec2(field, "position_m", c.position_m),
-                velocity_mps: self.vec2(field, "velocity_mps", c.velocity_mps),
-            },
+            Some(c) => {
+                let measured = c.velocity_mps.is_some();
+                let v = c
+                    .velocity_mps
+                    .map_or(Vector2::zeros(), |v| Vector2::new(v.x, v.y));
+                let state = CarrierState {
+                    position_m: self.vec2(field, "position_m", c.position_m),
+                    velocity_mps: v,
+                };
+                (state, measured)
+            }
             None => {
                 self.missing(field);
-                CarrierState {
+                let state = CarrierState {
                     position_m: Vector2::new(1.0, 0.0),
                     velocity_mps: Vector2::zeros(),
-                }
+                };
+                (state, false)
             }
         }
     }
@@ -261,9 +282,45 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
     }
 }
 
-/// The setup read and validated once: a session trusts what this returns.
-pub fn session_setup(s: pb::GuidanceSetup) -> Result<ValidSetup, InvalidInput> {
+/// The setup read and validated once: a session trusts what this returns. `idle_timeout_s` is
+/// the server's `--idle-timeout-s`: a setup's silence timeout is at most that, and that when
+/// unset.
+pub fn session_setup(
+    s: pb::GuidanceSetup,
+    idle_timeout_s: f64,
+) -> Result<ValidSetup, InvalidInput> {
     let mut r = Reader::default();
+    if let Some(t) = s.silence_timeout_s.filter(|&t| t > idle_timeout_s) {
+        r.0.push(FieldViolation {
+            field: "setup.silence_timeout_s".into(),
+            rule: format!(
+                "must be at most the server's idle timeout, {idle_timeout_s} s (got {t})"
+            ),
+        });
+    }
+    let clock = match pb::TelemetryClock::try_from(s.telemetry_clock) {
+        Ok(pb::TelemetryClock::Stream) => TelemetryClock::Stream,
+        Ok(pb::TelemetryClock::Unix) => TelemetryClock::Unix,
+        Err(_) => {
+            r.0.push(FieldViolation {
+                field: "setup.telemetry_clock".into(),
+                rule: format!("unknown value {}", s.telemetry_clock),
+            });
+            TelemetryClock::Stream
+        }
+    };
+    let carrier_estimation = s.carrier_estimation.map(|e| {
+        let d = EstimatorSettings::default();
+        EstimatorSettings {
+            position_sigma_m: e.position_sigma_m.unwrap_or(d.position_sigma_m),
+            velocity_sigma_mps: e.velocity_sigma_mps.unwrap_or(d.velocity_sigma_mps),
+            accel_psd: e.accel_psd.unwrap_or(d.accel_psd),
+            turn_rate_psd: e.turn_rate_psd.unwrap_or(d.turn_rate_psd),
+            mean_sojourn_s: e.mean_sojourn_s.unwrap_or(d.mean_sojourn_s),
+            ..d
+        }
+    });
+    let defaults = TelemetrySettings::default();
     let setup = SessionSetup {
         min_turn_radius_m: r.turn_radius("setup.limits", s.limits),
         control_weight: s.control_weight,
@@ -271,36 +328,50 @@ pub fn session_setup(s: pb::GuidanceSetup) -> Result<ValidSetup, InvalidInput> {
         law: r.law("setup.law", s.law),
         capture_radius_m: s.capture_radius_m,
         navigation_constant: s.navigation_constant,
+        telemetry: TelemetrySettings {
+            actuation_latency_s: s
+                .actuation_latency_s
+                .unwrap_or(defaults.actuation_latency_s),
+            max_age_s: s.max_telemetry_age_s,
+            silence_timeout_s: s.silence_timeout_s.unwrap_or(idle_timeout_s),
+            clock,
+            carrier_estimation,
+        },
     };
     r.finish(setup.validated())
 }
 
 /// Telemetry, or the violations that make it unusable (as one line of text for the reply).
-pub fn telemetry(t: pb::Telemetry) -> Result<(f64, UavState, CarrierState), String> {
+pub fn telemetry(t: pb::Telemetry) -> Result<Telemetry, String> {
     let mut r = Reader::default();
     let mut v = Violations::default();
     v.finite("telemetry.time_s", t.time_s);
     let uav = r.uav("telemetry.uav", t.uav);
-    let carrier = r.carrier("telemetry.carrier", t.carrier);
+    let (carrier, carrier_velocity_measured) = r.carrier_measured("telemetry.carrier", t.carrier);
     r.finish(v.into_result(())).map_err(|e| e.to_string())?;
-    Ok((t.time_s, uav, carrier))
+    Ok(Telemetry {
+        time_s: t.time_s,
+        uav,
+        carrier,
+        carrier_velocity_measured,
+        actuation_latency_s: t.actuation_latency_s,
+    })
 }
 
 /// A guidance message after the setup: the telemetry to step the session with, or the reply
 /// that rejects the message (telemetry that is unusable, a second setup, no kind).
-pub fn guidance_message(
-    m: pb::GuidanceRequest,
-) -> Result<(f64, UavState, CarrierState), pb::GuidanceCommand> {
+pub fn guidance_message(m: pb::GuidanceRequest) -> Result<Telemetry, Box<pb::GuidanceCommand>> {
+    let reject = |time_s, detail: &dyn std::fmt::Display| Box::new(rejected(time_s, detail));
     match m.kind {
         Some(pb::guidance_request::Kind::Telemetry(t)) => {
             let time_s = t.time_s;
-            telemetry(t).map_err(|detail| rejected(time_s, detail))
+            telemetry(t).map_err(|detail| reject(time_s, &detail))
         }
-        Some(pb::guidance_request::Kind::Setup(_)) => Err(rejected(
+        Some(pb::guidance_request::Kind::Setup(_)) => Err(reject(
             0.0,
-            "setup: already received; a session has one setup",
+            &"setup: already received; a session has one setup",
         )),
-        None => Err(rejected(0.0, "kind: is required")),
+        None => Err(reject(0.0, &"kind: is required")),
     }
 }
 
@@ -310,6 +381,7 @@ fn phase(p: Phase) -> pb::Phase {
         Phase::OnCourse => pb::Phase::OnCourse,
         Phase::Captured => pb::Phase::Captured,
         Phase::NoIntercept => pb::Phase::NoIntercept,
+        Phase::Hold => pb::Phase::Hold,
     }
 }
 
@@ -326,11 +398,32 @@ pub fn command(time_s: f64, c: &Command) -> pb::GuidanceCommand {
         range_m: c.range_m,
         phase: phase(c.phase) as i32,
         detail: c.detail.clone().unwrap_or_default(),
+        ..Default::default()
     }
 }
 
 pub fn world_command(c: &WorldCommand) -> pb::GuidanceCommand {
-    command(c.time_s, &c.command)
+    pb::GuidanceCommand {
+        valid_from_s: c.valid_from_s,
+        valid_until_s: c.valid_until_s,
+        telemetry_age_s: c.telemetry_age_s,
+        carrier_estimate: c.carrier_estimate.as_ref().map(carrier_estimate),
+        ..command(c.time_s, &c.command)
+    }
+}
+
+fn carrier_estimate(e: &Estimate) -> pb::CarrierEstimate {
+    let p = &e.covariance;
+    let sigma = |i: usize, j: usize| vec2(Vector2::new(p[(i, i)].sqrt(), p[(j, j)].sqrt()));
+    pb::CarrierEstimate {
+        position_m: vec2(e.position_m()),
+        velocity_mps: vec2(e.velocity_mps()),
+        turn_rate_radps: e.turn_rate_radps(),
+        position_sigma_m: sigma(0, 1),
+        velocity_sigma_mps: sigma(2, 3),
+        position_covariance_m2: vec![p[(0, 0)], p[(0, 1)], p[(1, 1)]],
+        straight_probability: e.mode_probability[0],
+    }
 }
 
 /// A rejection echoes the telemetry's time, or 0 when that time is itself what is wrong (NaN or
@@ -370,6 +463,7 @@ pub fn simulation_request(
             law: r.law("law", req.law),
             capture_radius_m: req.capture_radius_m,
             navigation_constant: req.navigation_constant,
+            telemetry: TelemetrySettings::default(),
         },
         model,
         sample_period_s: req.sample_period_s,

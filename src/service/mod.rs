@@ -21,6 +21,7 @@ pub mod pb {
 }
 
 use crate::guidance::session::Session;
+use crate::guidance::timing::Arrival;
 use crate::guidance::LawKind;
 use crate::planner::{self, Method};
 use crate::simulation::scenario::Simulation;
@@ -212,6 +213,7 @@ impl InterceptService {
         req: Request<Streaming<GuidanceRequest>>,
     ) -> Result<Response<BoxStream<GuidanceCommand>>, Status> {
         let guard = self.open_stream()?;
+        let opened = tokio::time::Instant::now();
         let mut inbound = req.into_inner();
         let setup_timeout = self.limits.setup_timeout;
         let first = tokio::time::timeout(setup_timeout, inbound.message())
@@ -222,9 +224,10 @@ impl InterceptService {
                     setup_timeout.as_secs_f64()
                 ))
             })??;
+        let idle_s = self.limits.idle_timeout.as_secs_f64();
         let setup = match first.and_then(|m| m.kind) {
             Some(guidance_request::Kind::Setup(s)) => {
-                convert::session_setup(s).map_err(ServiceError::Invalid)?
+                convert::session_setup(s, idle_s).map_err(ServiceError::Invalid)?
             }
             _ => {
                 let e = crate::problem::InvalidInput {
@@ -249,27 +252,36 @@ impl InterceptService {
         let (tx, rx) = mpsc::channel(64);
         let mut shutdown = self.shutdown.clone();
         let metrics = self.metrics.clone();
-        let (pool, budget, idle) = (
-            self.pool.clone(),
-            self.limits.solve_budget,
-            self.limits.idle_timeout,
-        );
+        let (pool, budget) = (self.pool.clone(), self.limits.solve_budget);
+        // The stream clock: seconds since the stream opened, on the server's monotonic clock.
+        let stream_s = move || opened.elapsed().as_secs_f64();
         tokio::spawn(async move {
             let _guard = guard;
             loop {
+                // Silence counts from the last fresh telemetry (from the setup until the first).
+                let deadline_s = session
+                    .lock()
+                    .expect("a guidance step does not panic")
+                    .silence_deadline_s(0.0);
+                let deadline = opened + Duration::from_secs_f64(deadline_s);
                 let msg = tokio::select! {
                     _ = async { shutdown.wait_for(|s| *s).await.is_ok() } => {
                         let _ = tx.send(Err(ServiceError::ShuttingDown.into())).await;
                         return;
                     }
-                    m = tokio::time::timeout(idle, inbound.message()) => match m {
+                    m = tokio::time::timeout_at(deadline, inbound.message()) => match m {
                         Ok(m) => m,
                         Err(_) => {
-                            let e = ServiceError::StreamTimeout(format!(
-                                "no message for {} s: the session has ended",
-                                idle.as_secs_f64()
-                            ));
-                            let _ = tx.send(Err(e.into())).await;
+                            let hold = session
+                                .lock()
+                                .expect("a guidance step does not panic")
+                                .silence_hold(stream_s());
+                            metrics.guidance_commands.inc();
+                            let detail = hold.command.detail.clone().unwrap_or_default();
+                            if tx.send(Ok(convert::world_command(&hold))).await.is_ok() {
+                                let e = ServiceError::StreamTimeout(detail);
+                                let _ = tx.send(Err(e.into())).await;
+                            }
                             return;
                         }
                     },
@@ -278,16 +290,23 @@ impl InterceptService {
                     Ok(Some(m)) => m,
                     Ok(None) | Err(_) => return,
                 };
+                let arrival = Arrival {
+                    stream_s: stream_s(),
+                    unix_s: std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0.0, |d| d.as_secs_f64()),
+                };
                 let reply = match convert::guidance_message(msg) {
-                    Err(rejection) => rejection,
-                    Ok((time_s, uav, carrier)) => {
+                    Err(rejection) => *rejection,
+                    Ok(telemetry) => {
+                        let time_s = telemetry.time_s;
                         let step = {
                             let session = session.clone();
                             move || {
                                 session
                                     .lock()
                                     .expect("a guidance step does not panic")
-                                    .step(time_s, &uav, &carrier)
+                                    .step_telemetry(&telemetry, arrival)
                             }
                         };
                         let r = if heavy {

@@ -66,7 +66,9 @@ impl Default for ServerConfig {
                 max_streams: 20_000,
                 solve_budget: Duration::from_secs(10),
                 setup_timeout: Duration::from_secs(10),
-                idle_timeout: Duration::from_secs(60),
+                idle_timeout: Duration::from_secs_f64(
+                    crate::guidance::timing::DEFAULT_SILENCE_TIMEOUT_S,
+                ),
                 max_realtime: Duration::from_secs(3600),
             },
             max_message_bytes: 16 << 20,

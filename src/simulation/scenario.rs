@@ -360,6 +360,7 @@ mod tests {
                 law,
                 capture_radius_m: 2.0,
                 navigation_constant: None,
+                telemetry: Default::default(),
             },
             model,
             sample_period_s: 0.1,

@@ -25,7 +25,7 @@ pub fn guidance_setup(law: pb::Law, hard: bool, capture_radius_m: f64) -> pb::Gu
         hard_control_bound: hard,
         law: law as i32,
         capture_radius_m,
-        navigation_constant: None,
+        ..Default::default()
     }
 }
 
@@ -85,6 +85,7 @@ pub fn telemetry(
             position_m: v(carrier_m),
             velocity_mps: v(carrier_mps),
         }),
+        actuation_latency_s: None,
     }
 }
 

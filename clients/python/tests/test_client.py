@@ -141,6 +141,23 @@ class PlainServer(unittest.TestCase):
             self.assertAlmostEqual(c.control, -math.sqrt(3.0) * math.sin(0.5), delta=1e-12)
         self.assertAlmostEqual(commands[0].time_to_go_s, 30.0, delta=1e-12)
 
+    def test_commands_say_when_they_act_and_stale_telemetry_gets_a_hold(self):
+        # Latency 0.2 s and an age limit of 1 s on the Unix clock: a message measured 5 s ago is
+        # held; a fresh one acts 0.2 s after its measurement and stands until 1 s after it.
+        setup = guidance_setup(min_turn_radius_m=40, control_weight=1, law=pb.LAW_SPT_CLOSED_LOOP, hard_bound=True,
+                               capture_radius_m=1, actuation_latency_s=0.2, max_telemetry_age_s=1.0, unix_clock=True,
+                               carrier_estimation=pb.CarrierEstimation(position_sigma_m=2.0))
+        now = time.time()
+        msgs = [telemetry(now - 5.0, Uav(0, 0, 1.0, 15), Carrier(300, 0, vx_mps=5)),
+                telemetry(now, Uav(0, 0, 1.0, 15), Carrier(300, 0), carrier_velocity_measured=False)]
+        held, fresh = list(self.client.guidance(setup, msgs, timeout_s=10))
+        self.assertEqual(held.phase, pb.PHASE_HOLD)
+        self.assertIn("max_telemetry_age_s", held.detail)
+        self.assertEqual(fresh.phase, pb.PHASE_ALIGNING)
+        self.assertAlmostEqual(fresh.valid_from_s, now + 0.2, delta=1e-6)
+        self.assertAlmostEqual(fresh.valid_until_s, now + 1.0, delta=1e-6)
+        self.assertTrue(fresh.HasField("carrier_estimate"))
+
     def test_proportional_navigation_turns_at_n_times_the_line_of_sight_rate(self):
         # Carrier 300 m dead ahead at 5 m/s, UAV heading 1 rad at 15 m/s: the line of sight turns
         # at (x y' - y x') / r^2 with x' = 5 - 15 cos 1, y' = -15 sin 1; N = 4, and c is the turn

@@ -169,7 +169,7 @@ async fn streams(url: &str, n: usize, connections: usize, seconds: f64, pid: u32
                 hard_control_bound: true,
                 law: pb::Law::SptClosedLoop as i32,
                 capture_radius_m: 1.0,
-                navigation_constant: None,
+                ..Default::default()
             };
             tx.send(GuidanceRequest {
                 kind: Some(Kind::Setup(setup)),
@@ -204,6 +204,7 @@ async fn streams(url: &str, n: usize, connections: usize, seconds: f64, pid: u32
                         position_m: v(3000.0, 0.0),
                         velocity_mps: v(5.0, 0.0),
                     }),
+                    actuation_latency_s: None,
                 };
                 // The real send time is stamped, not the tick's nominal one.
                 let sent = Instant::now();

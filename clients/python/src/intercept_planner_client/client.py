@@ -51,18 +51,38 @@ class Carrier:
 
 def guidance_setup(*, min_turn_radius_m: float, control_weight: float, law: int = pb.LAW_OPTIMAL_FEEDBACK,
                    hard_bound: bool = False, capture_radius_m: float = 0.0,
-                   navigation_constant: Optional[float] = None) -> pb.GuidanceSetup:
+                   navigation_constant: Optional[float] = None,
+                   actuation_latency_s: Optional[float] = None,
+                   max_telemetry_age_s: Optional[float] = None,
+                   silence_timeout_s: Optional[float] = None,
+                   unix_clock: bool = False,
+                   carrier_estimation: Optional[pb.CarrierEstimation] = None) -> pb.GuidanceSetup:
     """A guidance stream's setup (the proto's defaults where not given; `navigation_constant`
-    only with LAW_PROPORTIONAL_NAVIGATION)."""
+    only with LAW_PROPORTIONAL_NAVIGATION; `unix_clock`: telemetry times are Unix seconds on a
+    clock shared with the server, and ages are judged on it)."""
     setup = pb.GuidanceSetup(limits=pb.UavLimits(min_turn_radius_m=min_turn_radius_m), control_weight=control_weight,
                              hard_control_bound=hard_bound, law=law, capture_radius_m=capture_radius_m)
-    if navigation_constant is not None:
-        setup.navigation_constant = navigation_constant
+    for name, value in [("navigation_constant", navigation_constant), ("actuation_latency_s", actuation_latency_s),
+                        ("max_telemetry_age_s", max_telemetry_age_s), ("silence_timeout_s", silence_timeout_s)]:
+        if value is not None:
+            setattr(setup, name, value)
+    if unix_clock:
+        setup.telemetry_clock = pb.TELEMETRY_CLOCK_UNIX
+    if carrier_estimation is not None:
+        setup.carrier_estimation.CopyFrom(carrier_estimation)
     return setup
 
 
-def telemetry(time_s: float, uav: Uav, carrier: Carrier) -> pb.Telemetry:
-    return pb.Telemetry(time_s=time_s, uav=uav.to_pb(), carrier=carrier.to_pb())
+def telemetry(time_s: float, uav: Uav, carrier: Carrier, *, carrier_velocity_measured: bool = True,
+              actuation_latency_s: Optional[float] = None) -> pb.Telemetry:
+    """One telemetry message; without a measured carrier velocity it is left unset (estimated by a
+    session with carrier estimation)."""
+    t = pb.Telemetry(time_s=time_s, uav=uav.to_pb(), carrier=carrier.to_pb())
+    if not carrier_velocity_measured:
+        t.carrier.ClearField("velocity_mps")
+    if actuation_latency_s is not None:
+        t.actuation_latency_s = actuation_latency_s
+    return t
 
 
 def field_violations(error: grpc.RpcError) -> List[Tuple[str, str]]:

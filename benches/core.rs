@@ -42,6 +42,7 @@ fn benches(c: &mut Criterion) {
             method,
             trajectory_samples: 0,
             compare_with_optimal: false,
+            carrier_turn_rate_radps: 0.0,
         };
         c.bench_function(name, |b| b.iter(|| plan(black_box(&req)).unwrap()));
     }
@@ -128,6 +129,7 @@ fn benches(c: &mut Criterion) {
         model: Model::PointMass(Vehicle::default()),
         sample_period_s: 0.1,
         max_duration_s: 0.0,
+        carrier_turn_rate_radps: 0.0,
     };
     c.bench_function("run/point-mass, spt_closed_loop at 10 Hz", |b| {
         b.iter(|| Simulation::new(&req).unwrap().count())

@@ -66,6 +66,83 @@ impl CarrierState {
             0.0
         }
     }
+
+    /// The carrier `t_s` later turning at `turn_rate_radps` (counter-clockwise positive) at
+    /// constant speed: on a circle, in closed form (`t sinc` forms, exact as the rate goes to 0).
+    pub fn on_arc(&self, turn_rate_radps: f64, t_s: f64) -> CarrierState {
+        let turn = turn_rate_radps * t_s;
+        let half = 0.5 * turn;
+        let sinc = |x: f64| {
+            if x.abs() < 1e-8 {
+                1.0 - x * x / 6.0
+            } else {
+                x.sin() / x
+            }
+        };
+        // integral_0^t R(omega tau) v dtau = t (sinc(turn) v + sin(turn/2) sinc(turn/2) J v).
+        let v = self.velocity_mps;
+        let jv = Vector2::new(-v.y, v.x);
+        let along = t_s * sinc(turn);
+        let across = t_s * half.sin() * sinc(half);
+        CarrierState {
+            position_m: self.position_m + along * v + across * jv,
+            velocity_mps: Rotation2::new(turn) * v,
+        }
+    }
+
+    /// The straight-line carrier that is where the turning one is `t_s` later: from the same
+    /// position at the chord's velocity. An intercept of it at `t_s` meets the turning carrier
+    /// there and then (the turn changes only where the carrier is at the end, and the end's
+    /// transversality condition, which the chord's velocity then stands in for).
+    pub fn chord(&self, turn_rate_radps: f64, t_s: f64) -> CarrierState {
+        if t_s.is_nan() || t_s <= 0.0 || turn_rate_radps == 0.0 {
+            return *self;
+        }
+        let end = self.on_arc(turn_rate_radps, t_s);
+        CarrierState {
+            position_m: self.position_m,
+            velocity_mps: (end.position_m - self.position_m) / t_s,
+        }
+    }
+}
+
+/// The intercept time against a turning carrier: the root of `time_for(T) - T`, `time_for(T)`
+/// the intercept time against the carrier's chord of `T` (`CarrierState::chord`), by the secant
+/// method from `t0_s` (a plain fixed-point iteration oscillates once the carrier turns a radian
+/// or more in the time to go). Settled when a step is below `tolerance` of the time; none when
+/// `time_for` has no answer or `iterations` pass first.
+pub fn chord_intercept_time(
+    mut time_for: impl FnMut(f64) -> Option<f64>,
+    t0_s: f64,
+    tolerance: f64,
+    iterations: usize,
+) -> Option<f64> {
+    let mut a = t0_s;
+    let mut ga = time_for(a)? - a;
+    if ga.abs() <= tolerance * a.max(1.0) {
+        return Some(a);
+    }
+    let mut b = a + ga;
+    for _ in 0..iterations {
+        let gb = time_for(b)? - b;
+        if gb.abs() <= tolerance * b.max(1.0) {
+            return Some(b);
+        }
+        let slope = (gb - ga) / (b - a);
+        let next = if slope.is_finite() && slope != 0.0 {
+            b - gb / slope
+        } else {
+            b + gb
+        };
+        // Times stay positive: a step past zero is halved towards it instead.
+        let next = if next > 0.0 && next.is_finite() {
+            next
+        } else {
+            0.5 * b
+        };
+        (a, ga, b) = (b, gb, next);
+    }
+    None
 }
 
 /// The relative state of eqs 8-10: carrier minus UAV in the carrier-course frame, and the UAV
@@ -128,6 +205,38 @@ impl RelativeFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_arc_is_the_integral_of_a_turning_velocity() {
+        // Trapezoids of the rotating velocity, 20,000 of them over up to 2 turns: error
+        // ~ t^3 omega^2 v / (12 n^2), below 1e-7 m here; the closed form must match to 1e-6 m.
+        let c = CarrierState {
+            position_m: Vector2::new(10.0, -5.0),
+            velocity_mps: Vector2::new(12.0, 5.0),
+        };
+        for (omega, t) in [
+            (0.0, 30.0),
+            (0.05, 30.0),
+            (-0.3, 40.0),
+            (1e-10, 50.0),
+            (0.2, 0.0),
+        ] {
+            let n = 20_000;
+            let h = t / n as f64;
+            let vel = |tau: f64| Rotation2::new(omega * tau) * c.velocity_mps;
+            let mut p = c.position_m;
+            for k in 0..n {
+                p += 0.5 * h * (vel(k as f64 * h) + vel((k + 1) as f64 * h));
+            }
+            let arc = c.on_arc(omega, t);
+            assert!((arc.position_m - p).norm() < 1e-6, "{omega} {t}");
+            assert!((arc.velocity_mps - vel(t)).norm() < 1e-12);
+            // The chord's carrier is where the turning one is at t.
+            let chord = c.chord(omega, t);
+            let there = chord.position_m + chord.velocity_mps * t;
+            assert!((there - arc.position_m).norm() < 1e-9, "{omega} {t}");
+        }
+    }
 
     #[test]
     fn wrap_is_half_open() {

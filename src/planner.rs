@@ -3,12 +3,13 @@
 
 use crate::dynamics::kinematic::FlightEnd;
 use crate::feasibility::{assess, Feasibility, NoIntercept};
-use crate::frames::{wrap_angle, RelativeState};
+use crate::frames::{chord_intercept_time, wrap_angle, RelativeState};
 use crate::optimal::{
     self, Certificate, ExactFailure, ExactMethod, ExactSolution, PathShape, Residuals,
 };
 use crate::problem::{
-    check_trajectory_samples, InvalidInput, Params, Problem, Scenario, Violations,
+    check_carrier_turn_rate, check_trajectory_samples, InvalidInput, Params, Problem, Scenario,
+    Violations,
 };
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
@@ -31,6 +32,8 @@ pub struct PlanRequest {
     pub trajectory_samples: u32,
     /// Also solve the exact problem for an SPT method, to report the optimality gap.
     pub compare_with_optimal: bool,
+    /// The carrier turns at this rate, rad/s counter-clockwise (0: straight; `plan_turning`).
+    pub carrier_turn_rate_radps: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -104,6 +107,10 @@ pub enum PlanError {
     /// The deadline the solve ran under passed first.
     #[error("{}", ExactFailure::DeadlineExceeded)]
     Deadline,
+    /// The intercept time against a turning carrier did not settle (`plan_turning`): the
+    /// carrier turns too far in the time to go for the chord to stand in for its arc.
+    #[error("the intercept time against the turning carrier did not settle (last {last_time_s:.3} s): it turns too far in the time to go")]
+    TurningCarrier { last_time_s: f64 },
 }
 
 impl From<ExactFailure> for PlanError {
@@ -208,6 +215,11 @@ fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
 fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
     let mut v = Violations::default();
     check_trajectory_samples(&mut v, req.trajectory_samples);
+    check_carrier_turn_rate(
+        &mut v,
+        "carrier.turn_rate_radps",
+        req.carrier_turn_rate_radps,
+    );
     match (req.scenario.validate(), v.into_result(())) {
         (Ok(p), Ok(())) => Ok(p),
         (Err(mut a), Err(b)) => {
@@ -255,6 +267,72 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
 
 /// Plans a request validated before (`ValidPlanRequest::new`).
 pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
+    match valid.request.carrier_turn_rate_radps {
+        0.0 => plan_straight(valid),
+        w => plan_turning(valid, w),
+    }
+}
+
+/// Secant steps of `plan_turning`, and their tolerance on the time (relative).
+const CHORD_ITERATIONS: usize = 30;
+const CHORD_TOLERANCE: f64 = 1e-10;
+
+/// A carrier turning at `turn_rate` (rad/s): the plan against the straight carrier whose chord
+/// meets the arc at the plan's own intercept time `T` (`CarrierState::chord`), `T` the root of
+/// `plan(chord(T)).time - T` (`frames::chord_intercept_time`) from the straight carrier's time.
+/// Its capture point and time are the turning carrier's, exactly (to the root's tolerance); its
+/// cost is optimal for the chord, whose velocity stands in for the arc's in the end's
+/// transversality condition: an approximation of the turning problem's optimum, good while the
+/// carrier turns little in the time to go (said in the plan's warnings). The carrier's samples
+/// are on its arc.
+fn plan_turning(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, PlanError> {
+    let carrier0 = valid.request.scenario.carrier;
+    let at = |t_s: f64| -> Result<Plan, PlanError> {
+        let mut req = valid.request;
+        req.carrier_turn_rate_radps = 0.0;
+        req.scenario.carrier = carrier0.chord(turn_rate, t_s);
+        // The chord is no faster than the carrier: it stays in the domain validated.
+        plan_straight(&ValidPlanRequest::new(req).map_err(PlanError::Invalid)?)
+    };
+    let mut last: Option<(f64, Plan)> = None;
+    let mut error = None;
+    let t0 = at(0.0)?.time_to_intercept_s;
+    let settled = chord_intercept_time(
+        |t| match at(t) {
+            Ok(plan) => {
+                let next = plan.time_to_intercept_s;
+                last = Some((t, plan));
+                Some(next)
+            }
+            Err(e) => {
+                error = Some(e);
+                None
+            }
+        },
+        t0,
+        CHORD_TOLERANCE,
+        CHORD_ITERATIONS,
+    );
+    let last_time_s = last.as_ref().map_or(t0, |(t, _)| *t);
+    match (settled, last, error) {
+        (_, _, Some(e)) => Err(e),
+        (Some(t), Some((at_t, mut plan)), None) if at_t == t => {
+            let next = plan.time_to_intercept_s;
+            for s in &mut plan.trajectory {
+                s.carrier_position_m = carrier0.on_arc(turn_rate, s.time_s).position_m;
+                s.range_m = (s.carrier_position_m - s.uav_position_m).norm();
+            }
+            plan.warnings.push(format!(
+                "carrier turning at {turn_rate} rad/s ({:.1} deg in the {next:.3} s to go): planned against the chord that meets its arc at the intercept; the capture point and time are the arc's, the cost an approximation",
+                (turn_rate * next).to_degrees()
+            ));
+            Ok(plan)
+        }
+        _ => Err(PlanError::TurningCarrier { last_time_s }),
+    }
+}
+
+fn plan_straight(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
     let (req, problem) = (&valid.request, &valid.problem);
     let p: Params = problem.params;
     let s0 = problem.initial;
@@ -500,6 +578,7 @@ mod tests {
             method: Method::Optimal,
             trajectory_samples: 3,
             compare_with_optimal: false,
+            carrier_turn_rate_radps: 0.0,
         };
         let valid = ValidPlanRequest::new(req).unwrap();
         assert_eq!(valid.request(), &req);

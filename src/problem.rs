@@ -76,6 +76,20 @@ fn list(violations: &[FieldViolation]) -> String {
 /// speed of 1e154 squares to infinity; a heading of 1e17 rad has no fractional part left).
 pub const MAX_POSITION_M: f64 = 1e8;
 pub const MAX_SPEED_MPS: f64 = 1e4;
+/// The largest carrier turn rate, rad/s (57 deg/s: beyond any carrier's).
+pub const MAX_CARRIER_TURN_RATE_RADPS: f64 = 1.0;
+
+/// A carrier's turn rate within its domain.
+pub fn check_carrier_turn_rate(v: &mut Violations, field: &str, turn_rate_radps: f64) {
+    if turn_rate_radps.is_nan() || turn_rate_radps.abs() > MAX_CARRIER_TURN_RATE_RADPS {
+        v.add(
+            field,
+            format!(
+                "must be finite with |turn rate| <= {MAX_CARRIER_TURN_RATE_RADPS} rad/s (got {turn_rate_radps})"
+            ),
+        );
+    }
+}
 pub const MAX_HEADING_RAD: f64 = 1e6;
 pub const MAX_CONTROL_WEIGHT: f64 = 1e6;
 /// The smallest non-zero `beta`: below it `lambda = sqrt(M v_u / beta)` and the costate overflow

@@ -277,6 +277,7 @@ fn plan_and_guide_against_a_server() {
         method: Method::SptClosedLoop,
         trajectory_samples: 0,
         compare_with_optimal: false,
+        carrier_turn_rate_radps: 0.0,
     })
     .unwrap();
     // Feet in, feet out: the same numbers as the library's (which runs in metres, as the CLI

@@ -42,6 +42,7 @@ fn planned(s: Scenario, method: Method) -> Result<Plan, PlanError> {
         method,
         trajectory_samples: 201,
         compare_with_optimal: false,
+        carrier_turn_rate_radps: 0.0,
     })
 }
 

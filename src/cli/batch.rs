@@ -166,6 +166,7 @@ pub(super) async fn run_batch(
                     method: m,
                     trajectory_samples: 0,
                     compare_with_optimal: false,
+                    carrier_turn_rate_radps: 0.0,
                 };
                 plan_one(&req, servers, u).await?
             }

@@ -94,6 +94,7 @@ async fn guide(
             carrier: Some(pb::CarrierState {
                 position_m: vec2(carrier),
                 velocity_mps: vec2(sc.carrier.velocity_mps),
+                turn_rate_radps: None,
             }),
             actuation_latency_s: None,
         };

@@ -60,6 +60,7 @@ impl Args {
             method: m,
             trajectory_samples: samples,
             compare_with_optimal: compare,
+            carrier_turn_rate_radps: 0.0,
         };
         match plan_one(&req, &servers, u).await? {
             Outcome::Planned(p) => {
@@ -111,10 +112,12 @@ pub(super) async fn plan_one(
                 cause: n.code().into(),
                 reason: n.to_string(),
             },
-            Err(e @ PlanError::NotConverged { .. }) => Outcome::Infeasible {
-                cause: "SOLVER_NOT_CONVERGED".into(),
-                reason: e.to_string(),
-            },
+            Err(e @ (PlanError::NotConverged { .. } | PlanError::TurningCarrier { .. })) => {
+                Outcome::Infeasible {
+                    cause: "SOLVER_NOT_CONVERGED".into(),
+                    reason: e.to_string(),
+                }
+            }
             Err(PlanError::Invalid(e)) => Outcome::Invalid(e.to_string()),
             Err(e @ PlanError::Deadline) => Outcome::Infeasible {
                 cause: "DEADLINE_EXCEEDED".into(),

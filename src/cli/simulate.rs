@@ -104,6 +104,7 @@ async fn simulate(
                 model: m,
                 sample_period_s: period_s,
                 max_duration_s,
+                carrier_turn_rate_radps: 0.0,
             };
             let sim = Simulation::new(&req)?;
             Ok(sim

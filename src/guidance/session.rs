@@ -5,9 +5,10 @@ use super::proportional_navigation::{DEFAULT_NAVIGATION_CONSTANT, NAVIGATION_CON
 use super::timing::{self, AgeMeter, Arrival, TelemetrySettings};
 use super::{make_law, Command, GuidanceLaw, LawKind, Phase};
 use crate::estimation::{CarrierEstimator, Estimate, Measurement};
-use crate::frames::{CarrierState, RelativeFrame, UavState};
+use crate::frames::{chord_intercept_time, CarrierState, RelativeFrame, UavState};
 use crate::problem::{
-    check_carrier, check_settings, check_uav, settings_params, InvalidInput, Params, Violations,
+    check_carrier, check_carrier_turn_rate, check_settings, check_uav, settings_params,
+    InvalidInput, Params, Violations,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -100,6 +101,11 @@ impl SessionSetup {
     }
 }
 
+/// Secant steps settling a first command's time to go against a turning carrier, and their
+/// tolerance on the time (relative); as the planner's.
+const CHORD_ITERATIONS: usize = 30;
+const CHORD_TOLERANCE: f64 = 1e-10;
+
 /// Why a telemetry message was not used (the session goes on).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejection {
@@ -122,6 +128,9 @@ pub struct Telemetry {
     pub carrier_velocity_measured: bool,
     /// This message's actuation latency, s, in place of the setup's.
     pub actuation_latency_s: Option<f64>,
+    /// The carrier's measured turn rate, rad/s counter-clockwise (with estimation, the
+    /// estimate's is used); none: straight.
+    pub carrier_turn_rate_radps: Option<f64>,
 }
 
 /// A command in the world frame, with the telemetry time echoed.
@@ -153,6 +162,8 @@ pub struct Session {
     control_in_force: f64,
     /// The last fresh telemetry, and its arrival on the stream clock.
     last_fresh: Option<(Telemetry, f64)>,
+    /// The last command's time to go, and when it acted.
+    last_time_to_go: Option<(f64, f64)>,
 }
 
 impl Session {
@@ -176,6 +187,7 @@ impl Session {
                 .map(CarrierEstimator::new),
             control_in_force: 0.0,
             last_fresh: None,
+            last_time_to_go: None,
         }
     }
 
@@ -206,6 +218,7 @@ impl Session {
             carrier: *carrier,
             carrier_velocity_measured: true,
             actuation_latency_s: None,
+            carrier_turn_rate_radps: None,
         };
         self.step_telemetry(&t, Arrival::at_measurement(time_s))
     }
@@ -232,6 +245,9 @@ impl Session {
                     "must be below setup.max_telemetry_age_s",
                 );
             }
+        }
+        if let Some(w) = t.carrier_turn_rate_radps {
+            check_carrier_turn_rate(&mut v, "telemetry.carrier.turn_rate_radps", w);
         }
         v.into_result(()).map_err(Rejection::Invalid)?;
         let time_s = t.time_s;
@@ -282,7 +298,19 @@ impl Session {
             self.setup.min_turn_radius_m,
             latency_s,
         );
-        let command = self.command_at(acts_s, &uav, &carrier);
+        // A turning carrier: the law aims at its chord, which meets the arc at the time to go.
+        let turn_rate = carrier_estimate
+            .as_ref()
+            .map_or(t.carrier_turn_rate_radps.unwrap_or(0.0), |e| {
+                e.turn_rate_radps()
+            });
+        let command = if turn_rate == 0.0 {
+            self.command_at(acts_s, &uav, &carrier)
+        } else {
+            self.command_turning(acts_s, &uav, &carrier, turn_rate)
+        };
+        self.last_time_to_go =
+            (command.time_to_go_s > 0.0).then_some((acts_s, command.time_to_go_s));
         self.control_in_force = command.control;
         Ok(WorldCommand {
             time_s,
@@ -292,6 +320,52 @@ impl Session {
             telemetry_age_s: age_s,
             carrier_estimate,
         })
+    }
+
+    /// The command against a carrier turning at `turn_rate`: the law aimed at the chord that
+    /// meets the arc at the time to go. While a command stands, its time to go run down is the
+    /// guess, and the law's answer against that chord the next (guess and answer settle
+    /// together over the steps, as the time to go and with it the turn ahead shrink). The first
+    /// time to go is settled as a plan settles it (`frames::chord_intercept_time` from the
+    /// straight carrier's time, each try a law built afresh, so an optimal law searches every
+    /// extremal as the plan does): both settle on the same root when there are several (a
+    /// carrier that turns a radian or more in the time to go).
+    fn command_turning(
+        &mut self,
+        acts_s: f64,
+        uav: &UavState,
+        carrier: &CarrierState,
+        turn_rate: f64,
+    ) -> Command {
+        if let Some((at_s, ttg_s)) = self.last_time_to_go {
+            let left = ttg_s - (acts_s - at_s);
+            if left > 0.0 {
+                return self.command_at(acts_s, uav, &carrier.chord(turn_rate, left));
+            }
+        }
+        let mut fresh = |t: f64| {
+            self.law = None;
+            self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
+        };
+        let start_s = fresh(0.0).time_to_go_s;
+        let mut last = None;
+        let settled = chord_intercept_time(
+            |t| {
+                let c = fresh(t);
+                let ttg = c.time_to_go_s;
+                last = Some((t, c));
+                (ttg > 0.0).then_some(ttg)
+            },
+            start_s,
+            CHORD_TOLERANCE,
+            CHORD_ITERATIONS,
+        );
+        match (settled, last) {
+            (Some(t), Some((at_t, c))) if at_t == t => c,
+            // Unsettled (or no time to go: captured, no intercept): the straight carrier's
+            // answer stands, and the next step starts from its time to go.
+            _ => fresh(0.0),
+        }
     }
 
     /// The law's command from the vehicles at `time_s` (world frame).
@@ -392,6 +466,7 @@ impl Session {
                 },
                 carrier_velocity_measured: false,
                 actuation_latency_s: None,
+                carrier_turn_rate_radps: None,
             },
             now_s - timeout,
         ));

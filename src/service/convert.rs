@@ -174,6 +174,7 @@ pub fn law_to_pb(l: LawKind) -> pb::Law {
 /// The request read and validated once: the planner trusts what this returns.
 pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<ValidPlanRequest, InvalidInput> {
     let mut r = Reader::default();
+    let carrier_turn_rate_radps = carrier_turn_rate(&req.carrier);
     let scenario = Scenario {
         uav: r.uav("uav", req.uav),
         carrier: r.carrier("carrier", req.carrier),
@@ -188,8 +189,14 @@ pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<ValidPlanRequest, I
         method,
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
+        carrier_turn_rate_radps,
     };
     r.finish(ValidPlanRequest::new(plan))
+}
+
+/// A carrier's turn rate; unset is straight.
+fn carrier_turn_rate(c: &Option<pb::CarrierState>) -> f64 {
+    c.as_ref().and_then(|c| c.turn_rate_radps).unwrap_or(0.0)
 }
 
 fn vec2(v: Vector2<f64>) -> Option<pb::Vec2> {
@@ -347,6 +354,7 @@ pub fn telemetry(t: pb::Telemetry) -> Result<Telemetry, String> {
     let mut v = Violations::default();
     v.finite("telemetry.time_s", t.time_s);
     let uav = r.uav("telemetry.uav", t.uav);
+    let carrier_turn_rate_radps = t.carrier.as_ref().and_then(|c| c.turn_rate_radps);
     let (carrier, carrier_velocity_measured) = r.carrier_measured("telemetry.carrier", t.carrier);
     r.finish(v.into_result(())).map_err(|e| e.to_string())?;
     Ok(Telemetry {
@@ -355,6 +363,7 @@ pub fn telemetry(t: pb::Telemetry) -> Result<Telemetry, String> {
         carrier,
         carrier_velocity_measured,
         actuation_latency_s: t.actuation_latency_s,
+        carrier_turn_rate_radps,
     })
 }
 
@@ -453,6 +462,7 @@ pub fn simulation_request(
             Model::Kinematic
         }
     };
+    let carrier_turn_rate_radps = carrier_turn_rate(&req.carrier);
     let sim = SimulationRequest {
         uav: r.uav("uav", req.uav),
         carrier: r.carrier("carrier", req.carrier),
@@ -468,6 +478,7 @@ pub fn simulation_request(
         model,
         sample_period_s: req.sample_period_s,
         max_duration_s: req.max_duration_s,
+        carrier_turn_rate_radps,
     };
     r.finish(sim.validated())
 }
@@ -484,6 +495,7 @@ pub fn carrier_pb(c: &CarrierState) -> pb::CarrierState {
     pb::CarrierState {
         position_m: vec2(c.position_m),
         velocity_mps: vec2(c.velocity_mps),
+        turn_rate_radps: None,
     }
 }
 
@@ -513,7 +525,11 @@ pub fn plan_request_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
     let s = &req.scenario;
     pb::PlanInterceptRequest {
         uav: Some(uav_pb(&s.uav)),
-        carrier: Some(carrier_pb(&s.carrier)),
+        carrier: Some(pb::CarrierState {
+            turn_rate_radps: (req.carrier_turn_rate_radps != 0.0)
+                .then_some(req.carrier_turn_rate_radps),
+            ..carrier_pb(&s.carrier)
+        }),
         limits: Some(pb::UavLimits {
             min_turn_radius_m: s.min_turn_radius_m,
         }),

@@ -79,6 +79,17 @@ impl From<ServiceError> for Status {
                     ),
                 )
             }
+            ServiceError::Plan(e @ PlanError::TurningCarrier { last_time_s }) => {
+                Status::with_error_details(
+                    Code::Internal,
+                    e.to_string(),
+                    ErrorDetails::with_error_info(
+                        REASON_NOT_CONVERGED,
+                        DOMAIN,
+                        HashMap::from([("last_time_s".to_string(), format!("{last_time_s:e}"))]),
+                    ),
+                )
+            }
             ServiceError::Plan(PlanError::Deadline) => {
                 Status::deadline_exceeded("the solve ran past its deadline")
             }

@@ -1,13 +1,15 @@
 //! A closed-loop flight in the world frame: a guidance session flies the UAV (kinematic or
-//! point-mass model) against a constant-velocity carrier, one sample per guidance period.
+//! point-mass model) against a carrier at constant speed, straight or turning at a constant
+//! rate, one sample per guidance period.
 
 use super::closed_loop::segment_min_range;
 use crate::dynamics::point_mass::{Actuation, PointMassState, Vehicle};
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
-use crate::guidance::session::{Session, SessionSetup, ValidSetup};
+use crate::guidance::session::{Session, SessionSetup, Telemetry, ValidSetup};
+use crate::guidance::timing::Arrival;
 use crate::guidance::{Command, LawKind, Phase};
-use crate::problem::{check_carrier, check_uav, InvalidInput, Violations};
+use crate::problem::{check_carrier, check_carrier_turn_rate, check_uav, InvalidInput, Violations};
 use nalgebra::{Vector2, Vector4};
 
 /// Most samples one simulation may produce: the flight ends (`TimeLimit`) at this many samples
@@ -34,6 +36,9 @@ pub struct SimulationRequest {
     pub sample_period_s: f64,
     /// 0: three times the collision-course time plus two full turns.
     pub max_duration_s: f64,
+    /// The carrier turns at this rate, rad/s counter-clockwise (0: straight); the telemetry
+    /// says so.
+    pub carrier_turn_rate_radps: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -64,7 +69,8 @@ pub struct Simulation {
     uav: UavState,
     speed_ref_mps: f64,
     carrier: CarrierState,
-    carrier0: Vector2<f64>,
+    carrier0: CarrierState,
+    carrier_turn_rate_radps: f64,
     min_range_m: f64,
     initial_range_m: f64,
     done: bool,
@@ -96,6 +102,11 @@ impl SimulationRequest {
         let mut v = Violations::default();
         check_uav(&mut v, "uav", &self.uav);
         check_carrier(&mut v, "carrier", &self.carrier);
+        check_carrier_turn_rate(
+            &mut v,
+            "carrier.turn_rate_radps",
+            self.carrier_turn_rate_radps,
+        );
         let setup = match self.setup.validated() {
             Ok(setup) => Some(setup),
             Err(e) => {
@@ -162,7 +173,8 @@ impl Simulation {
             uav: req.uav,
             speed_ref_mps: req.uav.speed_mps,
             carrier: req.carrier,
-            carrier0: req.carrier.position_m,
+            carrier0: req.carrier,
+            carrier_turn_rate_radps: req.carrier_turn_rate_radps,
             min_range_m: r0,
             initial_range_m: r0,
             done: false,
@@ -242,7 +254,7 @@ impl Simulation {
                 }
             }
             self.t_s += h;
-            self.carrier.position_m = self.carrier0 + self.carrier.velocity_mps * self.t_s;
+            self.carrier = self.carrier0.on_arc(self.carrier_turn_rate_radps, self.t_s);
             let after = self.carrier.position_m - self.uav.position_m;
             let (r, _) = segment_min_range(before, after);
             self.min_range_m = self.min_range_m.min(r);
@@ -264,7 +276,19 @@ impl Iterator for Simulation {
         if self.done {
             return None;
         }
-        let cmd = match self.session.step(self.t_s, &self.uav, &self.carrier) {
+        let telemetry = Telemetry {
+            time_s: self.t_s,
+            uav: self.uav,
+            carrier: self.carrier,
+            carrier_velocity_measured: true,
+            actuation_latency_s: None,
+            carrier_turn_rate_radps: (self.carrier_turn_rate_radps != 0.0)
+                .then_some(self.carrier_turn_rate_radps),
+        };
+        let cmd = match self
+            .session
+            .step_telemetry(&telemetry, Arrival::at_measurement(self.t_s))
+        {
             Ok(c) => c.command,
             // The simulator only sends finite, ordered telemetry; a rejection means the model
             // itself went wrong (for instance the point-mass speed fell to zero).
@@ -365,6 +389,7 @@ mod tests {
             model,
             sample_period_s: 0.1,
             max_duration_s: 0.0,
+            carrier_turn_rate_radps: 0.0,
         }
     }
 

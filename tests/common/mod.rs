@@ -12,6 +12,7 @@ pub fn paper_request(delta: f64, method: Method, samples: u32) -> pb::PlanInterc
         method,
         trajectory_samples: samples,
         compare_with_optimal: true,
+        carrier_turn_rate_radps: 0.0,
     })
 }
 
@@ -47,6 +48,7 @@ pub fn simulation_request(
         carrier: Some(pb::CarrierState {
             position_m: v(400.0, 50.0),
             velocity_mps: v(6.0, 0.0),
+            turn_rate_radps: None,
         }),
         limits: Some(pb::UavLimits {
             min_turn_radius_m: 40.0,
@@ -84,6 +86,7 @@ pub fn telemetry(
         carrier: Some(pb::CarrierState {
             position_m: v(carrier_m),
             velocity_mps: v(carrier_mps),
+            turn_rate_radps: None,
         }),
         actuation_latency_s: None,
     }

@@ -29,6 +29,7 @@ fn telemetry(time_s: f64, uav: UavState, carrier: CarrierState) -> Telemetry {
         carrier,
         carrier_velocity_measured: true,
         actuation_latency_s: None,
+        carrier_turn_rate_radps: None,
     }
 }
 

@@ -73,6 +73,7 @@ fn plan_request(delta: f64, method: Method) -> pb::PlanInterceptRequest {
         method,
         trajectory_samples: 0,
         compare_with_optimal: false,
+        carrier_turn_rate_radps: 0.0,
     })
 }
 
@@ -203,6 +204,7 @@ async fn streams(url: &str, n: usize, connections: usize, seconds: f64, pid: u32
                     carrier: Some(pb::CarrierState {
                         position_m: v(3000.0, 0.0),
                         velocity_mps: v(5.0, 0.0),
+                        turn_rate_radps: None,
                     }),
                     actuation_latency_s: None,
                 };

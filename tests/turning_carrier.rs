@@ -1,0 +1,226 @@
+//! Carriers that turn (issue 10, item 3): a plan and the feedback laws aim at the carrier on its
+//! arc. Checked against the test's own integration of the turning carrier, and flown closed
+//! loop in the simulator.
+
+mod common;
+
+use common::server::TestServer;
+use intercept_planner::client;
+use intercept_planner::frames::{CarrierState, UavState};
+use intercept_planner::guidance::LawKind;
+use intercept_planner::planner::{self, Method, PlanRequest};
+use intercept_planner::problem::Scenario;
+use intercept_planner::service::pb::{self, guidance_request::Kind, GuidanceRequest};
+use intercept_planner::service::server::ServerConfig;
+use intercept_planner::simulation::scenario::{
+    Model, Simulation, SimulationEnd, SimulationRequest,
+};
+use nalgebra::{Rotation2, Vector2};
+use tokio_stream::StreamExt;
+use tonic::Code;
+use tonic_types::StatusExt;
+
+/// The turning carrier `t_s` on, by trapezoids of its rotating velocity (40,000 of them: error
+/// ~ t^3 omega^2 v / (12 n^2), below 1e-6 m for the cases here), not by `CarrierState::on_arc`.
+fn carrier_at(c: &CarrierState, turn_rate: f64, t_s: f64) -> Vector2<f64> {
+    let n = 40_000;
+    let h = t_s / n as f64;
+    let vel = |tau: f64| Rotation2::new(turn_rate * tau) * c.velocity_mps;
+    (0..n).fold(c.position_m, |p, k| {
+        p + 0.5 * h * (vel(k as f64 * h) + vel((k + 1) as f64 * h))
+    })
+}
+
+fn scenario(bearing: f64, heading: f64, carrier_mps: [f64; 2], hard: bool) -> Scenario {
+    Scenario {
+        uav: UavState {
+            position_m: Vector2::zeros(),
+            heading_rad: heading,
+            speed_mps: 20.0,
+        },
+        carrier: CarrierState {
+            position_m: 800.0 * Vector2::new(bearing.cos(), bearing.sin()),
+            velocity_mps: Vector2::new(carrier_mps[0], carrier_mps[1]),
+        },
+        min_turn_radius_m: 40.0,
+        control_weight: 1.0,
+        hard_control_bound: hard,
+        capture_radius_m: 0.0,
+    }
+}
+
+const CASES: [(f64, f64, [f64; 2], bool, f64); 5] = [
+    (0.3, 2.0, [8.0, 3.0], true, 0.05),
+    (-1.2, -2.5, [-6.0, 4.0], false, -0.05),
+    (2.8, 0.0, [10.0, 0.0], true, 0.03),
+    (1.5, 1.5, [0.0, -12.0], false, -0.02),
+    (-2.0, 3.0, [5.0, 5.0], true, 0.052),
+];
+
+#[test]
+fn a_plan_meets_the_carrier_on_its_arc() {
+    for (bearing, heading, v, hard, w) in CASES {
+        let sc = scenario(bearing, heading, v, hard);
+        let req = |turn_rate| PlanRequest {
+            scenario: sc,
+            method: Method::Auto,
+            trajectory_samples: 50,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: turn_rate,
+        };
+        let plan = planner::plan(&req(w)).unwrap();
+        let t = plan.time_to_intercept_s;
+        let end = plan.trajectory.last().unwrap();
+        assert_eq!(end.time_s, t);
+        let truth = carrier_at(&sc.carrier, w, t);
+        // The flight check's miss is below 1e-9 of the range and the fixed point settles the
+        // time to 1e-10 of itself (the carrier moves 1e-10 t v_d then): 1e-6 of the range
+        // bounds both with room, and is far below what the turn moves the carrier.
+        let miss = (end.uav_position_m - truth).norm();
+        assert!(miss < 1e-6 * 800.0, "{bearing} {w}: {miss} m");
+        assert!((end.carrier_position_m - truth).norm() < 1e-6);
+        assert!(
+            plan.warnings.iter().any(|s| s.contains("carrier turning")),
+            "{:?}",
+            plan.warnings
+        );
+        // The tangent line misses the turning carrier by metres: not a test that cannot fail.
+        let tangent = planner::plan(&req(0.0)).unwrap();
+        let t0 = tangent.time_to_intercept_s;
+        let off = (tangent.trajectory.last().unwrap().uav_position_m
+            - carrier_at(&sc.carrier, w, t0))
+        .norm();
+        assert!(off > 1.0, "{bearing} {w}: {off} m");
+    }
+}
+
+#[test]
+fn the_feedback_laws_capture_a_turning_carrier_when_they_predicted() {
+    // Flown closed loop at 100 Hz (kinematic model) against a carrier turning up to 3 deg/s:
+    // every law captures, and the optimal law's first time to go (the chord's, settled as the
+    // plan settles it) is the flown capture time to within what the capture radius takes off
+    // it (1 m at a closing speed of at least v_u - v_d) and two periods.
+    for (bearing, heading, v, hard, w) in CASES {
+        let sc = scenario(bearing, heading, v, hard);
+        for law in [
+            LawKind::OptimalFeedback,
+            LawKind::SptClosedLoop,
+            LawKind::ProportionalNavigation,
+        ] {
+            let req = SimulationRequest {
+                uav: sc.uav,
+                carrier: sc.carrier,
+                setup: intercept_planner::guidance::session::SessionSetup {
+                    min_turn_radius_m: sc.min_turn_radius_m,
+                    control_weight: sc.control_weight,
+                    hard_control_bound: sc.hard_control_bound,
+                    law,
+                    capture_radius_m: 1.0,
+                    navigation_constant: None,
+                    telemetry: Default::default(),
+                },
+                model: Model::Kinematic,
+                sample_period_s: 0.01,
+                max_duration_s: 0.0,
+                carrier_turn_rate_radps: w,
+            };
+            let samples: Vec<_> = Simulation::new(&req).unwrap().collect();
+            let last = samples.last().unwrap();
+            assert_eq!(
+                last.end,
+                Some(SimulationEnd::Captured),
+                "{law:?} {bearing} {w}: range {}",
+                last.range_m
+            );
+            // The carrier flew its arc.
+            let truth = carrier_at(&sc.carrier, w, last.time_s);
+            assert!((last.carrier.position_m - truth).norm() < 1e-6);
+            if law == LawKind::OptimalFeedback {
+                let predicted = samples[0].command.time_to_go_s;
+                let closing_mps = sc.uav.speed_mps - sc.carrier.speed_mps();
+                assert!(
+                    (predicted - last.time_s).abs() < 1.0 / closing_mps + 0.02,
+                    "{bearing} {w}: predicted {predicted} s, flown {} s",
+                    last.time_s
+                );
+            }
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_server_plans_and_guides_against_a_turning_carrier() {
+    let server = TestServer::start(ServerConfig::default()).await;
+    let mut c = client::connect(&server.url).await.unwrap();
+    let turning = |w: f64| pb::CarrierState {
+        position_m: Some(pb::Vec2 { x: 700.0, y: 300.0 }),
+        velocity_mps: Some(pb::Vec2 { x: 8.0, y: 3.0 }),
+        turn_rate_radps: Some(w),
+    };
+    let req = |w| pb::PlanInterceptRequest {
+        uav: Some(pb::UavState {
+            position_m: Some(pb::Vec2 { x: 0.0, y: 0.0 }),
+            heading_rad: 2.0,
+            speed_mps: 20.0,
+        }),
+        carrier: Some(turning(w)),
+        limits: Some(pb::UavLimits {
+            min_turn_radius_m: 40.0,
+        }),
+        // The guidance setup's (`common::guidance_setup` under the hard bound).
+        control_weight: 2.0,
+        hard_control_bound: true,
+        ..Default::default()
+    };
+    let plan = c.plan_intercept(req(0.05)).await.unwrap().into_inner();
+    assert!(plan.warnings.iter().any(|w| w.contains("carrier turning")));
+    let straight = c.plan_intercept(req(0.0)).await.unwrap().into_inner();
+    assert!((plan.time_to_intercept_s - straight.time_to_intercept_s).abs() > 0.01);
+    let e = c.plan_intercept(req(2.0)).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    let v = e.get_details_bad_request().unwrap().field_violations;
+    assert_eq!(v[0].field, "carrier.turn_rate_radps");
+    // In guidance, a turn rate outside its domain is a rejection naming the field.
+    let msgs = [
+        GuidanceRequest {
+            kind: Some(Kind::Setup(common::guidance_setup(
+                pb::Law::OptimalFeedback,
+                true,
+                1.0,
+            ))),
+        },
+        GuidanceRequest {
+            kind: Some(Kind::Telemetry(pb::Telemetry {
+                carrier: Some(turning(0.05)),
+                ..common::telemetry(0.0, [0.0, 0.0], 2.0, 20.0, [0.0, 0.0], [0.0, 0.0])
+            })),
+        },
+        GuidanceRequest {
+            kind: Some(Kind::Telemetry(pb::Telemetry {
+                carrier: Some(turning(-3.0)),
+                ..common::telemetry(0.1, [0.0, 0.0], 2.0, 20.0, [0.0, 0.0], [0.0, 0.0])
+            })),
+        },
+    ];
+    let replies: Vec<_> = c
+        .stream_guidance(tokio_stream::iter(msgs))
+        .await
+        .unwrap()
+        .into_inner()
+        .collect::<Vec<_>>()
+        .await;
+    let first = replies[0].as_ref().unwrap();
+    // The law's time to go is the turning carrier's, as the plan's.
+    assert!(
+        (first.time_to_go_s - plan.time_to_intercept_s).abs() < 1e-6 * plan.time_to_intercept_s,
+        "{} vs {}",
+        first.time_to_go_s,
+        plan.time_to_intercept_s
+    );
+    let second = replies[1].as_ref().unwrap();
+    assert_eq!(second.phase, pb::Phase::Rejected as i32);
+    assert!(
+        second.detail.contains("telemetry.carrier.turn_rate_radps"),
+        "{second:?}"
+    );
+}

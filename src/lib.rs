@@ -13,6 +13,7 @@ pub mod layer;
 pub mod optimal;
 pub mod planner;
 pub mod problem;
+pub mod risk;
 pub mod simulation;
 pub mod spt;
 // Built-in scenarios and the test domain, for every layer's tests and the edges.

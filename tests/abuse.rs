@@ -328,7 +328,7 @@ async fn spt_plans_overtake_a_queue_of_exact_plans() {
     let mut slowest = Duration::ZERO;
     for _ in 0..10 {
         let t0 = Instant::now();
-        c.plan_intercept(spt).await.expect("an SPT plan");
+        c.plan_intercept(spt.clone()).await.expect("an SPT plan");
         slowest = slowest.max(t0.elapsed());
     }
     // Each SPT plan waits at most for the job each worker is running (a few ms); 100 ms allows

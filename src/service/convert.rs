@@ -11,6 +11,7 @@ use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, Plan, PlanRequest, Sample, ValidPlanRequest};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
+use crate::risk::{Risk, RiskRequest};
 use crate::simulation::scenario::{
     Model, SimulationEnd, SimulationRequest, SimulationSample, ValidSimulationRequest,
 };
@@ -173,7 +174,25 @@ pub fn law_to_pb(l: LawKind) -> pb::Law {
 
 /// The request read and validated once: the planner trusts what this returns.
 pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<ValidPlanRequest, InvalidInput> {
+    plan_request_with_risk(req).map(|(plan, _)| plan)
+}
+
+/// The request and what its risk assessment asks for, read and validated once (every
+/// violation of both listed).
+pub fn plan_request_with_risk(
+    req: pb::PlanInterceptRequest,
+) -> Result<(ValidPlanRequest, RiskRequest), InvalidInput> {
     let mut r = Reader::default();
+    let risk = RiskRequest::new(
+        req.carrier_uncertainty
+            .as_ref()
+            .map(|u| u.covariance.as_slice()),
+        req.abort_clearance_m,
+        req.capture_radius_m,
+    );
+    if let Err(e) = &risk {
+        r.0.extend(e.violations.iter().cloned());
+    }
     let carrier_turn_rate_radps = carrier_turn_rate(&req.carrier);
     let scenario = Scenario {
         uav: r.uav("uav", req.uav),
@@ -191,7 +210,8 @@ pub fn plan_request(req: pb::PlanInterceptRequest) -> Result<ValidPlanRequest, I
         compare_with_optimal: req.compare_with_optimal,
         carrier_turn_rate_radps,
     };
-    r.finish(ValidPlanRequest::new(plan))
+    let plan = r.finish(ValidPlanRequest::new(plan))?;
+    Ok((plan, risk.expect("its violations are in the reader's")))
 }
 
 /// A carrier's turn rate; unset is straight.
@@ -235,6 +255,16 @@ pub fn solver_name(m: ExactMethod) -> &'static str {
     match m {
         ExactMethod::Extremal => "extremal",
         ExactMethod::MinimumTime => "minimum_time",
+    }
+}
+
+/// The reply with a risk assessment.
+pub fn plan_response_with_risk(p: &Plan, risk: &Risk) -> pb::PlanInterceptResponse {
+    pb::PlanInterceptResponse {
+        capture_probability: risk.capture_probability,
+        miss_sigma_m: risk.miss_sigma_m,
+        latest_abort_time_s: risk.latest_abort_time_s,
+        ..plan_response(p)
     }
 }
 
@@ -286,6 +316,7 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
             shape: shape_to_pb(o.shape) as i32,
             final_heading_error_rad: o.final_heading_error_rad,
         }),
+        ..Default::default()
     }
 }
 
@@ -539,6 +570,7 @@ pub fn plan_request_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
         capture_radius_m: s.capture_radius_m,
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
+        ..Default::default()
     }
 }
 

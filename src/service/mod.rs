@@ -127,7 +127,7 @@ impl InterceptService {
         req: Request<PlanInterceptRequest>,
     ) -> Result<PlanInterceptResponse, ServiceError> {
         let deadline = grpc_timeout(&req);
-        let plan_req = convert::plan_request(req.into_inner())?;
+        let (plan_req, risk_req) = convert::plan_request_with_risk(req.into_inner())?;
         let (limit, budget) = match deadline {
             Some(d) if d < self.limits.solve_budget => {
                 (d.saturating_sub(deadline_layer::DEADLINE_MARGIN), false)
@@ -146,15 +146,24 @@ impl InterceptService {
         };
         let outcome = self
             .pool
-            .run(lane, deadline, move || planner::plan_valid(&plan_req))
+            .run(lane, deadline, move || {
+                let plan = planner::plan_valid(&plan_req)?;
+                let risk = crate::risk::assess(&plan_req, &risk_req)?;
+                Ok::<_, planner::PlanError>((plan, risk))
+            })
             .await
             .map_err(|e| pool_error(e, "too many solves queued", budget))?;
-        let plan = outcome?;
+        let (mut plan, risk) = outcome?;
+        if risk_req.abort_clearance_m.is_some() && risk.latest_abort_time_s.is_none() {
+            plan.warnings.push(
+                "no abort keeps abort_clearance_m from the carrier, not even from the start".into(),
+            );
+        }
         self.metrics.solver_method(method_label(plan.method_used));
         if let Some(o) = &plan.optimal {
             self.metrics.solver_method(convert::solver_name(o.method));
         }
-        Ok(convert::plan_response(&plan))
+        Ok(convert::plan_response_with_risk(&plan, &risk))
     }
 }
 

@@ -89,6 +89,26 @@ pub fn paper_scenario(delta: f64) -> Scenario {
 /// the hard bound in half of the `beta > 0` cases. `v_u = 20 m/s`, `R0 = 1000 m`, the bearing of
 /// the carrier uniform. Deterministic in `seed`: tests, benchmarks and the Monte Carlo draw the
 /// same cases.
+/// Seeded draws, the same stream on every machine and no dependency: SplitMix64 for uniforms in
+/// `(0, 1)` (never 0, so a logarithm of one is finite) and Box-Muller for standard normals.
+#[derive(Debug, Clone)]
+pub struct Draws(pub u64);
+
+impl Draws {
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    pub fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
 pub fn domain_case(seed: u64) -> (Params, RelativeState) {
     // SplitMix64: a few lines, no dependency, the same stream on every machine.
     let mut state = seed

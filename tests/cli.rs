@@ -381,3 +381,48 @@ fn serve_refuses_a_zero_limit_at_start() {
         assert!(err.contains(flag) && err.contains("0"), "{flag}: {err}");
     }
 }
+
+#[test]
+fn montecarlo_writes_a_table_a_csv_and_a_plot_and_is_reproducible() {
+    // A small fixed configuration (CI); the full one is in the README.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let (csv, svg) = (
+            dir.path().join(format!("{name}.csv")),
+            dir.path().join(format!("{name}.svg")),
+        );
+        let out = bin()
+            .args([
+                "montecarlo",
+                "--scenarios",
+                "6",
+                "--laws",
+                "optimal-feedback,proportional-navigation",
+            ])
+            .arg("--csv")
+            .arg(&csv)
+            .arg("--svg")
+            .arg(&svg)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            String::from_utf8(out.stdout).unwrap(),
+            std::fs::read_to_string(csv).unwrap(),
+            std::fs::read_to_string(svg).unwrap(),
+        )
+    };
+    let (table, csv, svg) = run("a");
+    assert!(table.contains("| optimal-feedback |"), "{table}");
+    assert!(table.contains("| proportional-navigation |"), "{table}");
+    // A header and one row per scenario and law.
+    assert_eq!(csv.lines().count(), 1 + 6 * 2, "{csv}");
+    assert!(csv.starts_with("scenario,law,rate_hz,position_noise_m,latency_s,turn_rate_deg_s"));
+    assert!(svg.contains("data-series=\"optimal-feedback\""), "{svg}");
+    // Seeded: the same flights again.
+    assert_eq!(run("b").1, csv);
+}

@@ -37,27 +37,39 @@ fn unix_now_s() -> f64 {
         .as_secs_f64()
 }
 
+/// A guidance stream opened with `s`: the sender for its telemetry and the replies.
+async fn open(
+    url: &str,
+    s: pb::GuidanceSetup,
+) -> (
+    mpsc::Sender<GuidanceRequest>,
+    tonic::Streaming<pb::GuidanceCommand>,
+) {
+    let mut c = client::connect(url).await.unwrap();
+    let (tx, rx) = mpsc::channel(4);
+    tx.send(GuidanceRequest {
+        kind: Some(Kind::Setup(s)),
+    })
+    .await
+    .unwrap();
+    let replies = c
+        .stream_guidance(ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    (tx, replies)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn commands_carry_their_validity_and_stale_telemetry_gets_a_hold() {
     let server = TestServer::start(ServerConfig::default()).await;
-    let mut c = client::connect(&server.url).await.unwrap();
-    let (tx, rx) = mpsc::channel(4);
     let s = pb::GuidanceSetup {
         actuation_latency_s: Some(0.15),
         max_telemetry_age_s: Some(1.0),
         telemetry_clock: pb::TelemetryClock::Unix as i32,
         ..setup(pb::Law::OptimalFeedback, true, 1.0)
     };
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(s)),
-    })
-    .await
-    .unwrap();
-    let mut replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
+    let (tx, mut replies) = open(&server.url, s).await;
     // Measured 5 s ago on a clock shared with the server (this machine's): a hold, and the
     // stream goes on.
     tx.send(telemetry(unix_now_s() - 5.0)).await.unwrap();
@@ -89,22 +101,11 @@ async fn commands_carry_their_validity_and_stale_telemetry_gets_a_hold() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_silent_stream_gets_a_hold_and_ends() {
     let server = TestServer::start(ServerConfig::default()).await;
-    let mut c = client::connect(&server.url).await.unwrap();
-    let (tx, rx) = mpsc::channel(4);
     let s = pb::GuidanceSetup {
         silence_timeout_s: Some(0.3),
         ..setup(pb::Law::SptClosedLoop, true, 1.0)
     };
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(s)),
-    })
-    .await
-    .unwrap();
-    let mut replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
+    let (tx, mut replies) = open(&server.url, s).await;
     tx.send(telemetry(7.0)).await.unwrap();
     let first = replies.next().await.unwrap().unwrap();
     let t0 = Instant::now();

@@ -5,6 +5,7 @@ mod common;
 
 use common::server::TestServer;
 use intercept_planner::client;
+use intercept_planner::examples::Draws;
 use intercept_planner::frames::{CarrierState, UavState};
 use intercept_planner::planner::{self, Method, Plan, PlanRequest, ValidPlanRequest};
 use intercept_planner::problem::Scenario;
@@ -13,23 +14,6 @@ use intercept_planner::service::pb;
 use nalgebra::{Matrix4, Vector2, Vector4};
 use tonic::Code;
 use tonic_types::StatusExt;
-
-/// SplitMix64 and Box-Muller: seeded normal deviates.
-struct Normal(u64);
-
-impl Normal {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn sample(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}
 
 fn request(turn_rate: f64, capture_radius_m: f64) -> PlanRequest {
     PlanRequest {
@@ -136,15 +120,15 @@ fn the_capture_probability_matches_a_sampled_estimate() {
             c0.velocity_mps.x,
             c0.velocity_mps.y,
         );
-        let mut normal = Normal(7 + turn_rate.to_bits());
+        let mut normal = Draws(7 + turn_rate.to_bits());
         let n = 20_000;
         let hits = (0..n)
             .filter(|_| {
                 let z = Vector4::new(
-                    normal.sample(),
-                    normal.sample(),
-                    normal.sample(),
-                    normal.sample(),
+                    normal.normal(),
+                    normal.normal(),
+                    normal.normal(),
+                    normal.normal(),
                 );
                 let start = mean + l * z;
                 closest_approach_m(&plan, &start, turn_rate, 20.0) <= 3.0

@@ -4,6 +4,7 @@
 mod batch;
 mod figures;
 mod guide;
+mod montecarlo;
 mod output;
 mod plan;
 mod scenario;
@@ -50,6 +51,8 @@ enum Command {
     Simulate(simulate::Args),
     /// Play a vehicle against servers: stream telemetry, fly the commands, show progress.
     Guide(guide::Args),
+    /// Fly every law over random scenarios with noisy, late telemetry and a turning carrier.
+    Montecarlo(montecarlo::Args),
     /// Write the paper's figures (and the delta sweep) as SVG files into a folder.
     Figures {
         #[arg(long, default_value = "figures")]
@@ -73,6 +76,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
         Command::Plan(args) => args.run().await,
         Command::Simulate(args) => args.run().await,
         Command::Guide(args) => args.run().await,
+        Command::Montecarlo(args) => args.run().await,
         Command::Figures { out } => {
             let written = figures::write_all(&out)?;
             for f in written {

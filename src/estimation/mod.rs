@@ -354,20 +354,12 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix4, Vector4};
 
-    /// SplitMix64 and Box-Muller: seeded normal deviates, no dependency.
-    struct Normal(u64);
+    /// Seeded normal deviates (`examples::Draws`), and draws of a state.
+    struct Normal(crate::examples::Draws);
 
     impl Normal {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
         fn sample(&mut self) -> f64 {
-            let (u, v) = (self.uniform(), self.uniform());
-            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+            self.0.normal()
         }
         /// A draw from N(0, cov) (cov positive semi-definite; zero rows stay zero).
         fn vector(&mut self, cov: &Covariance) -> State {
@@ -402,7 +394,7 @@ mod tests {
         seed: u64,
     ) -> (Vec<f64>, f64) {
         let s = settings;
-        let mut rng = Normal(seed);
+        let mut rng = Normal(crate::examples::Draws(seed));
         let mut sums = vec![0.0; steps];
         let mut turn_probability = 0.0;
         for _ in 0..runs {

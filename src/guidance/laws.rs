@@ -170,6 +170,14 @@ impl GuidanceLaw for OptimalFeedback {
         true
     }
 
+    /// The carried extremal's direction and its law's, into the new frame.
+    fn reframe(&mut self, course_change_rad: f64) {
+        if let Some(c) = &mut self.carried {
+            c.warm.unknowns.collision_heading_rad -= course_change_rad;
+            c.law.collision_heading_rad -= course_change_rad;
+        }
+    }
+
     /// With no extremal carried (the first step, or after no intercept or a failed solve). A
     /// follow that fails and ends in a search is not foreseen: it is rare.
     fn next_step_searches(&self) -> bool {

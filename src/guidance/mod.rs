@@ -84,6 +84,11 @@ pub trait GuidanceLaw: Send {
         false
     }
 
+    /// The relative frame turned by `course_change_rad` since the last command (the carrier's
+    /// course, estimated, wanders; at rest it is noise): a law that carries angles of the old
+    /// frame turns them into the new one. Relative angles fall by the change.
+    fn reframe(&mut self, _course_change_rad: f64) {}
+
     /// Whether the next command will search every extremal (an exact solve, milliseconds) rather
     /// than follow or evaluate a law in closed form (microseconds). The service queues the two
     /// apart.

@@ -164,6 +164,8 @@ pub struct Session {
     last_fresh: Option<(Telemetry, f64)>,
     /// The last command's time to go, and when it acted.
     last_time_to_go: Option<(f64, f64)>,
+    /// The relative frame's course at the last command (`GuidanceLaw::reframe`).
+    course_rad: Option<f64>,
 }
 
 impl Session {
@@ -188,6 +190,7 @@ impl Session {
             control_in_force: 0.0,
             last_fresh: None,
             last_time_to_go: None,
+            course_rad: None,
         }
     }
 
@@ -284,6 +287,16 @@ impl Session {
                     });
                 }
                 let e = f.predicted(acts_s);
+                let sigma = e.covariance[(2, 2)].max(e.covariance[(3, 3)]).sqrt();
+                if sigma > ts.max_velocity_sigma_mps {
+                    let detail = format!(
+                        "carrier track not established: velocity sigma {sigma:.3} m/s above max_velocity_sigma_mps ({} m/s): hold",
+                        ts.max_velocity_sigma_mps
+                    );
+                    let mut hold = self.hold(time_s, &t.uav, &t.carrier, age_s, detail);
+                    hold.carrier_estimate = Some(e);
+                    return Ok(hold);
+                }
                 let c = CarrierState {
                     position_m: e.position_m(),
                     velocity_mps: e.velocity_mps(),
@@ -383,6 +396,13 @@ impl Session {
         );
         let frame = RelativeFrame::of(carrier);
         let rel = frame.to_relative(uav, carrier);
+        if let (Some((_, law)), Some(last)) = (&mut self.law, self.course_rad) {
+            let turned = frame.course_rad - last;
+            if turned != 0.0 {
+                law.reframe(turned);
+            }
+        }
+        self.course_rad = Some(frame.course_rad);
         // A law depends on the vehicles' speeds: a law that cannot take new ones starts afresh.
         let keep = match &mut self.law {
             Some((p, _)) if *p == params => true,

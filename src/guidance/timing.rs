@@ -47,7 +47,14 @@ pub struct TelemetrySettings {
     pub clock: TelemetryClock,
     /// The carrier's state from a filter over its measurements (`estimation`); none: as measured.
     pub carrier_estimation: Option<EstimatorSettings>,
+    /// With estimation, commands hold while the estimate's velocity standard deviation (either
+    /// axis) is above this, m/s: a track not yet established is not steered at.
+    pub max_velocity_sigma_mps: f64,
 }
+
+/// `TelemetrySettings::max_velocity_sigma_mps`'s default, m/s: at 1 m noise and 20 Hz the
+/// filter is below it after about a second.
+pub const DEFAULT_MAX_VELOCITY_SIGMA_MPS: f64 = 1.0;
 
 impl Default for TelemetrySettings {
     fn default() -> Self {
@@ -57,6 +64,7 @@ impl Default for TelemetrySettings {
             silence_timeout_s: DEFAULT_SILENCE_TIMEOUT_S,
             clock: TelemetryClock::Stream,
             carrier_estimation: None,
+            max_velocity_sigma_mps: DEFAULT_MAX_VELOCITY_SIGMA_MPS,
         }
     }
 }
@@ -92,6 +100,13 @@ impl TelemetrySettings {
             v.add(
                 format!("{prefix}silence_timeout_s"),
                 format!("must be > 0 s (got {s})"),
+            );
+        }
+        let m = self.max_velocity_sigma_mps;
+        if !(m > 0.0 && m.is_finite()) {
+            v.add(
+                format!("{prefix}carrier_estimation.max_velocity_sigma_mps"),
+                format!("must be > 0 m/s (got {m})"),
             );
         }
         if let Some(e) = &self.carrier_estimation {
@@ -191,14 +206,44 @@ pub fn predict_carrier(carrier: &CarrierState, dt_s: f64) -> CarrierState {
     }
 }
 
+/// The UAV flown `dt_s` at `control` by RK4 in `steps` steps of the kinematics
+/// (`x' = v cos h, y' = v sin h, h' = omega`): the tests' own prediction, not `predict_uav`'s
+/// closed form.
+#[cfg(test)]
+pub(crate) fn fly_rk4(
+    uav: &UavState,
+    control: f64,
+    min_turn_radius_m: f64,
+    dt_s: f64,
+    steps: usize,
+) -> UavState {
+    let v = uav.speed_mps;
+    let omega = control * v / min_turn_radius_m;
+    let f = |s: [f64; 3]| [v * s[2].cos(), v * s[2].sin(), omega];
+    let mut s = [uav.position_m.x, uav.position_m.y, uav.heading_rad];
+    let h = dt_s / steps as f64;
+    for _ in 0..steps {
+        let k1 = f(s);
+        let k2 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k1[i]));
+        let k3 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k2[i]));
+        let k4 = f(std::array::from_fn(|i| s[i] + h * k3[i]));
+        s = std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    }
+    UavState {
+        position_m: Vector2::new(s[0], s[1]),
+        heading_rad: s[2],
+        speed_mps: v,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn the_arc_matches_a_fine_integration() {
-        // RK4 with 10,000 steps of the kinematics (x' = v cos h, y' = v sin h, h' = omega):
-        // its truncation error is ~(h omega)^4 v dt, far below the 1e-9 m asserted.
+        // RK4 with 10,000 steps: its truncation error is ~(h omega)^4 v dt, far below the
+        // 1e-9 m asserted.
         let uav = UavState {
             position_m: Vector2::new(3.0, -4.0),
             heading_rad: 2.5,
@@ -212,30 +257,14 @@ mod tests {
             (1e-12, 1.0),
         ] {
             let got = predict_uav(&uav, c, 40.0, dt);
-            let omega = c * uav.speed_mps / 40.0;
-            let f = |s: [f64; 3]| {
-                [
-                    uav.speed_mps * s[2].cos(),
-                    uav.speed_mps * s[2].sin(),
-                    omega,
-                ]
-            };
-            let mut s = [uav.position_m.x, uav.position_m.y, uav.heading_rad];
-            let n = 10_000;
-            let h = dt / n as f64;
-            for _ in 0..n {
-                let k1 = f(s);
-                let k2 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k1[i]));
-                let k3 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k2[i]));
-                let k4 = f(std::array::from_fn(|i| s[i] + h * k3[i]));
-                s = std::array::from_fn(|i| {
-                    s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-                });
-            }
-            let err = (got.position_m - Vector2::new(s[0], s[1])).norm();
+            let fine = fly_rk4(&uav, c, 40.0, dt, 10_000);
+            let err = (got.position_m - fine.position_m).norm();
             assert!(err < 1e-9, "{c} {dt}: {err}");
             // 10,000 additions to a heading near 3 rad round by at most 2.2e-12 in all.
-            assert!((got.heading_rad - s[2]).abs() < 1e-10, "{c} {dt}");
+            assert!(
+                (got.heading_rad - fine.heading_rad).abs() < 1e-10,
+                "{c} {dt}"
+            );
         }
     }
 

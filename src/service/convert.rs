@@ -347,6 +347,11 @@ pub fn session_setup(
             TelemetryClock::Stream
         }
     };
+    let max_velocity_sigma_mps = s
+        .carrier_estimation
+        .as_ref()
+        .and_then(|e| e.max_velocity_sigma_mps)
+        .unwrap_or(crate::guidance::timing::DEFAULT_MAX_VELOCITY_SIGMA_MPS);
     let carrier_estimation = s.carrier_estimation.map(|e| {
         let d = EstimatorSettings::default();
         EstimatorSettings {
@@ -374,6 +379,7 @@ pub fn session_setup(
             silence_timeout_s: s.silence_timeout_s.unwrap_or(idle_timeout_s),
             clock,
             carrier_estimation,
+            max_velocity_sigma_mps,
         },
     };
     r.finish(setup.validated())

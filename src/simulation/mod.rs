@@ -2,4 +2,5 @@
 //! guidance loop) and in the world frame (scenarios with either model).
 
 pub mod closed_loop;
+pub mod monte_carlo;
 pub mod scenario;

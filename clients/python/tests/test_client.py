@@ -146,7 +146,10 @@ class PlainServer(unittest.TestCase):
         # held; a fresh one acts 0.2 s after its measurement and stands until 1 s after it.
         setup = guidance_setup(min_turn_radius_m=40, control_weight=1, law=pb.LAW_SPT_CLOSED_LOOP, hard_bound=True,
                                capture_radius_m=1, actuation_latency_s=0.2, max_telemetry_age_s=1.0, unix_clock=True,
-                               carrier_estimation=pb.CarrierEstimation(position_sigma_m=2.0))
+                               # A track of one message is not established: the limit is raised so
+                               # that the fresh message is steered at, not held.
+                               carrier_estimation=pb.CarrierEstimation(position_sigma_m=2.0,
+                                                                       max_velocity_sigma_mps=100.0))
         now = time.time()
         msgs = [telemetry(now - 5.0, Uav(0, 0, 1.0, 15), Carrier(300, 0, vx_mps=5)),
                 telemetry(now, Uav(0, 0, 1.0, 15), Carrier(300, 0), carrier_velocity_measured=False)]

@@ -36,24 +36,7 @@ fn telemetry(time_s: f64, uav: UavState, carrier: CarrierState) -> Telemetry {
 /// The UAV flown `dt_s` at `control` by RK4 in 2,000 steps: the test's own prediction, not
 /// `timing::predict_uav`'s closed form (they agree to ~1e-12 m; see `timing`'s test).
 fn fly(uav: &UavState, control: f64, radius_m: f64, dt_s: f64) -> UavState {
-    let omega = control * uav.speed_mps / radius_m;
-    let v = uav.speed_mps;
-    let f = |s: [f64; 3]| [v * s[2].cos(), v * s[2].sin(), omega];
-    let mut s = [uav.position_m.x, uav.position_m.y, uav.heading_rad];
-    let n = 2000;
-    let h = dt_s / n as f64;
-    for _ in 0..n {
-        let k1 = f(s);
-        let k2 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k1[i]));
-        let k3 = f(std::array::from_fn(|i| s[i] + 0.5 * h * k2[i]));
-        let k4 = f(std::array::from_fn(|i| s[i] + h * k3[i]));
-        s = std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-    }
-    UavState {
-        position_m: Vector2::new(s[0], s[1]),
-        heading_rad: s[2],
-        speed_mps: v,
-    }
+    crate::guidance::timing::fly_rk4(uav, control, radius_m, dt_s, 2000)
 }
 
 /// Three telemetry messages 0.1 s apart of a UAV turning towards a carrier that moves: the
@@ -305,19 +288,8 @@ fn the_estimated_carrier_steers_when_velocity_is_not_measured() {
             ..Default::default()
         },
     );
-    let mut noise = 0x1234_5678_u64;
-    let mut normal = || {
-        // SplitMix64 and Box-Muller.
-        let mut u = || {
-            noise = noise.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = noise;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    };
+    let mut draws = crate::examples::Draws(0x1234_5678);
+    let mut normal = || draws.normal();
     let truth = Vector2::new(8.0, 3.0);
     let uav = UavState {
         position_m: Vector2::new(0.0, 0.0),

@@ -176,6 +176,19 @@ async fn the_server_plans_and_guides_against_a_turning_carrier() {
     assert!(plan.warnings.iter().any(|w| w.contains("carrier turning")));
     let straight = c.plan_intercept(req(0.0)).await.unwrap().into_inner();
     assert!((plan.time_to_intercept_s - straight.time_to_intercept_s).abs() > 0.01);
+    // A simulation flies the carrier on its arc and says so in every sample.
+    let mut sim = common::simulation_request(pb::Model::Kinematic, 2.0, 0.05, false, 0.0);
+    sim.carrier.as_mut().unwrap().turn_rate_radps = Some(0.05);
+    let samples: Vec<_> = c
+        .simulate_intercept(sim)
+        .await
+        .unwrap()
+        .into_inner()
+        .collect::<Vec<_>>()
+        .await;
+    let last = samples.last().unwrap().as_ref().unwrap();
+    assert_eq!(last.end, pb::SimulationEnd::Captured as i32);
+    assert_eq!(last.carrier.as_ref().unwrap().turn_rate_radps, Some(0.05));
     let e = c.plan_intercept(req(2.0)).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     let v = e.get_details_bad_request().unwrap().field_violations;

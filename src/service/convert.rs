@@ -540,7 +540,11 @@ pub fn simulation_sample(s: &SimulationSample) -> pb::SimulationSample {
     pb::SimulationSample {
         time_s: s.time_s,
         uav: Some(uav_pb(&s.uav)),
-        carrier: Some(carrier_pb(&s.carrier)),
+        carrier: Some(pb::CarrierState {
+            turn_rate_radps: (s.carrier_turn_rate_radps != 0.0)
+                .then_some(s.carrier_turn_rate_radps),
+            ..carrier_pb(&s.carrier)
+        }),
         command: Some(command(s.time_s, &s.command)),
         range_m: s.range_m,
         end: match s.end {

@@ -53,6 +53,8 @@ pub struct SimulationSample {
     pub time_s: f64,
     pub uav: UavState,
     pub carrier: CarrierState,
+    /// The carrier's turn rate, rad/s (0: straight).
+    pub carrier_turn_rate_radps: f64,
     pub command: Command,
     pub range_m: f64,
     pub end: Option<SimulationEnd>,
@@ -193,6 +195,7 @@ impl Simulation {
             time_s: self.t_s,
             uav: self.uav,
             carrier: self.carrier,
+            carrier_turn_rate_radps: self.carrier_turn_rate_radps,
             range_m: (self.carrier.position_m - self.uav.position_m).norm(),
             command,
             end,

@@ -11,8 +11,6 @@ use intercept_planner::service::pb::{self, guidance_request::Kind, GuidanceReque
 use intercept_planner::service::server::ServerConfig;
 use intercept_planner::service::Limits;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic_types::StatusExt;
@@ -37,29 +35,6 @@ fn unix_now_s() -> f64 {
         .as_secs_f64()
 }
 
-/// A guidance stream opened with `s`: the sender for its telemetry and the replies.
-async fn open(
-    url: &str,
-    s: pb::GuidanceSetup,
-) -> (
-    mpsc::Sender<GuidanceRequest>,
-    tonic::Streaming<pb::GuidanceCommand>,
-) {
-    let mut c = client::connect(url).await.unwrap();
-    let (tx, rx) = mpsc::channel(4);
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(s)),
-    })
-    .await
-    .unwrap();
-    let replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
-    (tx, replies)
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn commands_carry_their_validity_and_stale_telemetry_gets_a_hold() {
     let server = TestServer::start(ServerConfig::default()).await;
@@ -69,7 +44,8 @@ async fn commands_carry_their_validity_and_stale_telemetry_gets_a_hold() {
         telemetry_clock: pb::TelemetryClock::Unix as i32,
         ..setup(pb::Law::OptimalFeedback, true, 1.0)
     };
-    let (tx, mut replies) = open(&server.url, s).await;
+    let mut c = client::connect(&server.url).await.unwrap();
+    let (tx, mut replies) = common::open_guidance(&mut c, s, 4).await;
     // Measured 5 s ago on a clock shared with the server (this machine's): a hold, and the
     // stream goes on.
     tx.send(telemetry(unix_now_s() - 5.0)).await.unwrap();
@@ -105,7 +81,8 @@ async fn a_silent_stream_gets_a_hold_and_ends() {
         silence_timeout_s: Some(0.3),
         ..setup(pb::Law::SptClosedLoop, true, 1.0)
     };
-    let (tx, mut replies) = open(&server.url, s).await;
+    let mut c = client::connect(&server.url).await.unwrap();
+    let (tx, mut replies) = common::open_guidance(&mut c, s, 4).await;
     tx.send(telemetry(7.0)).await.unwrap();
     let first = replies.next().await.unwrap().unwrap();
     let t0 = Instant::now();

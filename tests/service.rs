@@ -12,8 +12,6 @@ use intercept_planner::service::pb::{
 use intercept_planner::service::server::ServerConfig;
 use intercept_planner::service::Limits;
 use std::time::Duration;
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 
 /// Metres in a foot: the paper's case is printed in feet.
@@ -32,30 +30,6 @@ fn config_with_limits(limits: Limits) -> ServerConfig {
         limits,
         ..ServerConfig::default()
     }
-}
-
-/// Sends `setup_msg` on a channel of `capacity` and opens a guidance stream on it: the sender
-/// for the telemetry to come and the server's replies.
-async fn open_guidance(
-    c: &mut InterceptPlannerClient<Channel>,
-    setup_msg: pb::GuidanceSetup,
-    capacity: usize,
-) -> (
-    mpsc::Sender<GuidanceRequest>,
-    tonic::Streaming<pb::GuidanceCommand>,
-) {
-    let (tx, rx) = mpsc::channel(capacity);
-    tx.send(GuidanceRequest {
-        kind: Some(Kind::Setup(setup_msg)),
-    })
-    .await
-    .unwrap();
-    let replies = c
-        .stream_guidance(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
-    (tx, replies)
 }
 
 /// The error of a guidance stream whose one message is `kind` (the call must fail).
@@ -241,7 +215,7 @@ async fn a_passed_deadline_is_deadline_exceeded() {
 /// command held) and sends the next telemetry, until the server says captured.
 async fn fly_guidance(url: &str, law: pb::Law) -> (Vec<pb::GuidanceCommand>, f64) {
     let mut c = client::connect(url).await.unwrap();
-    let (tx, mut replies) = open_guidance(&mut c, setup(law, true, 2.0), 4).await;
+    let (tx, mut replies) = common::open_guidance(&mut c, setup(law, true, 2.0), 4).await;
     let (speed, dt) = (15.0, 0.1);
     let (mut x, mut y, mut psi) = (0.0f64, 0.0f64, 2.0f64);
     let (cx0, cy0, cvx) = (400.0, -150.0, 6.0);
@@ -497,7 +471,7 @@ async fn streams_past_capacity_are_resource_exhausted() {
     let server = TestServer::start(config).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
-    let (tx, _open) = open_guidance(&mut c, setup_msg, 1).await;
+    let (tx, _open) = common::open_guidance(&mut c, setup_msg, 1).await;
     let e = refused_guidance(&mut c, Kind::Setup(setup_msg)).await;
     assert_eq!(e.code(), Code::ResourceExhausted);
     drop(tx);
@@ -508,7 +482,7 @@ async fn shutdown_ends_streams_and_finishes_unary_calls() {
     let mut server = TestServer::start(ServerConfig::default()).await;
     let mut c = client::connect(&server.url).await.unwrap();
     let setup_msg = setup(pb::Law::SptClosedLoop, false, 1.0);
-    let (tx, mut replies) = open_guidance(&mut c, setup_msg, 1).await;
+    let (tx, mut replies) = common::open_guidance(&mut c, setup_msg, 1).await;
     // Unary calls in flight when the signal comes still complete.
     let mut c2 = c.clone();
     let inflight = tokio::spawn(async move {

@@ -3,12 +3,11 @@
 //! (`simulation::monte_carlo`); a summary table, the flights as CSV, and an SVG of each law's
 //! flown cost over the optimum.
 
+use super::scenario::ModelArg;
 use super::svg::{Plot, Series};
 use super::Error;
-use crate::dynamics::point_mass::Vehicle;
 use crate::guidance::LawKind;
 use crate::simulation::monte_carlo::{self, Conditions, Flight};
-use crate::simulation::scenario::Model;
 use clap::ValueEnum;
 use std::path::PathBuf;
 
@@ -18,12 +17,6 @@ enum ConditionsArg {
     Goal,
     /// 10-50 Hz, 0-5 m, 0-300 ms, 0-10 deg/s, each drawn per scenario.
     Full,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum ModelArg {
-    Kinematic,
-    PointMass,
 }
 
 #[derive(clap::Args)]
@@ -55,10 +48,7 @@ impl Args {
             ConditionsArg::Goal => Conditions::GOAL,
             ConditionsArg::Full => Conditions::FULL,
         };
-        let model = match self.model {
-            ModelArg::Kinematic => Model::Kinematic,
-            ModelArg::PointMass => Model::PointMass(Vehicle::default()),
-        };
+        let model = self.model.model();
         let laws = if self.laws.is_empty() {
             vec![
                 LawKind::OptimalFeedback,

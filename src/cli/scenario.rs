@@ -169,3 +169,21 @@ pub fn capture_radius_or_default(sc: &Scenario) -> f64 {
         0.01 * (sc.carrier.position_m - sc.uav.position_m).norm()
     }
 }
+
+/// The simulated vehicle model (`--model`).
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ModelArg {
+    Kinematic,
+    PointMass,
+}
+
+impl ModelArg {
+    pub fn model(self) -> crate::simulation::scenario::Model {
+        match self {
+            Self::Kinematic => crate::simulation::scenario::Model::Kinematic,
+            Self::PointMass => crate::simulation::scenario::Model::PointMass(
+                crate::dynamics::point_mass::Vehicle::default(),
+            ),
+        }
+    }
+}

@@ -1,22 +1,14 @@
 //! `simulate`: a scenario flown closed-loop in the simulator, offline or on a server.
 
 use super::output;
-use super::scenario::{capture_radius_or_default, FlightArgs};
+use super::scenario::{capture_radius_or_default, FlightArgs, ModelArg};
 use super::units::Units;
 use super::Error;
-use crate::dynamics::point_mass::Vehicle;
 use crate::guidance::session::SessionSetup;
 use crate::guidance::LawKind;
 use crate::problem::Scenario;
 use crate::service::pb;
-use crate::simulation::scenario::{Model, Simulation, SimulationRequest};
-use clap::ValueEnum;
-
-#[derive(Clone, Copy, ValueEnum)]
-enum ModelArg {
-    Kinematic,
-    PointMass,
-}
+use crate::simulation::scenario::{Simulation, SimulationRequest};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -83,10 +75,7 @@ async fn simulate(
     max_duration_s: f64,
     server: Option<&str>,
 ) -> Result<Vec<pb::SimulationSample>, Error> {
-    let m = match model {
-        ModelArg::Kinematic => Model::Kinematic,
-        ModelArg::PointMass => Model::PointMass(Vehicle::default()),
-    };
+    let m = model.model();
     match server {
         None => {
             let req = SimulationRequest {

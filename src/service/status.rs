@@ -63,32 +63,30 @@ fn infeasible(n: &NoIntercept) -> Status {
     )
 }
 
+/// A numerical outcome that is not an answer: INTERNAL with reason `SOLVER_NOT_CONVERGED` and
+/// the number that says how far it got.
+fn not_converged(e: &PlanError, key: &str, value: f64) -> Status {
+    Status::with_error_details(
+        Code::Internal,
+        e.to_string(),
+        ErrorDetails::with_error_info(
+            REASON_NOT_CONVERGED,
+            DOMAIN,
+            HashMap::from([(key.to_string(), format!("{value:e}"))]),
+        ),
+    )
+}
+
 impl From<ServiceError> for Status {
     fn from(e: ServiceError) -> Self {
         match e {
             ServiceError::Invalid(e) | ServiceError::Plan(PlanError::Invalid(e)) => invalid(&e),
             ServiceError::Plan(PlanError::NoIntercept(n)) => infeasible(&n),
             ServiceError::Plan(e @ PlanError::NotConverged { best_miss_m }) => {
-                Status::with_error_details(
-                    Code::Internal,
-                    e.to_string(),
-                    ErrorDetails::with_error_info(
-                        REASON_NOT_CONVERGED,
-                        DOMAIN,
-                        HashMap::from([("best_miss_m".to_string(), format!("{best_miss_m:e}"))]),
-                    ),
-                )
+                not_converged(&e, "best_miss_m", best_miss_m)
             }
             ServiceError::Plan(e @ PlanError::TurningCarrier { last_time_s }) => {
-                Status::with_error_details(
-                    Code::Internal,
-                    e.to_string(),
-                    ErrorDetails::with_error_info(
-                        REASON_NOT_CONVERGED,
-                        DOMAIN,
-                        HashMap::from([("last_time_s".to_string(), format!("{last_time_s:e}"))]),
-                    ),
-                )
+                not_converged(&e, "last_time_s", last_time_s)
             }
             ServiceError::Plan(PlanError::Deadline) => {
                 Status::deadline_exceeded("the solve ran past its deadline")

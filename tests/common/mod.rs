@@ -92,6 +92,30 @@ pub fn telemetry(
     }
 }
 
+/// Sends `setup_msg` on a channel of `capacity` and opens a guidance stream on it: the sender
+/// for the telemetry to come and the server's replies.
+pub async fn open_guidance(
+    c: &mut pb::intercept_planner_client::InterceptPlannerClient<tonic::transport::Channel>,
+    setup_msg: pb::GuidanceSetup,
+    capacity: usize,
+) -> (
+    tokio::sync::mpsc::Sender<pb::GuidanceRequest>,
+    tonic::Streaming<pb::GuidanceCommand>,
+) {
+    let (tx, rx) = tokio::sync::mpsc::channel(capacity);
+    tx.send(pb::GuidanceRequest {
+        kind: Some(pb::guidance_request::Kind::Setup(setup_msg)),
+    })
+    .await
+    .unwrap();
+    let replies = c
+        .stream_guidance(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    (tx, replies)
+}
+
 /// The fields an INVALID_ARGUMENT's google.rpc.BadRequest names, in order (none without one).
 pub fn violation_fields(e: &tonic::Status) -> Vec<String> {
     use tonic_types::StatusExt;

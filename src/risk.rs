@@ -179,62 +179,63 @@ pub fn capture_probability(
     let carrier_v = carrier0.on_arc(turn_rate, t).velocity_mps;
     let uav_v = uav_speed_mps * Vector2::new(end.uav_heading_rad.cos(), end.uav_heading_rad.sin());
     let w = carrier_v - uav_v;
+    // The plan's own miss at its end (zero for an exact plan; an SPT plan's flown law may end
+    // off the carrier): the closest approach is centred on it.
+    let offset = end.carrier_position_m - end.uav_position_m;
     if w.norm() > 1e-9 * uav_speed_mps.max(carrier_v.norm()) {
         let n = Vector2::new(-w.y, w.x).normalize();
         let sigma = (n.transpose() * sigma_e * n)[(0, 0)].max(0.0).sqrt();
+        let m0 = n.dot(&offset);
         let p = if sigma == 0.0 {
-            1.0
+            if m0.abs() <= radius_m {
+                1.0
+            } else {
+                0.0
+            }
         } else {
-            erf(radius_m / (sigma * SQRT_2))
+            let s = sigma * SQRT_2;
+            0.5 * (erf((radius_m - m0) / s) + erf((radius_m + m0) / s))
         };
-        (p, Some(sigma))
+        (p.clamp(0.0, 1.0), Some(sigma))
     } else {
-        (disc_probability(&sigma_e, radius_m), None)
+        (disc_probability(&sigma_e, &offset, radius_m), None)
     }
 }
 
-/// `P(|e| <= r)` for `e ~ N(0, sigma)`: Gauss-Legendre in the radius (its density is smooth in
-/// `rho`) and the trapezoid rule around the circle (periodic: spectrally accurate).
-fn disc_probability(sigma: &Matrix2<f64>, r: f64) -> f64 {
-    let Some(inv) = sigma.try_inverse().filter(|_| sigma.determinant() > 0.0) else {
-        // A degenerate normal: the miss lies on a line (or is zero); its extent along it.
-        let e = sigma.symmetric_eigenvalues().max().max(0.0).sqrt();
-        return if e == 0.0 { 1.0 } else { erf(r / (e * SQRT_2)) };
-    };
-    let norm = 1.0 / (TAU * sigma.determinant().sqrt());
-    const NODES: [(f64, f64); 8] = [
-        (-0.960_289_856_497_536, 0.101_228_536_290_376),
-        (-0.796_666_477_413_627, 0.222_381_034_453_374),
-        (-0.525_532_409_916_329, 0.313_706_645_877_887),
-        (-0.183_434_642_495_650, 0.362_683_783_378_362),
-        (0.183_434_642_495_650, 0.362_683_783_378_362),
-        (0.525_532_409_916_329, 0.313_706_645_877_887),
-        (0.796_666_477_413_627, 0.222_381_034_453_374),
-        (0.960_289_856_497_536, 0.101_228_536_290_376),
-    ];
-    let angles = 128;
-    let panels = 8;
-    let mut total = 0.0;
-    for k in 0..panels {
-        let (lo, hi) = (
-            r * k as f64 / panels as f64,
-            r * (k + 1) as f64 / panels as f64,
-        );
-        for (x, wgt) in NODES {
-            let rho = 0.5 * (lo + hi) + 0.5 * (hi - lo) * x;
-            let ring: f64 = (0..angles)
-                .map(|j| {
-                    let phi = TAU * j as f64 / angles as f64;
-                    let e = rho * Vector2::new(phi.cos(), phi.sin());
-                    (-0.5 * (e.transpose() * inv * e)[(0, 0)]).exp()
-                })
-                .sum::<f64>()
-                * TAU
-                / angles as f64;
-            total += 0.5 * (hi - lo) * wgt * ring * rho;
-        }
-    }
-    (norm * total).clamp(0.0, 1.0)
+/// `P(|m + e| <= r)` for `e ~ N(0, sigma)`, by the angle in the normal's whitened frame: with
+/// `e = M z` (`M = V sqrt(L)`, `z` standard normal), the ray of `z` along a direction `u` is in
+/// the disc for `rho` between the roots of `|m + rho M u|^2 = r^2`, and the standard normal's
+/// mass along a ray between `rho1` and `rho2` is `exp(-rho1^2/2) - exp(-rho2^2/2)`: `P` is the
+/// mean of that over the circle, exact per direction, by the trapezoid rule (spectral for a
+/// centred disc, second order where a ray grazes an off-centre one); the points grow with the
+/// normal's elongation.
+fn disc_probability(sigma: &Matrix2<f64>, offset: &Vector2<f64>, r: f64) -> f64 {
+    let eig = sigma.symmetric_eigen();
+    let (l1, l2) = (eig.eigenvalues[0].max(0.0), eig.eigenvalues[1].max(0.0));
+    let big = l1.max(l2);
+    let elongation = (big / l1.min(l2).max(big * 1e-16).max(f64::MIN_POSITIVE)).sqrt();
+    let n = ((4096.0 * elongation.min(16.0)).ceil() as usize).min(1 << 16);
+    let v = eig.eigenvectors;
+    let c = offset.norm_squared() - r * r;
+    let total: f64 = (0..n)
+        .map(|j| {
+            let phi = TAU * (j as f64 + 0.5) / n as f64;
+            let d = v * Vector2::new(l1.sqrt() * phi.cos(), l2.sqrt() * phi.sin());
+            let (a, b) = (d.norm_squared(), offset.dot(&d));
+            if a == 0.0 {
+                // The ray does not move: in or out of the disc as the offset is.
+                return if c <= 0.0 { 1.0 } else { 0.0 };
+            }
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return 0.0;
+            }
+            let root = disc.sqrt();
+            let (lo, hi) = (((-b - root) / a).max(0.0), ((-b + root) / a).max(0.0));
+            (-0.5 * lo * lo).exp() - (-0.5 * hi * hi).exp()
+        })
+        .sum();
+    (total / n as f64).clamp(0.0, 1.0)
 }
 
 /// `erf` (Abramowitz and Stegun 7.1.26 is too coarse here): by its Taylor series below 2 and
@@ -390,13 +391,36 @@ mod tests {
     }
 
     #[test]
-    fn a_disc_under_a_round_normal_is_rayleigh() {
-        // P(|e| <= r) = 1 - exp(-r^2 / (2 s^2)) for e ~ N(0, s^2 I).
+    fn a_disc_under_a_normal_matches_its_closed_forms() {
+        // Centred and round: P(|e| <= r) = 1 - exp(-r^2 / (2 s^2)).
         let s = 2.0;
-        for r in [0.5, 2.0, 5.0] {
-            let p = disc_probability(&(Matrix2::identity() * s * s), r);
+        let zero = Vector2::zeros();
+        for r in [0.5, 2.0, 5.0, 2000.0] {
+            let p = disc_probability(&(Matrix2::identity() * s * s), &zero, r);
             let exact = 1.0 - (-r * r / (2.0 * s * s)).exp();
-            assert!((p - exact).abs() < 1e-9, "{r}: {p} vs {exact}");
+            assert!((p - exact).abs() < 1e-12, "{r}: {p} vs {exact}");
         }
+        // A needle: the miss lies on a line, P = erf(r / (s sqrt 2)) along it.
+        let needle = Matrix2::new(1.0, 0.0, 0.0, 1e-10);
+        let p = disc_probability(&needle, &zero, 1.0);
+        assert!((p - erf(1.0 / SQRT_2)).abs() < 1e-4, "{p}");
+        // Off centre, round: the Rice distribution's CDF at r, here by its series
+        // P = 1 - Q1(m/s, r/s), checked against a 2-D quadrature of the density.
+        let m = Vector2::new(1.5, 0.0);
+        let p = disc_probability(&Matrix2::identity(), &m, 1.0);
+        let n = 2000;
+        let h = 2.0 / n as f64;
+        let mut q = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (-1.0 + (i as f64 + 0.5) * h, -1.0 + (j as f64 + 0.5) * h);
+                if x * x + y * y <= 1.0 {
+                    let (dx, dy) = (x - m.x, y - m.y);
+                    q += (-0.5 * (dx * dx + dy * dy)).exp() * h * h / TAU;
+                }
+            }
+        }
+        // The grid's own error: its boundary cells, ~perimeter h / 2 of the density's 0.1.
+        assert!((p - q).abs() < 5e-4, "{p} vs {q}");
     }
 }

@@ -97,11 +97,15 @@ impl Args {
         flights.sort_by_key(|(i, _)| *i);
         let flights: Vec<Flight> = flights.into_iter().map(|(_, f)| f).collect();
         let (summary, cheaper) = monte_carlo::summarise(&flights);
-        let infeasible = flights.iter().filter(|f| f.optimum_cost.is_none()).count() / laws.len();
+        let count =
+            |f: &dyn Fn(&Flight) -> bool| flights.iter().filter(|x| f(x)).count() / laws.len();
+        let failed = count(&|f| f.plan_failed);
+        let infeasible = count(&|f| f.optimum_cost.is_none()) - failed;
         println!(
-            "{} scenarios ({} without an intercept, not flown), conditions {}, seed {seed}",
+            "{} scenarios ({} without an intercept, {} whose optimum's plan failed: not flown), conditions {}, seed {seed}",
             self.scenarios,
             infeasible,
+            failed,
             match self.conditions {
                 ConditionsArg::Goal => "goal (1 m, 100 ms, 20 Hz, turning <= 3 deg/s)",
                 ConditionsArg::Full => "full (10-50 Hz, 0-5 m, 0-300 ms, 0-10 deg/s)",

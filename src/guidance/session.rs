@@ -157,9 +157,10 @@ pub struct Session {
     last_time_s: Option<f64>,
     ages: AgeMeter,
     estimator: Option<CarrierEstimator>,
-    /// The control the UAV flies until the next command acts: the last command's (a hold's is
-    /// zero), straight before the first.
-    control_in_force: f64,
+    /// The commands issued, as `(acts from, control)`, from the one in force at the last
+    /// telemetry on: the UAV flies each from its time until the next acts (a hold's control is
+    /// zero, at once), straight before the first.
+    issued: Vec<(f64, f64)>,
     /// The last fresh telemetry, and its arrival on the stream clock.
     last_fresh: Option<(Telemetry, f64)>,
     /// The last command's time to go, and when it acted.
@@ -187,7 +188,7 @@ impl Session {
                 .telemetry
                 .carrier_estimation
                 .map(CarrierEstimator::new),
-            control_in_force: 0.0,
+            issued: Vec::new(),
             last_fresh: None,
             last_time_to_go: None,
             course_rad: None,
@@ -305,12 +306,7 @@ impl Session {
             }
             None => (timing::predict_carrier(&t.carrier, latency_s), None),
         };
-        let uav = timing::predict_uav(
-            &t.uav,
-            self.control_in_force,
-            self.setup.min_turn_radius_m,
-            latency_s,
-        );
+        let uav = self.predict_uav(&t.uav, time_s, acts_s);
         // A turning carrier: the law aims at its chord, which meets the arc at the time to go.
         let turn_rate = carrier_estimate
             .as_ref()
@@ -324,7 +320,7 @@ impl Session {
         };
         self.last_time_to_go =
             (command.time_to_go_s > 0.0).then_some((acts_s, command.time_to_go_s));
-        self.control_in_force = command.control;
+        self.issue(acts_s, command.control);
         Ok(WorldCommand {
             time_s,
             command,
@@ -381,6 +377,43 @@ impl Session {
         }
     }
 
+    /// Records a command acting from `from_s` (a later one replaces those it overtakes).
+    fn issue(&mut self, from_s: f64, control: f64) {
+        self.issued.retain(|&(t, _)| t < from_s);
+        self.issued.push((from_s, control));
+    }
+
+    /// The UAV measured at `from_s` predicted to `to_s`: each issued command flown over its
+    /// share of the interval (with a latency longer than the telemetry period several act in
+    /// it), in closed form arc by arc.
+    fn predict_uav(&mut self, uav: &UavState, from_s: f64, to_s: f64) -> UavState {
+        // The commands that acted before `from_s` but the last one matter no more.
+        if let Some(k) = self.issued.iter().rposition(|&(t, _)| t <= from_s) {
+            self.issued.drain(..k);
+        }
+        let radius = self.setup.min_turn_radius_m;
+        let control_at = |t: f64| {
+            self.issued
+                .iter()
+                .rev()
+                .find(|&&(from, _)| from <= t)
+                .map_or(0.0, |&(_, c)| c)
+        };
+        let mut breaks: Vec<f64> = self
+            .issued
+            .iter()
+            .map(|&(t, _)| t)
+            .filter(|&t| t > from_s && t < to_s)
+            .collect();
+        breaks.push(to_s);
+        let (mut state, mut at) = (*uav, from_s);
+        for b in breaks {
+            state = timing::predict_uav(&state, control_at(at), radius, b - at);
+            at = b;
+        }
+        state
+    }
+
     /// The law's command from the vehicles at `time_s` (world frame).
     fn command_at(&mut self, time_s: f64, uav: &UavState, carrier: &CarrierState) -> Command {
         // What the settings decided on the client's behalf was said once, at the setup.
@@ -397,7 +430,8 @@ impl Session {
         let frame = RelativeFrame::of(carrier);
         let rel = frame.to_relative(uav, carrier);
         if let (Some((_, law)), Some(last)) = (&mut self.law, self.course_rad) {
-            let turned = frame.course_rad - last;
+            // Wrapped: a westbound course jitters across +-pi.
+            let turned = crate::frames::wrap_angle(frame.course_rad - last);
             if turned != 0.0 {
                 law.reframe(turned);
             }
@@ -437,7 +471,7 @@ impl Session {
         age_s: f64,
         detail: String,
     ) -> WorldCommand {
-        self.control_in_force = 0.0;
+        self.issue(time_s, 0.0);
         let ts = self.setup.telemetry;
         let fresh_s = self.last_fresh.map_or(time_s, |(t, _)| t.time_s);
         WorldCommand {

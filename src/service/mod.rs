@@ -222,7 +222,6 @@ impl InterceptService {
         req: Request<Streaming<GuidanceRequest>>,
     ) -> Result<Response<BoxStream<GuidanceCommand>>, Status> {
         let guard = self.open_stream()?;
-        let opened = tokio::time::Instant::now();
         let mut inbound = req.into_inner();
         let setup_timeout = self.limits.setup_timeout;
         let first = tokio::time::timeout(setup_timeout, inbound.message())
@@ -248,6 +247,8 @@ impl InterceptService {
                 return Err(ServiceError::Invalid(e).into());
             }
         };
+        // The stream clock starts at the setup: silence counts from it until the first telemetry.
+        let opened = tokio::time::Instant::now();
         let session = Session::from_valid(&setup);
         // GuidanceCommand has no place for them (its `detail` is for rejections): logged.
         for w in setup.warnings() {

@@ -70,9 +70,12 @@ pub struct Flight {
     pub scenario: u64,
     pub law: LawKind,
     pub condition: Condition,
-    /// The noise-free optimum's cost; none when the scenario has no intercept (or its plan
-    /// failed), and the flight is not flown.
+    /// The noise-free optimum's cost; none when the scenario has no intercept or its plan
+    /// failed (`plan_failed`), and the flight is not flown.
     pub optimum_cost: Option<f64>,
+    /// The optimum's plan failed (not converged, or a turning carrier's time not settled):
+    /// counted apart from the scenarios without an intercept.
+    pub plan_failed: bool,
     pub captured: bool,
     pub flown_time_s: f64,
     pub flown_cost: f64,
@@ -123,7 +126,7 @@ pub fn draw_condition(conditions: &Conditions, seed: u64, run_seed: u64) -> Cond
 }
 
 /// The noise-free optimum of a scenario against the carrier turning at `turn_rate`.
-pub fn optimum_cost(sc: &Scenario, turn_rate: f64) -> Option<f64> {
+pub fn optimum_cost(sc: &Scenario, turn_rate: f64) -> Result<f64, planner::PlanError> {
     let req = PlanRequest {
         scenario: Scenario {
             capture_radius_m: 0.0,
@@ -134,7 +137,7 @@ pub fn optimum_cost(sc: &Scenario, turn_rate: f64) -> Option<f64> {
         compare_with_optimal: false,
         carrier_turn_rate_radps: turn_rate,
     };
-    planner::plan(&req).ok().map(|p| p.cost)
+    planner::plan(&req).map(|p| p.cost)
 }
 
 /// Flies scenario `seed` with `law` under `condition` (noise drawn from `noise_seed`).
@@ -158,12 +161,13 @@ pub fn fly_with(
         scenario: seed,
         law,
         condition,
-        optimum_cost: optimum,
+        optimum_cost: optimum.as_ref().ok().copied(),
+        plan_failed: matches!(&optimum, Err(e) if !matches!(e, planner::PlanError::NoIntercept(_))),
         captured: false,
         flown_time_s: 0.0,
         flown_cost: 0.0,
     };
-    let Some(j_opt) = optimum else {
+    let Ok(j_opt) = optimum else {
         return flight;
     };
     let setup = SessionSetup {
@@ -348,7 +352,7 @@ mod tests {
             turn_rate_radps: 0.0,
         };
         let seed = (0..50)
-            .find(|&s| optimum_cost(&world_scenario(s), 0.0).is_some_and(|j| j < 100.0))
+            .find(|&s| optimum_cost(&world_scenario(s), 0.0).is_ok_and(|j| j < 100.0))
             .unwrap();
         let a = fly(seed, LawKind::OptimalFeedback, calm, Model::Kinematic, 1);
         let b = fly(seed, LawKind::OptimalFeedback, calm, Model::Kinematic, 1);

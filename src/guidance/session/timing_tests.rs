@@ -58,8 +58,9 @@ fn track(k: usize) -> (f64, UavState, CarrierState) {
 #[test]
 fn a_known_delay_gives_the_zero_delay_command_on_the_predicted_state() {
     // Session A is told the latency; B is not, and is sent the state A must predict: the UAV
-    // flown for the latency on the command in force (straight before the first), the carrier
-    // on its line. Their commands must agree to what the predictions' ~1e-12 m difference
+    // flown for the latency on the commands in force over it (each from its measurement plus
+    // the latency; straight before the first: with messages 0.1 s apart and a latency of
+    // 0.25 s, two or three of them), the carrier on its line. Their commands must agree to what the predictions' ~1e-12 m difference
     // moves a law (the laws are Lipschitz in the state with constants ~1/R_c per metre; the
     // exact law resolves its extremal to a miss of 1e-13 of the range): 1e-8 is far above
     // both, and far below any real difference (a 0.25 s delay moves the UAV by 5 m).
@@ -78,11 +79,20 @@ fn a_known_delay_gives_the_zero_delay_command_on_the_predicted_state() {
             },
         );
         let mut b = session(law, TelemetrySettings::default());
-        let mut in_force = 0.0;
+        // (acts from, control) of A's commands so far.
+        let mut issued: Vec<(f64, f64)> = vec![];
         for k in 0..3 {
             let (t, uav, carrier) = track(k);
             let ca = a.step(t, &uav, &carrier).unwrap();
-            let uav_b = fly(&uav, in_force, 50.0, latency_s);
+            let mut uav_b = uav;
+            let mut at = t;
+            let mut ends: Vec<f64> = issued.iter().map(|c| c.0).filter(|&s| s > t).collect();
+            ends.push(t + latency_s);
+            for end in ends {
+                let control = issued.iter().rev().find(|c| c.0 <= at).map_or(0.0, |c| c.1);
+                uav_b = fly(&uav_b, control, 50.0, end - at);
+                at = end;
+            }
             let carrier_b = CarrierState {
                 position_m: carrier.position_m + carrier.velocity_mps * latency_s,
                 ..carrier
@@ -100,7 +110,7 @@ fn a_known_delay_gives_the_zero_delay_command_on_the_predicted_state() {
             );
             assert_eq!(ca.valid_from_s, t + latency_s);
             assert_eq!(ca.time_s, t);
-            in_force = x.control;
+            issued.push((t + latency_s, x.control));
             // Not a test that cannot fail: without compensation the commands differ.
             if k == 2 && law != LawKind::SptOpenLoop {
                 let mut plain = session(law, TelemetrySettings::default());

@@ -26,6 +26,13 @@ impl SptOpenLoop {
 }
 
 impl GuidanceLaw for SptOpenLoop {
+    /// Fixed from its first state: new speeds (a point-mass UAV's drift, an estimated carrier's)
+    /// change the reported numbers, never the plan (rebuilt each step, it was a closed loop).
+    fn retune(&mut self, p: Params) -> bool {
+        self.params = p;
+        true
+    }
+
     fn command(&mut self, t_s: f64, s: &RelativeState) -> Command {
         let p = &self.params;
         if s.range_m() <= self.capture_radius_m {

@@ -43,14 +43,18 @@ pub async fn health(url: &str) -> Result<bool, Error> {
     Ok(r.into_inner().status == ServingStatus::Serving as i32)
 }
 
-/// Whether a status means "this replica is gone or going": worth trying another one. By code
-/// alone: UNAVAILABLE (refused, reset, draining, or a balancer's 502/503/504), and UNKNOWN or
-/// CANCELLED for a connection cut mid-call (h2's resets carry no gRPC status).
+/// Whether a status means "this replica is gone or going": worth trying another one. By code:
+/// UNAVAILABLE (refused, reset, draining, or a balancer's 502/503/504), and UNKNOWN or
+/// CANCELLED for a connection cut mid-call (h2's resets carry no gRPC status); and INTERNAL
+/// made here from a transport error (it has a source: a balancer's stream reset when the
+/// replica behind it died mid-reply), never a server's INTERNAL (from its trailers, no source:
+/// a solver that did not converge, which another replica would not solve either).
 pub fn is_replica_failure(s: &Status) -> bool {
+    use std::error::Error as _;
     matches!(
         s.code(),
         Code::Unavailable | Code::Unknown | Code::Cancelled
-    )
+    ) || (s.code() == Code::Internal && s.source().is_some())
 }
 
 /// Attempts of an idempotent unary call: at least this many, and one more than there are
@@ -295,10 +299,20 @@ mod tests {
             attempts_left: 3,
             retries: 0,
         };
+        // A reset relayed by a balancer is retried; a server's own INTERNAL is not.
+        let mut reset = Status::internal("h2 protocol error: error reading a body from connection");
+        reset.set_source(std::sync::Arc::new(std::io::Error::other("stream reset")));
+        let mut r: Result<(), Status> = Err(reset);
+        assert!(Policy::<(), (), Status>::retry(&mut fresh, &mut req, &mut r).is_some());
+        let mut fresh = RetryReplicaFailures {
+            attempts_left: 3,
+            retries: 0,
+        };
         for s in [
             Status::invalid_argument("bad"),
             Status::failed_precondition("no intercept"),
             Status::deadline_exceeded("late"),
+            Status::internal("the solver did not converge"),
         ] {
             let mut r: Result<(), Status> = Err(s);
             assert!(Policy::<(), (), Status>::retry(&mut fresh, &mut req, &mut r).is_none());

@@ -106,17 +106,21 @@ impl CarrierState {
     }
 }
 
+/// Secant steps of `chord_intercept_time`, and its tolerance on the time (relative): the plan
+/// and the feedback laws settle the same root to the same tolerance.
+pub const CHORD_ITERATIONS: usize = 30;
+pub const CHORD_TOLERANCE: f64 = 1e-10;
+
 /// The intercept time against a turning carrier: the root of `time_for(T) - T`, `time_for(T)`
 /// the intercept time against the carrier's chord of `T` (`CarrierState::chord`), by the secant
 /// method from `t0_s` (a plain fixed-point iteration oscillates once the carrier turns a radian
-/// or more in the time to go). Settled when a step is below `tolerance` of the time; none when
-/// `time_for` has no answer or `iterations` pass first.
+/// or more in the time to go). Settled when a step is below `CHORD_TOLERANCE` of the time; none
+/// when `time_for` has no answer or `CHORD_ITERATIONS` pass first.
 pub fn chord_intercept_time(
     mut time_for: impl FnMut(f64) -> Option<f64>,
     t0_s: f64,
-    tolerance: f64,
-    iterations: usize,
 ) -> Option<f64> {
+    let (tolerance, iterations) = (CHORD_TOLERANCE, CHORD_ITERATIONS);
     let mut a = t0_s;
     let mut ga = time_for(a)? - a;
     if ga.abs() <= tolerance * a.max(1.0) {

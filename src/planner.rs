@@ -273,10 +273,6 @@ pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
     }
 }
 
-/// Secant steps of `plan_turning`, and their tolerance on the time (relative).
-const CHORD_ITERATIONS: usize = 30;
-const CHORD_TOLERANCE: f64 = 1e-10;
-
 /// A carrier turning at `turn_rate` (rad/s): the plan against the straight carrier whose chord
 /// meets the arc at the plan's own intercept time `T` (`CarrierState::chord`), `T` the root of
 /// `plan(chord(T)).time - T` (`frames::chord_intercept_time`) from the straight carrier's time.
@@ -310,8 +306,6 @@ fn plan_turning(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, PlanEr
             }
         },
         t0,
-        CHORD_TOLERANCE,
-        CHORD_ITERATIONS,
     );
     let last_time_s = last.as_ref().map_or(t0, |(t, _)| *t);
     match (settled, last, error) {

@@ -101,11 +101,6 @@ impl SessionSetup {
     }
 }
 
-/// Secant steps settling a first command's time to go against a turning carrier, and their
-/// tolerance on the time (relative); as the planner's.
-const CHORD_ITERATIONS: usize = 30;
-const CHORD_TOLERANCE: f64 = 1e-10;
-
 /// Why a telemetry message was not used (the session goes on).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejection {
@@ -366,8 +361,6 @@ impl Session {
                 (ttg > 0.0).then_some(ttg)
             },
             start_s,
-            CHORD_TOLERANCE,
-            CHORD_ITERATIONS,
         );
         match (settled, last) {
             (Some(t), Some((at_t, c))) if at_t == t => c,
@@ -540,7 +533,7 @@ mod tests {
     use crate::guidance::Phase;
     use nalgebra::Vector2;
 
-    fn setup(law: LawKind) -> SessionSetup {
+    pub(super) fn setup(law: LawKind) -> SessionSetup {
         SessionSetup {
             min_turn_radius_m: 50.0,
             control_weight: 1.0,

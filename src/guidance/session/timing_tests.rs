@@ -6,15 +6,11 @@ use crate::estimation::EstimatorSettings;
 use crate::guidance::timing::TelemetryClock;
 use nalgebra::Vector2;
 
+/// The session tests' setup with these telemetry settings.
 fn setup(law: LawKind, telemetry: TelemetrySettings) -> SessionSetup {
     SessionSetup {
-        min_turn_radius_m: 50.0,
-        control_weight: 1.0,
-        hard_control_bound: true,
-        law,
-        capture_radius_m: 5.0,
-        navigation_constant: None,
         telemetry,
+        ..super::tests::setup(law)
     }
 }
 

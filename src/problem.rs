@@ -81,12 +81,12 @@ pub const MAX_CARRIER_TURN_RATE_RADPS: f64 = 1.0;
 
 /// A carrier's turn rate within its domain.
 pub fn check_carrier_turn_rate(v: &mut Violations, field: &str, turn_rate_radps: f64) {
-    if turn_rate_radps.is_nan() || turn_rate_radps.abs() > MAX_CARRIER_TURN_RATE_RADPS {
+    // A reply names the rule, and echoes the number only when it is finite (replies carry no
+    // NaN or infinity, not even in a detail's text).
+    if v.finite(field, turn_rate_radps) && turn_rate_radps.abs() > MAX_CARRIER_TURN_RATE_RADPS {
         v.add(
             field,
-            format!(
-                "must be finite with |turn rate| <= {MAX_CARRIER_TURN_RATE_RADPS} rad/s (got {turn_rate_radps})"
-            ),
+            format!("must be <= {MAX_CARRIER_TURN_RATE_RADPS} rad/s in magnitude (got {turn_rate_radps})"),
         );
     }
 }

@@ -1,7 +1,7 @@
 //! The three laws: SPT open loop, SPT closed loop, and optimal feedback (the exact problem
 //! re-solved from the current state at every step, warm-started from the last solution).
 
-use super::{phase_of, Command, GuidanceLaw, Phase};
+use super::{phase_of, Command, GuidanceLaw, Phase, ON_COURSE_HEADING_ERROR_RAD};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::optimal::check::Law;
 use crate::optimal::{self, WarmStart};
@@ -99,9 +99,11 @@ impl GuidanceLaw for SptClosedLoop {
 ///
 /// The terminal phase: within `R_c / v_u` (one turn time constant) of the end, a state a hair off
 /// the extremal (the command is held between updates) can make the exact optimum from there a
-/// whole loop, because the carrier is too close to correct the last centimetres cheaply. There the
-/// law keeps flying its extremal's own control in the flown heading, which passes the carrier
-/// within the hold's error; it searches again only once that extremal's time has run out.
+/// whole loop, because the carrier is too close to correct the last centimetres cheaply. There,
+/// when a follow fails, the law does not search: on the extremal's last leg it sends the
+/// closed-loop SPT command, which is that leg's own law in the limit of a small final error,
+/// re-aimed each step at the collision course from the present state (so it corrects what a
+/// noisy or moving carrier estimate changes), and on an earlier leg the extremal's own control.
 ///
 /// A failed follow elsewhere: by Bellman's principle the carried extremal is still optimal from
 /// a state a hair off it, so a follow that fails one guidance period after it succeeded is
@@ -109,10 +111,11 @@ impl GuidanceLaw for SptClosedLoop {
 /// are ill-conditioned: at an S-turn's interior turning point, and at the end of a long tail,
 /// where the heading error `D0` falls to the rounding of `theta_c` (or to zero) and the turn
 /// sense is no longer resolved. There a new search is harmful (it may pick another extremal that
-/// costs more, or a loop), and the extremal's own control is what the optimum flies; so the law
-/// holds it, as in the terminal phase, and keeps trying to follow. Only a failure that persists
-/// for one turn time constant after the last successful solve (an extremal that has really
-/// ceased, e.g. after a speed change) sends it to the full search.
+/// costs more, or a loop), so for up to `HOLD_MAX_S` (at most one turn time constant) after the
+/// last successful solve the law holds the extremal's own control (on course on the last leg,
+/// the SPT command, as above) and keeps trying to follow. A failure that persists longer (an
+/// extremal that has really ceased: a speed change, a carrier estimate that moved) sends it to
+/// the full search.
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
@@ -143,22 +146,29 @@ impl OptimalFeedback {
         .command(t_s, s)
     }
 
-    /// The carried extremal's own control at `s`, `elapsed` after it was solved, if its time has
-    /// not run out and either the end or the last successful solve is within one turn time
-    /// constant (see the type's documentation).
+    /// The answer while a follow fails, if the carried extremal's time has not run out and
+    /// either its end is within one turn time constant or its last successful solve within
+    /// `HOLD_MAX_S` (see the type's documentation): on its last leg, the closed-loop SPT
+    /// command (the extremal's own law in the limit `a -> 0`, re-aimed at the collision course
+    /// from `s`) when the heading is on course or the solve is no longer recent; otherwise the
+    /// carried extremal's own control at `s`.
     fn hold(&self, t_s: f64, s: &RelativeState) -> Option<Command> {
         let c = self.carried.as_ref()?;
         let p = &self.params;
         let elapsed = t_s - c.solved_at_s;
         let left = c.time_to_go_s - elapsed;
         let time_constant = p.turn_radius_m / p.uav_speed_mps;
-        if !(elapsed >= 0.0 && left > 0.0 && (left <= time_constant || elapsed <= time_constant)) {
+        let recent = elapsed <= time_constant.min(HOLD_MAX_S);
+        if !(elapsed >= 0.0 && left > 0.0 && (left <= time_constant || recent)) {
             return None;
         }
         let (k, _) = c.law.leg_at(elapsed);
+        let d = wrap_angle(s.heading_rad - c.law.collision_heading_rad);
+        if k + 1 == c.law.legs.len() && (d.abs() <= ON_COURSE_HEADING_ERROR_RAD || !recent) {
+            return Some(self.fallback(t_s, s));
+        }
         let z = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, 0.0);
         let control = c.law.control(p, &c.law.legs[k], false, &z);
-        let d = wrap_angle(s.heading_rad - c.law.collision_heading_rad);
         Some(Command::new(
             p,
             s,
@@ -169,6 +179,13 @@ impl OptimalFeedback {
         ))
     }
 }
+
+/// How long a failed follow may fly the carried extremal's own control, s: a numerical failure
+/// one guidance period after a success passes within a few periods; beyond that the state has
+/// left the extremal (a carrier estimate that moved, a noisy turn rate), and flying it on is
+/// flying open loop (the Monte Carlo's noisy flights with turn radii of hundreds of metres,
+/// whose turn time constants are tens of seconds, missed the carrier by metres that way).
+const HOLD_MAX_S: f64 = 1.0;
 
 impl GuidanceLaw for OptimalFeedback {
     /// The extremal stays as the warm start: Newton absorbs a small change of speed.

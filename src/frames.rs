@@ -149,6 +149,79 @@ pub fn chord_intercept_time(
     None
 }
 
+/// A scan's horizon and step for `earliest_chord_intercept_time`: a UAV at `uav_speed_mps`
+/// `range_m` from a carrier at `carrier_speed_mps` turning at `turn_rate_radps` on its circle
+/// reaches the circle within `(range + 2 radius + 2 pi turn_radius) / v_u` (a full turn of its own
+/// on the way), and the carrier passes every point of it within one period more. The step is a
+/// quarter radian of the carrier's turn, so that two roots of one turn are not stepped over, and
+/// no more than 400 steps. None for a UAV at rest or a straight carrier.
+pub fn chord_scan(
+    uav_speed_mps: f64,
+    carrier_speed_mps: f64,
+    range_m: f64,
+    turn_radius_m: f64,
+    turn_rate_radps: f64,
+) -> Option<(f64, f64)> {
+    let w = turn_rate_radps.abs();
+    if !(uav_speed_mps > 0.0 && w > 0.0) {
+        return None;
+    }
+    let circle_m = carrier_speed_mps / w;
+    let horizon_s = (range_m + 2.0 * circle_m + std::f64::consts::TAU * turn_radius_m)
+        / uav_speed_mps
+        + std::f64::consts::TAU / w;
+    let step_s = (0.25 / w).clamp(horizon_s / 400.0, horizon_s / 16.0);
+    (horizon_s.is_finite() && step_s > 0.0).then_some((horizon_s, step_s))
+}
+
+/// The earliest root of `time_for(T) - T` on `(0, horizon_s]`, for a carrier whose straight
+/// carrier has no intercept (a turning carrier that a straight one would escape can still be met
+/// on its circle): `T` scanned in steps of `step_s` until the chord's intercept comes no later
+/// than `T` (a chord without an intercept, `None`, counts as too early: the UAV cannot be where
+/// the arc is by then), then bisected to `CHORD_TOLERANCE`. The last call of `time_for` is at the
+/// root returned. None when the scan finds no such `T`, or the bisection does not settle (a root
+/// where the chord's intercept jumps).
+pub fn earliest_chord_intercept_time(
+    mut time_for: impl FnMut(f64) -> Option<f64>,
+    horizon_s: f64,
+    step_s: f64,
+) -> Option<f64> {
+    let early = |g: Option<f64>| g.is_none_or(|g| g > 0.0);
+    let mut lo = 0.0;
+    let mut hi = None;
+    let mut t = step_s;
+    while t <= horizon_s {
+        let g = time_for(t).map(|x| x - t);
+        if g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * t.max(1.0)) {
+            return Some(t);
+        }
+        if early(g) {
+            lo = t;
+        } else {
+            hi = Some(t);
+            break;
+        }
+        t += step_s;
+    }
+    let mut hi = hi?;
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        let g = time_for(mid).map(|x| x - mid);
+        if g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * mid.max(1.0)) {
+            return Some(mid);
+        }
+        if early(g) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= f64::EPSILON * hi {
+            break;
+        }
+    }
+    None
+}
+
 /// The relative state of eqs 8-10: carrier minus UAV in the carrier-course frame, and the UAV
 /// heading relative to the carrier course.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

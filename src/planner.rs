@@ -3,7 +3,9 @@
 
 use crate::dynamics::kinematic::FlightEnd;
 use crate::feasibility::{assess, Feasibility, NoIntercept};
-use crate::frames::{chord_intercept_time, wrap_angle, RelativeState};
+use crate::frames::{
+    chord_intercept_time, chord_scan, earliest_chord_intercept_time, wrap_angle, RelativeState,
+};
 use crate::optimal::{
     self, Certificate, ExactFailure, ExactMethod, ExactSolution, PathShape, Residuals,
 };
@@ -275,7 +277,9 @@ pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
 
 /// A carrier turning at `turn_rate` (rad/s): the plan against the straight carrier whose chord
 /// meets the arc at the plan's own intercept time `T` (`CarrierState::chord`), `T` the root of
-/// `plan(chord(T)).time - T` (`frames::chord_intercept_time`) from the straight carrier's time.
+/// `plan(chord(T)).time - T` (`frames::chord_intercept_time`) from the straight carrier's time;
+/// when the straight carrier escapes, the earliest root (`frames::earliest_chord_intercept_time`,
+/// a scan over one period of the carrier's circle and more): a turning carrier comes round.
 /// Its capture point and time are the turning carrier's, exactly (to the root's tolerance); its
 /// cost is optimal for the chord, whose velocity stands in for the arc's in the end's
 /// transversality condition: an approximation of the turning problem's optimum, good while the
@@ -292,22 +296,46 @@ fn plan_turning(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, PlanEr
     };
     let mut last: Option<(f64, Plan)> = None;
     let mut error = None;
-    let t0 = at(0.0)?.time_to_intercept_s;
-    let settled = chord_intercept_time(
-        |t| match at(t) {
-            Ok(plan) => {
-                let next = plan.time_to_intercept_s;
-                last = Some((t, plan));
-                Some(next)
+    // Against a straight carrier that escapes, the turning one may still be met on its
+    // circle: its chords are then scanned for the earliest intercept, and a chord without one
+    // only says "too early".
+    let straight = match at(0.0) {
+        Ok(plan) => Ok(plan.time_to_intercept_s),
+        Err(PlanError::NoIntercept(n)) => Err(n),
+        Err(e) => return Err(e),
+    };
+    let mut time_for = |t: f64| match at(t) {
+        Ok(plan) => {
+            let next = plan.time_to_intercept_s;
+            last = Some((t, plan));
+            Some(next)
+        }
+        Err(PlanError::NoIntercept(_)) if straight.is_err() => None,
+        Err(e) => {
+            error = Some(e);
+            None
+        }
+    };
+    let settled = match straight {
+        Ok(t0) => chord_intercept_time(&mut time_for, t0),
+        Err(n) => {
+            let p = &valid.problem.params;
+            let scan = chord_scan(
+                p.uav_speed_mps,
+                p.carrier_speed_mps,
+                valid.problem.initial.range_m(),
+                p.turn_radius_m,
+                turn_rate,
+            )
+            .ok_or(PlanError::NoIntercept(n))?;
+            let t = earliest_chord_intercept_time(&mut time_for, scan.0, scan.1);
+            if t.is_none() && error.is_none() {
+                return Err(PlanError::NoIntercept(n));
             }
-            Err(e) => {
-                error = Some(e);
-                None
-            }
-        },
-        t0,
-    );
-    let last_time_s = last.as_ref().map_or(t0, |(t, _)| *t);
+            t
+        }
+    };
+    let last_time_s = last.as_ref().map_or(0.0, |(t, _)| *t);
     match (settled, last, error) {
         (_, _, Some(e)) => Err(e),
         (Some(t), Some((at_t, mut plan)), None) if at_t == t => {

@@ -57,6 +57,87 @@ const CASES: [(f64, f64, [f64; 2], bool, f64); 5] = [
     (-2.0, 3.0, [5.0, 5.0], true, 0.052),
 ];
 
+/// A carrier faster than the UAV that a straight one would escape, turning: it comes round its
+/// circle (radius 150 m here, 300 m away), and the plan meets it there at the earliest chord's
+/// intercept, checked against the test's own integration of the arc. Before, the plan answered
+/// "no intercept" from the straight carrier's feasibility.
+#[test]
+fn a_carrier_that_would_escape_on_a_line_is_met_on_its_circle() {
+    let mut sc = scenario(0.0, 0.0, [15.0, 0.0], true);
+    sc.uav.speed_mps = 10.0;
+    sc.carrier.position_m = Vector2::new(300.0, 0.0);
+    let req = |turn_rate| PlanRequest {
+        scenario: sc,
+        method: Method::Auto,
+        trajectory_samples: 50,
+        compare_with_optimal: false,
+        carrier_turn_rate_radps: turn_rate,
+    };
+    assert!(matches!(
+        planner::plan(&req(0.0)),
+        Err(planner::PlanError::NoIntercept(_))
+    ));
+    for w in [0.1, -0.1, 0.03] {
+        let plan = planner::plan(&req(w)).unwrap_or_else(|e| panic!("{w}: {e}"));
+        let t = plan.time_to_intercept_s;
+        let end = plan.trajectory.last().unwrap();
+        let miss = (end.uav_position_m - carrier_at(&sc.carrier, w, t)).norm();
+        assert!(miss < 1e-6 * 300.0, "{w}: {miss} m at {t} s");
+        // The earliest: no chord of an earlier time on a fine grid has its intercept by then
+        // (the UAV cannot be where the arc is at that time along the chord's optimum).
+        let mut earlier = 0.05 * t;
+        while earlier < 0.999 * t {
+            let mut r = req(0.0);
+            r.scenario.carrier = sc.carrier.chord(w, earlier);
+            if let Ok(p) = planner::plan(&r) {
+                assert!(
+                    p.time_to_intercept_s > earlier,
+                    "{w}: a root at {earlier} < {t}"
+                );
+            }
+            earlier += 0.02 * t;
+        }
+        // The optimal law, whose first step settles its time to go as the plan does, flies
+        // there closed loop (100 Hz) and captures within 1 m, near the planned time (the
+        // capture radius and two periods).
+        let run = SimulationRequest {
+            uav: sc.uav,
+            carrier: sc.carrier,
+            setup: intercept_planner::guidance::session::SessionSetup {
+                min_turn_radius_m: sc.min_turn_radius_m,
+                control_weight: sc.control_weight,
+                hard_control_bound: sc.hard_control_bound,
+                law: LawKind::OptimalFeedback,
+                capture_radius_m: 1.0,
+                navigation_constant: None,
+                telemetry: Default::default(),
+            },
+            model: Model::Kinematic,
+            sample_period_s: 0.01,
+            max_duration_s: 0.0,
+            carrier_turn_rate_radps: w,
+        };
+        let samples: Vec<_> = Simulation::new(&run).unwrap().collect();
+        let (first, last) = (&samples[0], samples.last().unwrap());
+        assert_eq!(
+            last.end,
+            Some(SimulationEnd::Captured),
+            "{w}: {}",
+            last.range_m
+        );
+        assert!(
+            (first.command.time_to_go_s - t).abs() < 1e-6 * t,
+            "{w}: first time to go {} vs the plan's {t}",
+            first.command.time_to_go_s
+        );
+        assert!(
+            (last.time_s - t).abs() < 1.0 / sc.uav.speed_mps + 0.02 + 0.01 * t,
+            "{w}: flown {} s, planned {t} s",
+            last.time_s
+        );
+    }
+}
+
 #[test]
 fn a_plan_meets_the_carrier_on_its_arc() {
     for (bearing, heading, v, hard, w) in CASES {

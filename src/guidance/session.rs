@@ -5,7 +5,10 @@ use super::proportional_navigation::{DEFAULT_NAVIGATION_CONSTANT, NAVIGATION_CON
 use super::timing::{self, AgeMeter, Arrival, TelemetrySettings};
 use super::{make_law, Command, GuidanceLaw, LawKind, Phase};
 use crate::estimation::{CarrierEstimator, Estimate, Measurement};
-use crate::frames::{chord_intercept_time, CarrierState, RelativeFrame, UavState};
+use crate::frames::{
+    chord_intercept_time, chord_scan, earliest_chord_intercept_time, CarrierState, RelativeFrame,
+    UavState,
+};
 use crate::problem::{
     check_carrier, check_carrier_turn_rate, check_settings, check_uav, settings_params,
     InvalidInput, Params, Violations,
@@ -333,7 +336,9 @@ impl Session {
     /// time to go is settled as a plan settles it (`frames::chord_intercept_time` from the
     /// straight carrier's time, each try a law built afresh, so an optimal law searches every
     /// extremal as the plan does): both settle on the same root when there are several (a
-    /// carrier that turns a radian or more in the time to go).
+    /// carrier that turns a radian or more in the time to go). Against a straight carrier that
+    /// escapes, the earliest chord's intercept, as a plan finds it
+    /// (`frames::earliest_chord_intercept_time`).
     fn command_turning(
         &mut self,
         acts_s: f64,
@@ -347,21 +352,37 @@ impl Session {
                 return self.command_at(acts_s, uav, &carrier.chord(turn_rate, left));
             }
         }
+        let turn_radius_m = self.setup.min_turn_radius_m;
         let mut fresh = |t: f64| {
             self.law = None;
             self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
         };
-        let start_s = fresh(0.0).time_to_go_s;
+        let straight = fresh(0.0);
         let mut last = None;
-        let settled = chord_intercept_time(
-            |t| {
-                let c = fresh(t);
-                let ttg = c.time_to_go_s;
-                last = Some((t, c));
-                (ttg > 0.0).then_some(ttg)
-            },
-            start_s,
-        );
+        let mut time_for = |t: f64| {
+            let c = fresh(t);
+            let ttg = c.time_to_go_s;
+            last = Some((t, c));
+            (ttg > 0.0).then_some(ttg)
+        };
+        let settled = if straight.time_to_go_s > 0.0 {
+            chord_intercept_time(&mut time_for, straight.time_to_go_s)
+        } else if straight.phase == Phase::NoIntercept {
+            // A carrier that would escape on its line may still be met on its circle (as a
+            // plan meets it: the earliest chord's intercept).
+            chord_scan(
+                uav.speed_mps,
+                carrier.speed_mps(),
+                (carrier.position_m - uav.position_m).norm(),
+                turn_radius_m,
+                turn_rate,
+            )
+            .and_then(|(horizon_s, step_s)| {
+                earliest_chord_intercept_time(&mut time_for, horizon_s, step_s)
+            })
+        } else {
+            None
+        };
         match (settled, last) {
             (Some(t), Some((at_t, c))) if at_t == t => c,
             // Unsettled (or no time to go: captured, no intercept): the straight carrier's

@@ -5,7 +5,7 @@
 use super::closed_loop::segment_min_range;
 use crate::dynamics::point_mass::{Actuation, PointMassState, Vehicle};
 use crate::feasibility::collision_course;
-use crate::frames::{CarrierState, UavState};
+use crate::frames::{chord_scan, CarrierState, UavState};
 use crate::guidance::session::{Session, SessionSetup, Telemetry, ValidSetup};
 use crate::guidance::timing::Arrival;
 use crate::guidance::{Command, LawKind, Phase};
@@ -163,7 +163,17 @@ impl Simulation {
             let course = collision_course(vu, req.carrier.speed_mps(), r0, 0.0)
                 .map(|c| c.time_s)
                 .unwrap_or(r0 / vu);
+            // A turning carrier that escapes on its line comes round: its chord scan's horizon.
+            let circle = chord_scan(
+                vu,
+                req.carrier.speed_mps(),
+                r0,
+                req.setup.min_turn_radius_m,
+                req.carrier_turn_rate_radps,
+            )
+            .map_or(0.0, |(horizon_s, _)| horizon_s);
             (3.0 * course + 4.0 * std::f64::consts::TAU * req.setup.min_turn_radius_m / vu + 1.0)
+                .max(circle)
                 .min(MAX_SIMULATION_SAMPLES * req.sample_period_s)
         };
         Self {
@@ -327,8 +337,13 @@ impl Iterator for Simulation {
             self.done = true;
             return Some(self.sample(cmd, Some(SimulationEnd::Captured), None));
         }
-        // Closest approach: the range has grown well past its minimum.
-        if range > self.min_range_m + 0.05 * self.initial_range_m && cmd.phase != Phase::Aligning {
+        // Closest approach: the range has grown well past its minimum. Not against a turning
+        // carrier, whose range to a UAV that will meet it may grow for most of a circle first:
+        // that flight ends at the capture or at its duration.
+        if range > self.min_range_m + 0.05 * self.initial_range_m
+            && cmd.phase != Phase::Aligning
+            && self.carrier_turn_rate_radps == 0.0
+        {
             self.done = true;
             return Some(self.sample(cmd, Some(SimulationEnd::ClosestApproach), None));
         }

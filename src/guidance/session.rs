@@ -163,6 +163,9 @@ pub struct Session {
     last_fresh: Option<(Telemetry, f64)>,
     /// The last command's time to go, and when it acted.
     last_time_to_go: Option<(f64, f64)>,
+    /// A chord scan has run (`command_turning`): at most one a stream, since each try is a
+    /// law's full answer (an optimal law's search, a millisecond) and a scan a few hundred.
+    chord_scanned: bool,
     /// The relative frame's course at the last command (`GuidanceLaw::reframe`).
     course_rad: Option<f64>,
 }
@@ -189,6 +192,7 @@ impl Session {
             issued: Vec::new(),
             last_fresh: None,
             last_time_to_go: None,
+            chord_scanned: false,
             course_rad: None,
         }
     }
@@ -338,7 +342,7 @@ impl Session {
     /// extremal as the plan does): both settle on the same root when there are several (a
     /// carrier that turns a radian or more in the time to go). Against a straight carrier that
     /// escapes, the earliest chord's intercept, as a plan finds it
-    /// (`frames::earliest_chord_intercept_time`).
+    /// (`frames::earliest_chord_intercept_time`), once a stream.
     fn command_turning(
         &mut self,
         acts_s: f64,
@@ -353,12 +357,14 @@ impl Session {
             }
         }
         let turn_radius_m = self.setup.min_turn_radius_m;
+        let scan = !self.chord_scanned;
         let mut fresh = |t: f64| {
             self.law = None;
             self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
         };
         let straight = fresh(0.0);
         let mut last = None;
+        let mut scanned = false;
         let mut time_for = |t: f64| {
             let c = fresh(t);
             let ttg = c.time_to_go_s;
@@ -367,7 +373,7 @@ impl Session {
         };
         let settled = if straight.time_to_go_s > 0.0 {
             chord_intercept_time(&mut time_for, straight.time_to_go_s)
-        } else if straight.phase == Phase::NoIntercept {
+        } else if straight.phase == Phase::NoIntercept && scan {
             // A carrier that would escape on its line may still be met on its circle (as a
             // plan meets it: the earliest chord's intercept).
             chord_scan(
@@ -378,17 +384,20 @@ impl Session {
                 turn_rate,
             )
             .and_then(|(horizon_s, step_s)| {
+                scanned = true;
                 earliest_chord_intercept_time(&mut time_for, horizon_s, step_s)
             })
         } else {
             None
         };
-        match (settled, last) {
+        let command = match (settled, last) {
             (Some(t), Some((at_t, c))) if at_t == t => c,
             // Unsettled (or no time to go: captured, no intercept): the straight carrier's
             // answer stands, and the next step starts from its time to go.
             _ => fresh(0.0),
-        }
+        };
+        self.chord_scanned |= scanned;
+        command
     }
 
     /// Records a command acting from `from_s` (a later one replaces those it overtakes).

@@ -7,7 +7,7 @@ use super::scenario::ModelArg;
 use super::svg::{Plot, Series};
 use super::Error;
 use crate::guidance::LawKind;
-use crate::simulation::monte_carlo::{self, Conditions, Flight};
+use crate::simulation::monte_carlo::{self, Conditions, FilterTuning, Flight};
 use clap::ValueEnum;
 use std::path::PathBuf;
 
@@ -31,6 +31,9 @@ pub struct Args {
     conditions: ConditionsArg,
     #[arg(long, value_enum, default_value = "kinematic")]
     model: ModelArg,
+    /// What the carrier's estimator is told of the carrier's motion.
+    #[arg(long, value_enum, default_value = "matched")]
+    filter: FilterTuning,
     /// The laws flown (default: all four).
     #[arg(long, value_enum, value_delimiter = ',')]
     laws: Vec<LawKind>,
@@ -44,9 +47,12 @@ pub struct Args {
 
 impl Args {
     pub async fn run(self) -> Result<i32, Error> {
-        let conditions = match self.conditions {
-            ConditionsArg::Goal => Conditions::GOAL,
-            ConditionsArg::Full => Conditions::FULL,
+        let conditions = Conditions {
+            filter: self.filter,
+            ..match self.conditions {
+                ConditionsArg::Goal => Conditions::GOAL,
+                ConditionsArg::Full => Conditions::FULL,
+            }
         };
         let model = self.model.model();
         let laws = if self.laws.is_empty() {
@@ -102,14 +108,15 @@ impl Args {
         let failed = count(&|f| f.plan_failed);
         let infeasible = count(&|f| f.optimum_cost.is_none()) - failed;
         println!(
-            "{} scenarios ({} without an intercept, {} whose optimum's plan failed: not flown), conditions {}, seed {seed}",
+            "{} scenarios ({} without an intercept, {} whose optimum's plan failed: not flown), conditions {}, filter {:?}, seed {seed}",
             self.scenarios,
             infeasible,
             failed,
             match self.conditions {
                 ConditionsArg::Goal => "goal (1 m, 100 ms, 20 Hz, turning <= 3 deg/s)",
                 ConditionsArg::Full => "full (10-50 Hz, 0-5 m, 0-300 ms, 0-10 deg/s)",
-            }
+            },
+            self.filter
         );
         println!("| law | captured | median flown / optimum | p90 flown / optimum |");
         println!("|---|---|---|---|");

@@ -36,6 +36,7 @@ pub struct Conditions {
     pub position_noise_m: (f64, f64),
     pub latency_s: (f64, f64),
     pub turn_rate_deg_s: (f64, f64),
+    pub filter: FilterTuning,
 }
 
 impl Conditions {
@@ -45,6 +46,7 @@ impl Conditions {
         position_noise_m: (0.0, 5.0),
         latency_s: (0.0, 0.3),
         turn_rate_deg_s: (0.0, 10.0),
+        filter: FilterTuning::Matched,
     };
     /// The goal's condition: 1 m, 100 ms, 20 Hz, a carrier turning at up to 3 deg/s.
     pub const GOAL: Self = Self {
@@ -52,7 +54,44 @@ impl Conditions {
         position_noise_m: (1.0, 1.0),
         latency_s: (0.1, 0.1),
         turn_rate_deg_s: (0.0, 3.0),
+        filter: FilterTuning::Matched,
     };
+}
+
+/// What the carrier's estimator is told of the carrier's motion (its position noise it is told
+/// in either case).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
+pub enum FilterTuning {
+    /// The truth's own statistics: the simulated carrier flies one circle (or line) at a
+    /// constant speed and never switches, so the modes never switch (`mean_sojourn_s`
+    /// infinite) and the process noise is a floor (`MATCHED_ACCEL_PSD`,
+    /// `MATCHED_TURN_RATE_PSD`), not zero, so that the filter stays open to its own errors.
+    #[default]
+    Matched,
+    /// `EstimatorSettings::default()`: a carrier that accelerates (0.1 m^2/s^3) and switches
+    /// between straight and turning every 20 s on average. On this truth the mixing pulls the
+    /// turn model's rate towards the straight model's zero every step, and a slow turn is
+    /// predicted minutes ahead with a fraction of its rate.
+    Defaults,
+}
+
+/// The matched filter's process noise floors: a velocity that wanders 0.03 m/s and a turn rate
+/// 3e-4 rad/s in a second, below what 1 m noise at 20 Hz resolves in that time.
+pub const MATCHED_ACCEL_PSD: f64 = 1e-3;
+pub const MATCHED_TURN_RATE_PSD: f64 = 1e-7;
+
+impl FilterTuning {
+    pub fn settings(self) -> EstimatorSettings {
+        match self {
+            Self::Matched => EstimatorSettings {
+                accel_psd: MATCHED_ACCEL_PSD,
+                turn_rate_psd: MATCHED_TURN_RATE_PSD,
+                mean_sojourn_s: f64::INFINITY,
+                ..Default::default()
+            },
+            Self::Defaults => EstimatorSettings::default(),
+        }
+    }
 }
 
 /// One flight's drawn condition.
@@ -62,6 +101,9 @@ pub struct Condition {
     pub position_noise_m: f64,
     pub latency_s: f64,
     pub turn_rate_radps: f64,
+    /// The run's, not drawn.
+    #[serde(skip)]
+    pub filter: FilterTuning,
 }
 
 /// How one flight went.
@@ -122,6 +164,7 @@ pub fn draw_condition(conditions: &Conditions, seed: u64, run_seed: u64) -> Cond
         position_noise_m: within(conditions.position_noise_m),
         latency_s: within(conditions.latency_s),
         turn_rate_radps: sign * within(conditions.turn_rate_deg_s).to_radians(),
+        filter: conditions.filter,
     }
 }
 
@@ -182,7 +225,7 @@ pub fn fly_with(
             carrier_estimation: estimate.then_some(EstimatorSettings {
                 // The filter is told the noise (a floor keeps noise-free positions usable).
                 position_sigma_m: condition.position_noise_m.max(0.05),
-                ..Default::default()
+                ..condition.filter.settings()
             }),
             ..Default::default()
         },
@@ -350,6 +393,7 @@ mod tests {
             position_noise_m: 0.0,
             latency_s: 0.0,
             turn_rate_radps: 0.0,
+            filter: FilterTuning::Matched,
         };
         let seed = (0..50)
             .find(|&s| optimum_cost(&world_scenario(s), 0.0).is_ok_and(|j| j < 100.0))

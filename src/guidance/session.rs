@@ -163,9 +163,10 @@ pub struct Session {
     last_fresh: Option<(Telemetry, f64)>,
     /// The last command's time to go, and when it acted.
     last_time_to_go: Option<(f64, f64)>,
-    /// A chord scan has run (`command_turning`): at most one a stream, since each try is a
-    /// law's full answer (an optimal law's search, a millisecond) and a scan a few hundred.
-    chord_scanned: bool,
+    /// A chord scan found no root (`command_turning`): the stream scans no more, since each
+    /// try is a law's full answer (an optimal law's search, a millisecond) and a scan a few
+    /// hundred, which every step would repeat.
+    chord_scan_failed: bool,
     /// The relative frame's course at the last command (`GuidanceLaw::reframe`).
     course_rad: Option<f64>,
 }
@@ -192,7 +193,7 @@ impl Session {
             issued: Vec::new(),
             last_fresh: None,
             last_time_to_go: None,
-            chord_scanned: false,
+            chord_scan_failed: false,
             course_rad: None,
         }
     }
@@ -342,7 +343,7 @@ impl Session {
     /// extremal as the plan does): both settle on the same root when there are several (a
     /// carrier that turns a radian or more in the time to go). Against a straight carrier that
     /// escapes, the earliest chord's intercept, as a plan finds it
-    /// (`frames::earliest_chord_intercept_time`), once a stream.
+    /// (`frames::earliest_chord_intercept_time`), until a scan finds no root.
     fn command_turning(
         &mut self,
         acts_s: f64,
@@ -357,7 +358,7 @@ impl Session {
             }
         }
         let turn_radius_m = self.setup.min_turn_radius_m;
-        let scan = !self.chord_scanned;
+        let scan = !self.chord_scan_failed;
         let mut fresh = |t: f64| {
             self.law = None;
             self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
@@ -396,7 +397,7 @@ impl Session {
             // answer stands, and the next step starts from its time to go.
             _ => fresh(0.0),
         };
-        self.chord_scanned |= scanned;
+        self.chord_scan_failed |= scanned && settled.is_none();
         command
     }
 

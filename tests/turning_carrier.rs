@@ -49,6 +49,28 @@ fn scenario(bearing: f64, heading: f64, carrier_mps: [f64; 2], hard: bool) -> Sc
     }
 }
 
+/// A closed-loop flight of `law` from `sc` at 100 Hz (kinematic model, capture within 1 m)
+/// against the carrier turning at `turn_rate`.
+fn flight(sc: &Scenario, law: LawKind, turn_rate: f64) -> SimulationRequest {
+    SimulationRequest {
+        uav: sc.uav,
+        carrier: sc.carrier,
+        setup: intercept_planner::guidance::session::SessionSetup {
+            min_turn_radius_m: sc.min_turn_radius_m,
+            control_weight: sc.control_weight,
+            hard_control_bound: sc.hard_control_bound,
+            law,
+            capture_radius_m: 1.0,
+            navigation_constant: None,
+            telemetry: Default::default(),
+        },
+        model: Model::Kinematic,
+        sample_period_s: 0.01,
+        max_duration_s: 0.0,
+        carrier_turn_rate_radps: turn_rate,
+    }
+}
+
 const CASES: [(f64, f64, [f64; 2], bool, f64); 5] = [
     (0.3, 2.0, [8.0, 3.0], true, 0.05),
     (-1.2, -2.5, [-6.0, 4.0], false, -0.05),
@@ -100,23 +122,7 @@ fn a_carrier_that_would_escape_on_a_line_is_met_on_its_circle() {
         // The optimal law, whose first step settles its time to go as the plan does, flies
         // there closed loop (100 Hz) and captures within 1 m, near the planned time (the
         // capture radius and two periods).
-        let run = SimulationRequest {
-            uav: sc.uav,
-            carrier: sc.carrier,
-            setup: intercept_planner::guidance::session::SessionSetup {
-                min_turn_radius_m: sc.min_turn_radius_m,
-                control_weight: sc.control_weight,
-                hard_control_bound: sc.hard_control_bound,
-                law: LawKind::OptimalFeedback,
-                capture_radius_m: 1.0,
-                navigation_constant: None,
-                telemetry: Default::default(),
-            },
-            model: Model::Kinematic,
-            sample_period_s: 0.01,
-            max_duration_s: 0.0,
-            carrier_turn_rate_radps: w,
-        };
+        let run = flight(&sc, LawKind::OptimalFeedback, w);
         let samples: Vec<_> = Simulation::new(&run).unwrap().collect();
         let (first, last) = (&samples[0], samples.last().unwrap());
         assert_eq!(
@@ -188,23 +194,7 @@ fn the_feedback_laws_capture_a_turning_carrier_when_they_predicted() {
             LawKind::SptClosedLoop,
             LawKind::ProportionalNavigation,
         ] {
-            let req = SimulationRequest {
-                uav: sc.uav,
-                carrier: sc.carrier,
-                setup: intercept_planner::guidance::session::SessionSetup {
-                    min_turn_radius_m: sc.min_turn_radius_m,
-                    control_weight: sc.control_weight,
-                    hard_control_bound: sc.hard_control_bound,
-                    law,
-                    capture_radius_m: 1.0,
-                    navigation_constant: None,
-                    telemetry: Default::default(),
-                },
-                model: Model::Kinematic,
-                sample_period_s: 0.01,
-                max_duration_s: 0.0,
-                carrier_turn_rate_radps: w,
-            };
+            let req = flight(&sc, law, w);
             let samples: Vec<_> = Simulation::new(&req).unwrap().collect();
             let last = samples.last().unwrap();
             assert_eq!(

@@ -508,6 +508,19 @@ pub fn newton(
     seed: Unknowns,
     start: Start,
 ) -> Option<Converged> {
+    newton_until(p, s, branch, seed, start, |_| false)
+}
+
+/// `newton`, given up at the first iterate where `hopeless` holds (the completeness search: where
+/// the cost bound proves that no extremal near it beats one already found).
+pub fn newton_until(
+    p: &Params,
+    s: &RelativeState,
+    branch: Branch,
+    seed: Unknowns,
+    start: Start,
+    hopeless: impl Fn(&Unknowns) -> bool,
+) -> Option<Converged> {
     let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
     let z_of = |x: &Vector2<f64>| {
@@ -595,6 +608,9 @@ pub fn newton(
         jac = (f == bound && dx.norm_squared() > 0.0)
             .then(|| j + (rc - r - j * dx) * dx.transpose() / dx.norm_squared());
         (x, r, e, u) = (cand, rc, ec, uc);
+        if hopeless(&u) {
+            return None;
+        }
     }
     None
 }

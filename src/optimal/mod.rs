@@ -11,6 +11,7 @@
 //! Each carries a certificate: how many extremals were found, the runner-up, and a proven lower
 //! bound on the cost.
 
+pub mod bound;
 mod certificate;
 pub mod check;
 pub mod elliptic;

@@ -1,11 +1,13 @@
 //! The completeness search: Newton from the fixed point's seeds and from a grid of seeds on all
 //! four branches; every extremal found, cheapest first.
 
+use super::bound::CostBound;
 use super::family::{self, Branch, Converged, Sense, Shape, Unknowns};
 use super::fixed_point;
 use super::follow::follow;
 use super::WarmStart;
 use crate::dynamics::integrators::past_deadline;
+use crate::feasibility::collision_course;
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
 use nalgebra::{Matrix2, Vector2};
@@ -53,8 +55,14 @@ fn seed_from_fixed_point(
 /// from their grid neighbours) puts a root within `CELL_REACH` cells, nearest first, at most
 /// `CELL_STARTS` a branch; then the local minima of the miss, smallest first, at most
 /// `STARTS_PER_BRANCH`. The four branches share each grid point's evaluation
-/// (`family::grid_endpoints`).
-fn grid_starts(p: &Params, s: &RelativeState, out: &mut Vec<(Branch, Unknowns)>) {
+/// (`family::grid_endpoints`). A start is dropped where `bound` proves that no extremal within
+/// a cell of it beats the cheapest one found already.
+fn grid_starts(
+    p: &Params,
+    s: &RelativeState,
+    bound: Option<&CostBound>,
+    out: &mut Vec<(Branch, Unknowns)>,
+) {
     let r0 = s.range_m();
     let nz = SEED_LOG_ERRORS.len();
     let mut ends = [[[None::<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS]; 4];
@@ -122,7 +130,27 @@ fn grid_starts(p: &Params, s: &RelativeState, out: &mut Vec<(Branch, Unknowns)>)
             .into_iter()
             .take(CELL_STARTS)
             .chain(minima.into_iter().take(STARTS_PER_BRANCH));
-        out.extend(starts.map(|(_, i, j)| {
+        let a_at = |i: f64, j: f64| {
+            family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)).final_error_rad()
+        };
+        let d0_at = |i: f64| (-branch.sense.sign() * (s.heading_rad - heading(i))).rem_euclid(TAU);
+        // Within a cell of (i, j): how far the path's turns can move (the ends of its legs
+        // move by the change of D0 plus that of a).
+        let slack = |i: f64, j: f64| {
+            let (a, d0) = (a_at(i, j), d0_at(i));
+            [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)]
+                .into_iter()
+                .map(|(di, dj)| {
+                    let jj = (j + dj).clamp(0.0, (nz - 1) as f64);
+                    (d0_at(i + di) - d0).abs() + (a_at(i + di, jj) - a).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let beaten = |i: f64, j: f64| {
+            bound
+                .is_some_and(|b| b.lower(branch, heading(i), a_at(i, j), slack(i, j)) > b.incumbent)
+        };
+        out.extend(starts.filter(|&(_, i, j)| !beaten(i, j)).map(|(_, i, j)| {
             (
                 branch,
                 family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)),
@@ -152,19 +180,42 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
             return found;
         }
     }
+    // The cheapest cost found so far, and the bound built on the first one (a later, lower
+    // incumbent only narrows the window of capture times, so the bound stays valid).
+    let incumbent = std::cell::Cell::new(f64::INFINITY);
+    let bound = std::cell::OnceCell::<CostBound>::new();
+    let run = |seeds: Vec<(Branch, Unknowns)>, found: &mut Vec<Converged>| {
+        for (b, u) in seeds {
+            if past_deadline() {
+                break;
+            }
+            let hopeless = |u: &Unknowns| {
+                bound.get().is_some_and(|bd: &CostBound| {
+                    let a = u.final_error_rad();
+                    bd.lower(b, u.collision_heading_rad, a, 0.0) > incumbent.get()
+                })
+            };
+            if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
+                incumbent.set(incumbent.get().min(c.endpoint.cost));
+                push(c, found);
+            }
+        }
+    };
+    // The fixed point's extremals first: the cheapest of them bounds the grid's starts.
+    let fixed: Vec<_> = [0.0, -TAU, TAU]
+        .into_iter()
+        .filter_map(|offset| seed_from_fixed_point(p, s, offset))
+        .collect();
+    run(fixed, &mut found);
+    let window = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+        .ok()
+        .and_then(|cc| CostBound::new(p, s, cc.time_s, incumbent.get()));
+    if let Some(w) = window {
+        let _ = bound.set(w);
+    }
     let mut seeds = vec![];
-    for heading_offset_rad in [0.0, -TAU, TAU] {
-        seeds.extend(seed_from_fixed_point(p, s, heading_offset_rad));
-    }
-    grid_starts(p, s, &mut seeds);
-    for (b, u) in seeds {
-        if past_deadline() {
-            break;
-        }
-        if let Some(c) = family::newton(p, s, b, u, family::Start::Seed) {
-            push(c, &mut found);
-        }
-    }
+    grid_starts(p, s, bound.get(), &mut seeds);
+    run(seeds, &mut found);
     found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
     found
 }

@@ -104,27 +104,47 @@ impl CostBound {
         }
     }
 
+    /// The bound on one piece of the window.
+    fn on_piece(&self, pc: &Piece, turns: &[f64], slack_rad: f64) -> f64 {
+        let mut u = wrap_angle(self.heading_rad - pc.phi_mid_rad);
+        let mut tv = 0.0;
+        for &dt in turns {
+            tv += (phi(u + dt) - phi(u)).abs();
+            u += dt;
+        }
+        // |Phi'| <= sqrt 2. A shift of phi moves every point of the path alike, each leg's
+        // variation by at most sqrt 2 times it; the slack moves the n points after the start,
+        // which enter 2n - 1 legs' variations.
+        let n = turns.len() as f64;
+        let lip = SQRT_2 * (n * pc.phi_half_rad + (2.0 * n - 1.0) * slack_rad);
+        pc.least_range_time_s + self.two_sqrt_k * (tv - lip).max(0.0)
+    }
+
     /// A lower bound on the cost of any extremal of `branch` at `(theta_c, a)` that meets the
     /// carrier by `incumbent`, less `slack_rad` of heading movement of each leg's ends (for a
-    /// grid cell around the point); infinite where no such extremal can meet it by then.
+    /// grid cell around the point).
     pub fn lower(&self, branch: Branch, collision_heading_rad: f64, a: f64, slack_rad: f64) -> f64 {
         let (turns, n) = self.legs(branch, collision_heading_rad, a);
         self.pieces
             .iter()
-            .map(|pc| {
-                let mut u = wrap_angle(self.heading_rad - pc.phi_mid_rad);
-                let mut tv = 0.0;
-                for &dt in &turns[..n] {
-                    tv += (phi(u + dt) - phi(u)).abs();
-                    u += dt;
-                }
-                // |Phi'| <= sqrt 2. A shift of phi moves every point of the path alike, each
-                // leg's variation by at most sqrt 2 times it; the slack moves the n points after
-                // the start, which enter 2n - 1 legs' variations.
-                let lip = SQRT_2 * (n as f64 * pc.phi_half_rad + (2 * n - 1) as f64 * slack_rad);
-                pc.least_range_time_s + self.two_sqrt_k * (tv - lip).max(0.0)
-            })
+            .map(|pc| self.on_piece(pc, &turns[..n], slack_rad))
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// `lower(..) > level`, stopping at the first piece that does not exceed it (the search
+    /// asks at every Newton iterate, and most iterates are not excluded).
+    pub fn excludes(
+        &self,
+        branch: Branch,
+        collision_heading_rad: f64,
+        a: f64,
+        slack_rad: f64,
+        level: f64,
+    ) -> bool {
+        let (turns, n) = self.legs(branch, collision_heading_rad, a);
+        self.pieces
+            .iter()
+            .all(|pc| self.on_piece(pc, &turns[..n], slack_rad) > level)
     }
 }
 

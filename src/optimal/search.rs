@@ -147,8 +147,9 @@ fn grid_starts(
                 .fold(0.0, f64::max)
         };
         let beaten = |i: f64, j: f64| {
-            bound
-                .is_some_and(|b| b.lower(branch, heading(i), a_at(i, j), slack(i, j)) > b.incumbent)
+            bound.is_some_and(|b| {
+                b.excludes(branch, heading(i), a_at(i, j), slack(i, j), b.incumbent)
+            })
         };
         out.extend(starts.filter(|&(_, i, j)| !beaten(i, j)).map(|(_, i, j)| {
             (
@@ -192,7 +193,7 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
             let hopeless = |u: &Unknowns| {
                 bound.get().is_some_and(|bd: &CostBound| {
                     let a = u.final_error_rad();
-                    bd.lower(b, u.collision_heading_rad, a, 0.0) > incumbent.get()
+                    bd.excludes(b, u.collision_heading_rad, a, 0.0, incumbent.get())
                 })
             };
             if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {

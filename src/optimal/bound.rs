@@ -94,10 +94,11 @@ impl CostBound {
         })
     }
 
-    /// The heading changes of the extremal `(theta_c, a)` of `branch`, leg by leg.
-    fn legs(&self, branch: Branch, collision_heading_rad: f64, a: f64) -> ([f64; 2], usize) {
+    /// The heading changes of the extremal `(D0, a)` of `branch`, leg by leg (`D0` the initial
+    /// heading error, mirrored for Left, in `[0, 2 pi)`: Newton's own variable, exact where
+    /// `theta_c` cannot resolve it).
+    fn legs(&self, branch: Branch, d0: f64, a: f64) -> ([f64; 2], usize) {
         let m = -branch.sense.sign();
-        let d0 = (m * (self.heading_rad - collision_heading_rad)).rem_euclid(TAU);
         match branch.shape {
             Shape::Monotone => ([-m * (d0 - a), 0.0], 1),
             Shape::STurn => ([m * (TAU - a - d0), -m * (TAU - 2.0 * a)], 2),
@@ -120,11 +121,11 @@ impl CostBound {
         pc.least_range_time_s + self.two_sqrt_k * (tv - lip).max(0.0)
     }
 
-    /// A lower bound on the cost of any extremal of `branch` at `(theta_c, a)` that meets the
+    /// A lower bound on the cost of any extremal of `branch` at `(D0, a)` that meets the
     /// carrier by `incumbent`, less `slack_rad` of heading movement of each leg's ends (for a
     /// grid cell around the point).
-    pub fn lower(&self, branch: Branch, collision_heading_rad: f64, a: f64, slack_rad: f64) -> f64 {
-        let (turns, n) = self.legs(branch, collision_heading_rad, a);
+    pub fn lower(&self, branch: Branch, d0: f64, a: f64, slack_rad: f64) -> f64 {
+        let (turns, n) = self.legs(branch, d0, a);
         self.pieces
             .iter()
             .map(|pc| self.on_piece(pc, &turns[..n], slack_rad))
@@ -133,15 +134,8 @@ impl CostBound {
 
     /// `lower(..) > level`, stopping at the first piece that does not exceed it (the search
     /// asks at every Newton iterate, and most iterates are not excluded).
-    pub fn excludes(
-        &self,
-        branch: Branch,
-        collision_heading_rad: f64,
-        a: f64,
-        slack_rad: f64,
-        level: f64,
-    ) -> bool {
-        let (turns, n) = self.legs(branch, collision_heading_rad, a);
+    pub fn excludes(&self, branch: Branch, d0: f64, a: f64, slack_rad: f64, level: f64) -> bool {
+        let (turns, n) = self.legs(branch, d0, a);
         self.pieces
             .iter()
             .all(|pc| self.on_piece(pc, &turns[..n], slack_rad) > level)
@@ -175,11 +169,9 @@ mod tests {
                 let Some(b) = CostBound::new(&p, &s, cc.time_s, j * (1.0 + 1e-12)) else {
                     continue;
                 };
-                let (tc, a) = (
-                    c.unknowns.collision_heading_rad,
-                    c.unknowns.final_error_rad(),
-                );
-                let lower = b.lower(c.branch, tc, a, 0.0);
+                let m = -c.branch.sense.sign();
+                let d0 = (m * (s.heading_rad - c.unknowns.collision_heading_rad)).rem_euclid(TAU);
+                let lower = b.lower(c.branch, d0, c.unknowns.final_error_rad(), 0.0);
                 assert!(
                     lower <= j * (1.0 + 1e-9),
                     "seed {seed} {:?}: {lower} > {j}",

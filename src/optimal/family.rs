@@ -508,18 +508,18 @@ pub fn newton(
     seed: Unknowns,
     start: Start,
 ) -> Option<Converged> {
-    newton_until(p, s, branch, seed, start, |_| false)
+    newton_until(p, s, branch, seed, start, |_, _| false)
 }
 
-/// `newton`, given up at the first iterate where `hopeless` holds (the completeness search: where
-/// the cost bound proves that no extremal near it beats one already found).
+/// `newton`, given up at the first iterate `(D0, a)` where `hopeless` holds (the completeness
+/// search: where the cost bound proves that no extremal there beats one already found).
 pub fn newton_until(
     p: &Params,
     s: &RelativeState,
     branch: Branch,
     seed: Unknowns,
     start: Start,
-    hopeless: impl Fn(&Unknowns) -> bool,
+    hopeless: impl Fn(f64, f64) -> bool,
 ) -> Option<Converged> {
     let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
@@ -608,7 +608,7 @@ pub fn newton_until(
         jac = (f == bound && dx.norm_squared() > 0.0)
             .then(|| j + (rc - r - j * dx) * dx.transpose() / dx.norm_squared());
         (x, r, e, u) = (cand, rc, ec, uc);
-        if hopeless(&u) {
+        if hopeless(x.x, u.final_error_rad()) {
             return None;
         }
     }

@@ -147,9 +147,8 @@ fn grid_starts(
                 .fold(0.0, f64::max)
         };
         let beaten = |i: f64, j: f64| {
-            bound.is_some_and(|b| {
-                b.excludes(branch, heading(i), a_at(i, j), slack(i, j), b.incumbent)
-            })
+            bound
+                .is_some_and(|b| b.excludes(branch, d0_at(i), a_at(i, j), slack(i, j), b.incumbent))
         };
         out.extend(starts.filter(|&(_, i, j)| !beaten(i, j)).map(|(_, i, j)| {
             (
@@ -190,11 +189,10 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
             if past_deadline() {
                 break;
             }
-            let hopeless = |u: &Unknowns| {
-                bound.get().is_some_and(|bd: &CostBound| {
-                    let a = u.final_error_rad();
-                    bd.excludes(b, u.collision_heading_rad, a, 0.0, incumbent.get())
-                })
+            let hopeless = |d0: f64, a: f64| {
+                bound
+                    .get()
+                    .is_some_and(|bd: &CostBound| bd.excludes(b, d0, a, 0.0, incumbent.get()))
             };
             if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
                 incumbent.set(incumbent.get().min(c.endpoint.cost));

@@ -8,7 +8,7 @@
 //! (`e' = theta' = v_u c / R_c`). By `V + k e'^2 >= 2 sqrt(k V) |e'|`, the integral is at least
 //! `2 sqrt(k)` times the total variation of `Phi(e)`, `Phi' = sqrt(1 - cos e)`: a turn through
 //! the far side (`e` near `pi`) costs the most. An extremal's heading is monotone on each leg
-//! and known from `(theta_c, a)` alone, so this bound needs no endpoint evaluation; and since
+//! and known from its unknowns `(D0, a)` alone, so this bound needs no endpoint evaluation; and since
 //! `t >= t_lb` and `t <= J`, a search that has found a cost `J1` needs to look only where the
 //! bound, taken over `t` in `[t_lb, J1]`, is below `J1`. The soft bound's relaxation covers the
 //! hard bound's paths too (they are a subset).
@@ -147,7 +147,7 @@ mod tests {
     use super::*;
     use crate::examples::domain_case;
     use crate::feasibility::collision_course;
-    use crate::optimal::extremals;
+    use crate::optimal::{extremals, family};
 
     /// Every extremal the search finds (a root of the endpoint equations, so a path that meets
     /// the carrier) costs at least the bound at its own unknowns, whatever the window: here the
@@ -169,8 +169,7 @@ mod tests {
                 let Some(b) = CostBound::new(&p, &s, cc.time_s, j * (1.0 + 1e-12)) else {
                     continue;
                 };
-                let m = -c.branch.sense.sign();
-                let d0 = (m * (s.heading_rad - c.unknowns.collision_heading_rad)).rem_euclid(TAU);
+                let d0 = family::initial_error_rad(&s, c.branch, c.unknowns.collision_heading_rad);
                 let lower = b.lower(c.branch, d0, c.unknowns.final_error_rad(), 0.0);
                 assert!(
                     lower <= j * (1.0 + 1e-9),

@@ -359,7 +359,7 @@ pub fn extremal_law(
 ) -> Law {
     let m = -branch.sense.sign();
     let a = u.final_error_rad();
-    let d0 = m * (m * (s.heading_rad - u.collision_heading_rad)).rem_euclid(TAU);
+    let d0 = m * super::family::initial_error_rad(s, branch, u.collision_heading_rad);
     let (near, far) = (m * a, m * (TAU - a));
     let last = branch.sense.sign();
     let leg = |sign: f64, duration_s: f64| Leg {

@@ -262,8 +262,7 @@ impl Pendulum {
 /// The endpoint of the extremal `(branch, u)` from `s`; `None` when it does not exist (`M <= 0`,
 /// or the initial heading outside the motion's range `cos D0 <= cos a`).
 pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> Option<Endpoint> {
-    let m = -branch.sense.sign();
-    let d0 = (m * (s.heading_rad - u.collision_heading_rad)).rem_euclid(TAU);
+    let d0 = initial_error_rad(s, branch, u.collision_heading_rad);
     endpoint_at(p, s, branch, d0, u.log_tan_quarter_final_error)
 }
 
@@ -461,11 +460,16 @@ pub struct Converged {
     pub iterations: usize,
 }
 
+/// The initial heading error `D0 = theta0 - theta_c` of the branch, mirrored for `Left`, in
+/// `[0, 2 pi)`.
+pub fn initial_error_rad(s: &RelativeState, branch: Branch, collision_heading_rad: f64) -> f64 {
+    (-branch.sense.sign() * (s.heading_rad - collision_heading_rad)).rem_euclid(TAU)
+}
+
 /// The largest final error `a` the branch allows at `theta_c`: the initial heading error must lie
 /// in the motion's range, `a <= min(D0, 2 pi - D0)` (`D0` mirrored for `Left`).
 pub fn max_final_error_rad(s: &RelativeState, branch: Branch, collision_heading_rad: f64) -> f64 {
-    let m = -branch.sense.sign();
-    let d0 = (m * (s.heading_rad - collision_heading_rad)).rem_euclid(TAU);
+    let d0 = initial_error_rad(s, branch, collision_heading_rad);
     d0.min(TAU - d0)
 }
 
@@ -540,7 +544,7 @@ pub fn newton_until(
             (e.miss_m * scale, e, u)
         })
     };
-    let d0 = (m * (s.heading_rad - seed.collision_heading_rad)).rem_euclid(TAU);
+    let d0 = initial_error_rad(s, branch, seed.collision_heading_rad);
     let mut x = Vector2::new(d0, relative_of(s, branch, &seed));
     let (mut r, mut e, mut u) = eval(&x)?;
     let mut jac: Option<Matrix2<f64>> = None;

@@ -42,8 +42,7 @@ use std::f64::consts::{PI, TAU};
 /// The net heading change of an extremal, for `long_turn`.
 fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
     let a = c.unknowns.final_error_rad();
-    let m = -c.branch.sense.sign();
-    let d0 = (m * (s.heading_rad - c.unknowns.collision_heading_rad)).rem_euclid(TAU);
+    let d0 = family::initial_error_rad(s, c.branch, c.unknowns.collision_heading_rad);
     match c.branch.shape {
         Shape::Monotone => d0 - a,
         Shape::STurn => (TAU - a - d0) + (TAU - 2.0 * a),

@@ -133,7 +133,7 @@ fn grid_starts(
         let a_at = |i: f64, j: f64| {
             family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)).final_error_rad()
         };
-        let d0_at = |i: f64| (-branch.sense.sign() * (s.heading_rad - heading(i))).rem_euclid(TAU);
+        let d0_at = |i: f64| family::initial_error_rad(s, branch, heading(i));
         // Within a cell of (i, j): how far the path's turns can move (the ends of its legs
         // move by the change of D0 plus that of a).
         let slack = |i: f64, j: f64| {

@@ -43,6 +43,7 @@ fn benches(c: &mut Criterion) {
             trajectory_samples: 0,
             compare_with_optimal: false,
             carrier_turn_rate_radps: 0.0,
+            earliest_capture_time_s: None,
         };
         c.bench_function(name, |b| b.iter(|| plan(black_box(&req)).unwrap()));
     }

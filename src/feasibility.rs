@@ -47,6 +47,10 @@ pub enum NoIntercept {
     /// has left the UAV's reach by then: the exact problem has no solution.
     #[error("no intercept: the carrier is faster and leaves the UAV's reach while the UAV turns onto the collision course")]
     EscapesDuringTurn,
+    /// A capture no earlier than `time_s` was asked for (a landing slot), and the faster
+    /// carrier is out of the UAV's reach from then on: no path `v_u t` long reaches it.
+    #[error("no intercept at or after {time_s:.3} s: the faster carrier is out of the UAV's reach from then on")]
+    OutOfReachAfter { time_s: f64 },
 }
 
 impl NoIntercept {
@@ -59,6 +63,7 @@ impl NoIntercept {
             Self::UavStationaryOffTrack => "UAV_STATIONARY_OFF_TRACK",
             Self::BeyondHorizon { .. } => "BEYOND_HORIZON",
             Self::EscapesDuringTurn => "ESCAPES_DURING_TURN",
+            Self::OutOfReachAfter { .. } => "OUT_OF_REACH_AFTER",
         }
     }
 }

@@ -2,7 +2,7 @@
 //! the plan in the world frame with its diagnostics and a uniformly sampled trajectory.
 
 use crate::dynamics::kinematic::FlightEnd;
-use crate::feasibility::{assess, Feasibility, NoIntercept};
+use crate::feasibility::{assess, Feasibility, NoIntercept, MAX_INTERCEPT_TIME_S};
 use crate::frames::{
     chord_intercept_time, chord_scan, earliest_chord_intercept_time, wrap_angle, RelativeState,
 };
@@ -36,6 +36,10 @@ pub struct PlanRequest {
     pub compare_with_optimal: bool,
     /// The carrier turns at this rate, rad/s counter-clockwise (0: straight; `plan_turning`).
     pub carrier_turn_rate_radps: f64,
+    /// Capture no earlier than this, s from now (a landing slot): the exact optimum of
+    /// `t_f >= T` (`optimal::timed`). Needs the exact method, `beta > 0`, a moving UAV and a
+    /// straight carrier.
+    pub earliest_capture_time_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -66,6 +70,11 @@ pub struct OptimalSummary {
     pub shape: PathShape,
     pub final_heading_error_rad: f64,
     pub initial_range_m: f64,
+    /// The capture time held (an earliest capture time later than the free optimum's).
+    pub held_capture_time_s: Option<f64>,
+    /// `dJ/dT` of the held capture time; 0 when free.
+    pub delay_cost_rate: f64,
+    pub oscillations: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -211,6 +220,9 @@ fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
         shape: sol.shape(),
         final_heading_error_rad: sol.final_heading_error_rad(),
         initial_range_m,
+        held_capture_time_s: sol.held_capture_time_s,
+        delay_cost_rate: sol.delay_cost_rate(),
+        oscillations: sol.oscillations(),
     }
 }
 
@@ -222,6 +234,9 @@ fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
         "carrier.turn_rate_radps",
         req.carrier_turn_rate_radps,
     );
+    if let Some(t) = req.earliest_capture_time_s {
+        check_earliest_capture(&mut v, req, t);
+    }
     match (req.scenario.validate(), v.into_result(())) {
         (Ok(p), Ok(())) => Ok(p),
         (Err(mut a), Err(b)) => {
@@ -229,6 +244,41 @@ fn validate(req: &PlanRequest) -> Result<Problem, InvalidInput> {
             Err(a)
         }
         (Err(a), Ok(())) | (Ok(_), Err(a)) => Err(a),
+    }
+}
+
+/// The rules of `earliest_capture_time_s`: a time in the horizon, and a request the timed
+/// solver answers (it holds the exact problem's capture time; the SPT and the turning carrier's
+/// chord iteration cannot).
+fn check_earliest_capture(v: &mut Violations, req: &PlanRequest, t: f64) {
+    const FIELD: &str = "earliest_capture_time_s";
+    if v.finite(FIELD, t) && !(0.0..=MAX_INTERCEPT_TIME_S).contains(&t) {
+        v.add(
+            FIELD,
+            format!("must be in [0, {MAX_INTERCEPT_TIME_S:.0}] s (got {t})"),
+        );
+    }
+    if !matches!(req.method, Method::Auto | Method::Optimal) {
+        v.add(
+            FIELD,
+            "needs METHOD_AUTO or METHOD_OPTIMAL (the SPT cannot hold a capture time)",
+        );
+    }
+    let sc = &req.scenario;
+    if sc.control_weight == 0.0 {
+        v.add(FIELD, "needs control_weight > 0 (with beta = 0 every path that arrives at the time costs the same)");
+    }
+    if sc.uav.speed_mps == 0.0 {
+        v.add(FIELD, "needs a moving UAV (uav.speed_mps > 0)");
+    }
+    if req.carrier_turn_rate_radps != 0.0 {
+        v.add(
+            FIELD,
+            "needs a carrier on a straight track (carrier.turn_rate_radps = 0)",
+        );
+    }
+    if sc.uav.position_m == sc.carrier.position_m {
+        v.add(FIELD, "the UAV is at the carrier already");
     }
 }
 
@@ -360,12 +410,17 @@ fn plan_straight(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
     let s0 = problem.initial;
     let scenario = &req.scenario;
     let mut warnings = problem.warnings.clone();
+    // A capture held to a later time is no capture now, whatever the range.
+    let capture_radius_m = match req.earliest_capture_time_s {
+        Some(_) => 0.0,
+        None => problem.capture_radius_m,
+    };
     let feas = assess(
         p.uav_speed_mps,
         p.carrier_speed_mps,
         s0.x_m,
         s0.y_m,
-        problem.capture_radius_m,
+        capture_radius_m,
     );
     let course = match feas {
         Feasibility::NoIntercept(n) => return Err(PlanError::NoIntercept(n)),
@@ -414,7 +469,10 @@ fn plan_straight(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
         method
     };
     let exact = if method == Method::Optimal || req.compare_with_optimal {
-        Some(optimal::solve(&p, &s0))
+        Some(match req.earliest_capture_time_s {
+            Some(t) => optimal::timed::solve_no_earlier(&p, &s0, t),
+            None => optimal::solve(&p, &s0),
+        })
     } else {
         None
     };
@@ -601,6 +659,7 @@ mod tests {
             trajectory_samples: 3,
             compare_with_optimal: false,
             carrier_turn_rate_radps: 0.0,
+            earliest_capture_time_s: None,
         };
         let valid = ValidPlanRequest::new(req).unwrap();
         assert_eq!(valid.request(), &req);

@@ -278,6 +278,7 @@ fn plan_and_guide_against_a_server() {
         trajectory_samples: 0,
         compare_with_optimal: false,
         carrier_turn_rate_radps: 0.0,
+        earliest_capture_time_s: None,
     })
     .unwrap();
     // Feet in, feet out: the same numbers as the library's (which runs in metres, as the CLI

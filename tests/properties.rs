@@ -242,6 +242,7 @@ fn plans_are_invariant_under_rigid_motions_and_the_mirror() {
             trajectory_samples: 0,
             compare_with_optimal: false,
             carrier_turn_rate_radps: 0.0,
+            earliest_capture_time_s: None,
         };
         let base = plan(&req(scenario(&p, &s, 0.0, Vector2::zeros(), false)));
         let angle = 0.7 + seed as f64;

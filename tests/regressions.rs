@@ -43,6 +43,7 @@ fn planned(s: Scenario, method: Method) -> Result<Plan, PlanError> {
         trajectory_samples: 201,
         compare_with_optimal: false,
         carrier_turn_rate_radps: 0.0,
+        earliest_capture_time_s: None,
     })
 }
 

@@ -36,6 +36,7 @@ fn request(turn_rate: f64, capture_radius_m: f64) -> PlanRequest {
         trajectory_samples: 2001,
         compare_with_optimal: false,
         carrier_turn_rate_radps: turn_rate,
+        earliest_capture_time_s: None,
     }
 }
 

@@ -81,6 +81,7 @@ async fn plan_matches_the_core_library_for_every_method() {
             trajectory_samples: 11,
             compare_with_optimal: true,
             carrier_turn_rate_radps: 0.0,
+            earliest_capture_time_s: None,
         })
         .unwrap();
         assert_eq!(r.cost, core.cost, "{m:?}");

@@ -94,6 +94,7 @@ fn a_carrier_that_would_escape_on_a_line_is_met_on_its_circle() {
         trajectory_samples: 50,
         compare_with_optimal: false,
         carrier_turn_rate_radps: turn_rate,
+        earliest_capture_time_s: None,
     };
     assert!(matches!(
         planner::plan(&req(0.0)),
@@ -154,6 +155,7 @@ fn a_plan_meets_the_carrier_on_its_arc() {
             trajectory_samples: 50,
             compare_with_optimal: false,
             carrier_turn_rate_radps: turn_rate,
+            earliest_capture_time_s: None,
         };
         let plan = planner::plan(&req(w)).unwrap();
         let t = plan.time_to_intercept_s;

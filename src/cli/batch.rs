@@ -167,6 +167,7 @@ pub(super) async fn run_batch(
                     trajectory_samples: 0,
                     compare_with_optimal: false,
                     carrier_turn_rate_radps: 0.0,
+                    earliest_capture_time_s: None,
                 };
                 plan_one(&req, servers, u).await?
             }

@@ -20,6 +20,10 @@ pub struct Args {
     /// Also solve the exact problem for an SPT method.
     #[arg(long)]
     compare: bool,
+    /// Capture no earlier than this, s from now (a landing slot): the exact optimum held to
+    /// it (needs the exact method and --beta > 0).
+    #[arg(long)]
+    earliest_capture_time: Option<f64>,
     /// Plan on these servers (comma-separated URLs) instead of offline.
     #[arg(long, value_delimiter = ',')]
     server: Vec<String>,
@@ -40,6 +44,7 @@ impl Args {
             method: m,
             samples,
             compare,
+            earliest_capture_time,
             server,
             json,
             csv,
@@ -61,6 +66,7 @@ impl Args {
             trajectory_samples: samples,
             compare_with_optimal: compare,
             carrier_turn_rate_radps: 0.0,
+            earliest_capture_time_s: earliest_capture_time,
         };
         match plan_one(&req, &servers, u).await? {
             Outcome::Planned(p) => {

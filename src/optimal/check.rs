@@ -82,11 +82,13 @@ pub struct Leg {
     pub end_error_rad: f64,
 }
 
-/// The flown law: `theta_c`, `M`, `mu_theta(0)`, and its legs.
+/// The flown law: `theta_c`, `M`, `mu_theta(0)`, the Hamiltonian's constant value (zero unless
+/// the capture time is held fixed), and its legs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Law {
     pub collision_heading_rad: f64,
     pub costate_magnitude_spm: f64,
+    pub hamiltonian: f64,
     pub initial_costate: f64,
     pub control: Control,
     pub legs: Vec<Leg>,
@@ -250,7 +252,7 @@ pub fn fly(
                 + p.control_weight * c * c
                 + mu_m * (cos_c * (vd - vu * cs) - sin_c * vu * sn)
                 + z[4] * gain * c;
-            h.abs()
+            (h - law.hamiltonian).abs()
         };
         let tol = Tolerances {
             rtol: FLIGHT_RTOL,
@@ -367,16 +369,25 @@ pub fn extremal_law(
         duration_s,
         end_error_rad: if sign == last { near } else { far },
     };
-    let legs = match branch.shape {
-        Shape::Monotone => vec![leg(last, e.time_s)],
-        Shape::STurn => vec![
-            leg(-last, e.first_leg_s),
-            leg(last, e.time_s - e.first_leg_s),
-        ],
+    // The last leg's duration is what is left of the time (it carries the rounding).
+    let swings = 2 * e.oscillations as usize;
+    let mut legs = match branch.shape {
+        Shape::Monotone => vec![leg(last, e.first_leg_s)],
+        Shape::STurn => vec![leg(-last, e.first_leg_s), leg(last, e.swing_s)],
     };
+    // Each oscillation: out to the far turning point and back.
+    for k in 0..swings {
+        let sign = if k % 2 == 0 { -last } else { last };
+        legs.push(leg(sign, e.swing_s));
+    }
+    let flown: f64 = legs[..legs.len() - 1].iter().map(|l| l.duration_s).sum();
+    if let Some(l) = legs.last_mut() {
+        l.duration_s = e.time_s - flown;
+    }
     let mut law = Law {
         collision_heading_rad: s.heading_rad - d0,
         costate_magnitude_spm: e.costate_magnitude_spm,
+        hamiltonian: e.hamiltonian,
         initial_costate: 0.0,
         control: Control::Extremal {
             lambda: (e.costate_magnitude_spm * p.uav_speed_mps / p.control_weight).sqrt(),
@@ -415,6 +426,7 @@ pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -
     Law {
         collision_heading_rad: heading_c,
         costate_magnitude_spm: mu_m,
+        hamiltonian: 0.0,
         initial_costate: -first * h0 * p.turn_radius_m / vu,
         control: Control::Constant,
         legs: path

@@ -94,6 +94,14 @@ pub struct Endpoint {
     pub first_leg_s: f64,
     pub costate_magnitude_spm: f64,
     pub hard_bound_active: bool,
+    /// The Hamiltonian's constant value: zero for a free capture time; for a capture time held
+    /// at `T` it is `dJ*/dT` (`timed`).
+    pub hamiltonian: f64,
+    /// Full oscillations between the turning points after the branch's own legs (`timed`: a
+    /// later capture), each two traverses of `swing_s`.
+    pub oscillations: u32,
+    /// One traverse between the turning points, `a -> 2 pi - a`.
+    pub swing_s: f64,
 }
 
 /// The pendulum of one `(a, lambda)`: its turning points, saturation, and the elliptic
@@ -259,6 +267,13 @@ impl Pendulum {
     }
 }
 
+/// `cos a` from `z = ln tan(a / 4)`.
+fn cos_of_final_error(z: f64) -> f64 {
+    let t2 = (2.0 * z).exp();
+    let sa = 2.0 * z.exp() / (1.0 + t2);
+    1.0 - 2.0 * sa * sa
+}
+
 /// The endpoint of the extremal `(branch, u)` from `s`; `None` when it does not exist (`M <= 0`,
 /// or the initial heading outside the motion's range `cos D0 <= cos a`).
 pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> Option<Endpoint> {
@@ -279,12 +294,101 @@ fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -
     Some(family.finish(p, s, branch, theta_c, d0, &q0))
 }
 
+/// A capture time held at `capture_time_s` (a later capture than the free optimum's, `timed`),
+/// and the full oscillations between the turning points the path makes after its branch's legs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timed {
+    pub capture_time_s: f64,
+    pub oscillations: u32,
+}
+
+/// The endpoint of the extremal of `branch` from `D0` that reaches its end at exactly
+/// `timed.capture_time_s`: `M` is no longer `1 / closing` (`H = 0`) but whatever makes the time
+/// come out. The time falls strictly as `M` grows (the turn rate `lambda sqrt(cos a - cos D)`
+/// grows pointwise): without the hard bound it is `propto 1 / sqrt(M)`, so `M` is closed form;
+/// under it the saturated arcs do not scale and `M` is a 1D root, bracketed, in `ln M`. `None`
+/// where no `M` gives the time (under the hard bound a full-rate turn through the path's turns
+/// already takes longer).
+pub fn endpoint_timed_at(
+    p: &Params,
+    s: &RelativeState,
+    branch: Branch,
+    d0: f64,
+    z: f64,
+    timed: Timed,
+) -> Option<Endpoint> {
+    let m = -branch.sense.sign();
+    let theta_c = m * s.heading_rad - d0;
+    let target = timed.capture_time_s;
+    let at = |costate: f64| {
+        let family = Family::with_costate(p, z, costate, timed.oscillations)?;
+        if !family.admits(d0) {
+            return None;
+        }
+        let q0 = family.pend.cumulative(d0, &family.q_pi);
+        Some(family.finish(p, s, branch, theta_c, d0, &q0))
+    };
+    // Any M to start: the soft-bound time scales as 1 / sqrt(M).
+    let m1 = 1.0 / p.uav_speed_mps;
+    let e1 = at(m1)?;
+    let soft = m1 * (e1.time_s / target).powi(2);
+    let mut e = at(soft)?;
+    if !p.hard_bound || (e.time_s - target).abs() <= 1e-15 * target {
+        return Some(e);
+    }
+    // Under the hard bound: the time at M -> infinity is a full-rate turn through every turn.
+    let pend_a = 4.0 * z.exp().atan();
+    let turns_rad = match branch.shape {
+        Shape::Monotone => d0 - pend_a,
+        Shape::STurn => (TAU - pend_a - d0) + (TAU - 2.0 * pend_a),
+    } + 2.0 * timed.oscillations as f64 * (TAU - 2.0 * pend_a);
+    if p.turn_radius_m / p.uav_speed_mps * turns_rad >= target * (1.0 - 1e-12) {
+        return None;
+    }
+    // F(u) = ln t(e^u) - ln T falls with u, at a slope in [-1/2, 0): the soft M has F >= 0.
+    let f = |e: &Endpoint| (e.time_s / target).ln();
+    let (mut lo, mut hi) = (soft.ln(), f64::INFINITY);
+    let mut u = lo;
+    let mut fu = f(&e);
+    let mut slope = -0.5;
+    for _ in 0..200 {
+        if fu.abs() <= 1e-15 {
+            return Some(e);
+        }
+        if fu > 0.0 {
+            lo = u;
+        } else {
+            hi = u;
+        }
+        let mut next = u - fu / slope;
+        if !(next > lo && next < hi) {
+            next = if hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                lo + 2.0 * (lo - u).abs().max(1.0)
+            };
+        }
+        let en = at(next.exp())?;
+        let fnext = f(&en);
+        if next != u && fnext != fu {
+            slope = ((fnext - fu) / (next - u)).min(-1e-12);
+        }
+        (u, fu, e) = (next, fnext, en);
+        if hi - lo <= 1e-15 * lo.abs().max(1.0) {
+            break;
+        }
+    }
+    (fu.abs() <= 1e-13).then_some(e)
+}
+
 /// The extremals of one `(a, M)`: the pendulum and its half-swing integrals, shared by the four
 /// branches (the mirror image keeps `cos theta_c`, hence `M`).
 struct Family {
     pend: Pendulum,
     q_pi: [f64; 4],
     costate: f64,
+    /// Full oscillations after the branch's legs (`Timed`; 0 for a free capture time).
+    oscillations: u32,
 }
 
 impl Family {
@@ -293,18 +397,20 @@ impl Family {
         if !(z <= 0.0 && cos_c.is_finite()) {
             return None;
         }
-        let vu = p.uav_speed_mps;
-        let t = z.exp();
-        let cos_a = {
-            let t2 = t * t;
-            let sa = 2.0 * t / (1.0 + t2);
-            1.0 - 2.0 * sa * sa
-        };
-        let closing = vu * cos_a - p.carrier_speed_mps * cos_c;
+        let closing = p.uav_speed_mps * cos_of_final_error(z) - p.carrier_speed_mps * cos_c;
         if closing.is_nan() || closing <= 0.0 {
             return None;
         }
-        let costate = 1.0 / closing;
+        Self::with_costate(p, z, 1.0 / closing, 0)
+    }
+
+    /// The family of a given `M > 0` (a capture time held fixed: `H = 1 - M closing` is then
+    /// whatever it must be), with `oscillations` after the branch's legs.
+    fn with_costate(p: &Params, z: f64, costate: f64, oscillations: u32) -> Option<Self> {
+        if !(z <= 0.0 && costate > 0.0 && costate.is_finite()) {
+            return None;
+        }
+        let vu = p.uav_speed_mps;
         let pend = Pendulum::new(
             z,
             costate * vu,
@@ -317,6 +423,7 @@ impl Family {
             pend,
             q_pi,
             costate,
+            oscillations,
         })
     }
 
@@ -336,6 +443,7 @@ impl Family {
         d0: f64,
         q0: &[f64; 4],
     ) -> Endpoint {
+        let oscillations = self.oscillations;
         let m = -branch.sense.sign();
         let y0 = m * s.y_m;
         let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
@@ -355,13 +463,22 @@ impl Family {
                 swing[0] - q0[0],
             ),
         };
-        let [time, int_cos, int_sin, control_cost] = q;
+        // Each full oscillation after the branch's legs: two swings (and no sin integral).
+        let n = 2.0 * oscillations as f64;
+        let [time, int_cos, int_sin, control_cost] = [
+            q[0] + n * swing[0],
+            q[1] + n * swing[1],
+            q[2],
+            q[3] + n * swing[3],
+        ];
         // theta = theta_c + D: cos theta = cos_c cos D - sin_c sin D, sin theta = sin_c cos D + cos_c sin D.
         let x = s.x_m + vd * time - vu * (cos_c * int_cos - sin_c * int_sin);
         let y = y0 - vu * (sin_c * int_cos + cos_c * int_sin);
         // The saturated arc is [d_sat, 2 pi - d_sat]: the swing crosses it, a monotone leg from d0.
         let d_sat = self.pend.d_sat;
-        let touches_bound = d_sat < PI && (branch.shape == Shape::STurn || d0 > d_sat);
+        let touches_bound =
+            d_sat < PI && (branch.shape == Shape::STurn || oscillations > 0 || d0 > d_sat);
+        let closing = vu * self.pend.cos_a - vd * cos_c;
         Endpoint {
             miss_m: Vector2::new(x, m * y),
             time_s: time,
@@ -369,6 +486,9 @@ impl Family {
             first_leg_s,
             costate_magnitude_spm: self.costate,
             hard_bound_active: touches_bound,
+            hamiltonian: 1.0 - self.costate * closing,
+            oscillations,
+            swing_s: swing[0],
         }
     }
 }
@@ -525,6 +645,20 @@ pub fn newton_until(
     start: Start,
     hopeless: impl Fn(f64, f64) -> bool,
 ) -> Option<Converged> {
+    let endpoint = |d0: f64, z: f64| endpoint_at(p, s, branch, d0, z);
+    newton_with(s, branch, seed, start, endpoint, hopeless)
+}
+
+/// `newton` on the extremals whose endpoint `endpoint_at(D0, z)` gives (the free family, or a
+/// timed one).
+pub fn newton_with(
+    s: &RelativeState,
+    branch: Branch,
+    seed: Unknowns,
+    start: Start,
+    endpoint_at: impl Fn(f64, f64) -> Option<Endpoint>,
+    hopeless: impl Fn(f64, f64) -> bool,
+) -> Option<Converged> {
     let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
     let z_of = |x: &Vector2<f64>| {
@@ -536,7 +670,7 @@ pub fn newton_until(
             return None;
         }
         let z = z_of(x);
-        endpoint_at(p, s, branch, x.x, z).map(|e| {
+        endpoint_at(x.x, z).map(|e| {
             let u = Unknowns {
                 collision_heading_rad: s.heading_rad - m * x.x,
                 log_tan_quarter_final_error: z,

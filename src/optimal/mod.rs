@@ -21,6 +21,7 @@ mod follow;
 pub mod minimum_time;
 mod search;
 mod solution;
+pub mod timed;
 
 use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::{collision_course, CollisionCourse, NoIntercept};
@@ -43,10 +44,11 @@ use std::f64::consts::{PI, TAU};
 fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
     let a = c.unknowns.final_error_rad();
     let d0 = family::initial_error_rad(s, c.branch, c.unknowns.collision_heading_rad);
-    match c.branch.shape {
+    let legs = match c.branch.shape {
         Shape::Monotone => d0 - a,
         Shape::STurn => (TAU - a - d0) + (TAU - 2.0 * a),
-    }
+    };
+    legs + 2.0 * c.endpoint.oscillations as f64 * (TAU - 2.0 * a)
 }
 
 fn from_extremal(
@@ -76,6 +78,7 @@ fn from_extremal(
         certificate: certificate(p, c.endpoint.cost, lower_time_s, others),
         path: Path::Extremal(c),
         turn_rate_radps: p.turn_rate_gain_radps(),
+        held_capture_time_s: None,
     };
     let law = sol.law(p, s);
     let z0 = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
@@ -218,6 +221,7 @@ fn pick_minimum_time(
         certificate: certificate(p, best.time_s, lower_time_s.min(best.time_s), &others),
         path: Path::MinimumTime(best),
         turn_rate_radps: p.turn_rate_gain_radps(),
+        held_capture_time_s: None,
     };
     checked(p, s, sol)
 }

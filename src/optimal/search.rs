@@ -51,12 +51,100 @@ fn seed_from_fixed_point(
     ))
 }
 
-/// Newton's starts on every branch, from the grid: the points whose linear model (a Jacobian
-/// from their grid neighbours) puts a root within `CELL_REACH` cells, nearest first, at most
-/// `CELL_STARTS` a branch; then the local minima of the miss, smallest first, at most
-/// `STARTS_PER_BRANCH`. The four branches share each grid point's evaluation
-/// (`family::grid_endpoints`). A start is dropped where `bound` proves that no extremal within
-/// a cell of it beats the cheapest one found already.
+/// The grid's point `(i, j)`: `theta_c` (a fractional `i` between headings) and `zeta`
+/// (piecewise linear between `SEED_LOG_ERRORS`).
+fn grid_heading(s: &RelativeState, i: f64) -> f64 {
+    s.heading_rad + TAU * (i + 0.5) / SEED_HEADINGS as f64
+}
+
+fn grid_zeta(j: f64) -> f64 {
+    let nz = SEED_LOG_ERRORS.len();
+    let lo = (j.floor().max(0.0) as usize).min(nz - 2);
+    let f = j - lo as f64;
+    SEED_LOG_ERRORS[lo] + f * (SEED_LOG_ERRORS[lo + 1] - SEED_LOG_ERRORS[lo])
+}
+
+/// A branch's misses (relative to the range) over the grid, `None` where no extremal exists.
+pub(super) type GridMisses = [[Option<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+
+/// Newton's starts on one branch's grid, as fractional grid points `(i, j)`: the points whose
+/// linear model (a Jacobian from their grid neighbours) puts a root within `CELL_REACH` cells,
+/// nearest first, at most `CELL_STARTS`; then the local minima of the miss, smallest first, at
+/// most `STARTS_PER_BRANCH`.
+fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
+    let nz = SEED_LOG_ERRORS.len();
+    let at = |i: i64, j: i64| -> Option<Vector2<f64>> {
+        if !(0..nz as i64).contains(&j) {
+            return None;
+        }
+        ends[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
+    };
+    let mut predicted = vec![];
+    let mut minima = vec![];
+    for i in 0..SEED_HEADINGS as i64 {
+        for j in 0..nz as i64 {
+            let Some(r) = at(i, j) else { continue };
+            // The derivative along each grid direction in index units: central where both
+            // neighbours exist, one-sided otherwise.
+            let diff = |lo: Option<Vector2<f64>>, hi: Option<Vector2<f64>>| match (lo, hi) {
+                (Some(l), Some(h)) => Some(0.5 * (h - l)),
+                (None, Some(h)) => Some(h - r),
+                (Some(l), None) => Some(r - l),
+                (None, None) => None,
+            };
+            if let (Some(di), Some(dj)) = (
+                diff(at(i - 1, j), at(i + 1, j)),
+                diff(at(i, j - 1), at(i, j + 1)),
+            ) {
+                if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
+                    let reach = step.amax();
+                    if reach <= CELL_REACH {
+                        predicted.push((reach, i as f64 + step.x, (j as f64 + step.y).max(0.0)));
+                    }
+                }
+            }
+            let m = r.norm();
+            let lower = (-1i64..=1)
+                .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
+                .filter(|&d| d != (0, 0))
+                .any(|(di, dj)| at(i + di, j + dj).is_some_and(|n| n.norm() < m));
+            if !lower {
+                minima.push((m, i as f64, j as f64));
+            }
+        }
+    }
+    predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+    predicted
+        .into_iter()
+        .take(CELL_STARTS)
+        .chain(minima.into_iter().take(STARTS_PER_BRANCH))
+        .map(|(_, i, j)| (i, j))
+        .collect()
+}
+
+/// Newton's starts on one branch from the grid, for an endpoint function of `(theta_c, zeta)`
+/// (a timed family: `timed`).
+pub(super) fn starts_on(
+    s: &RelativeState,
+    branch: Branch,
+    miss_at: impl Fn(f64, f64) -> Option<Vector2<f64>>,
+) -> Vec<Unknowns> {
+    let mut ends: GridMisses = [[None; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+    for (i, row) in ends.iter_mut().enumerate() {
+        for (j, e) in row.iter_mut().enumerate() {
+            *e = miss_at(grid_heading(s, i as f64), SEED_LOG_ERRORS[j]);
+        }
+    }
+    branch_starts(&ends)
+        .into_iter()
+        .map(|(i, j)| family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j)))
+        .collect()
+}
+
+/// Newton's starts on every branch, from the grid (`branch_starts`). The four branches share
+/// each grid point's evaluation (`family::grid_endpoints`). A start is dropped where `bound`
+/// proves that no extremal within a cell of it beats the cheapest one found already.
 fn grid_starts(
     p: &Params,
     s: &RelativeState,
@@ -66,74 +154,19 @@ fn grid_starts(
     let r0 = s.range_m();
     let nz = SEED_LOG_ERRORS.len();
     let mut ends = [[[None::<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS]; 4];
-    let heading = |i: f64| s.heading_rad + TAU * (i + 0.5) / SEED_HEADINGS as f64;
     let points = (0..SEED_HEADINGS).flat_map(|i| (0..nz).map(move |j| (i, j)));
     for (i, j) in points {
-        let e = family::grid_endpoints(p, s, heading(i as f64), SEED_LOG_ERRORS[j]);
+        let e = family::grid_endpoints(p, s, grid_heading(s, i as f64), SEED_LOG_ERRORS[j]);
         for (b, e) in e.iter().enumerate() {
             ends[b][i][j] = e.map(|e| e.miss_m / r0);
         }
     }
-    let zeta_at = |j: f64| {
-        let lo = (j.floor().max(0.0) as usize).min(nz - 2);
-        let f = j - lo as f64;
-        SEED_LOG_ERRORS[lo] + f * (SEED_LOG_ERRORS[lo + 1] - SEED_LOG_ERRORS[lo])
-    };
     for (branch, ends) in Branch::ALL.into_iter().zip(&ends) {
-        let at = |i: i64, j: i64| -> Option<Vector2<f64>> {
-            if !(0..nz as i64).contains(&j) {
-                return None;
-            }
-            ends[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
-        };
-        let mut predicted = vec![];
-        let mut minima = vec![];
-        for i in 0..SEED_HEADINGS as i64 {
-            for j in 0..nz as i64 {
-                let Some(r) = at(i, j) else { continue };
-                // The derivative along each grid direction in index units: central where both
-                // neighbours exist, one-sided otherwise.
-                let diff = |lo: Option<Vector2<f64>>, hi: Option<Vector2<f64>>| match (lo, hi) {
-                    (Some(l), Some(h)) => Some(0.5 * (h - l)),
-                    (None, Some(h)) => Some(h - r),
-                    (Some(l), None) => Some(r - l),
-                    (None, None) => None,
-                };
-                if let (Some(di), Some(dj)) = (
-                    diff(at(i - 1, j), at(i + 1, j)),
-                    diff(at(i, j - 1), at(i, j + 1)),
-                ) {
-                    if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
-                        let reach = step.amax();
-                        if reach <= CELL_REACH {
-                            predicted.push((
-                                reach,
-                                i as f64 + step.x,
-                                (j as f64 + step.y).max(0.0),
-                            ));
-                        }
-                    }
-                }
-                let m = r.norm();
-                let lower = (-1i64..=1)
-                    .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
-                    .filter(|&d| d != (0, 0))
-                    .any(|(di, dj)| at(i + di, j + dj).is_some_and(|n| n.norm() < m));
-                if !lower {
-                    minima.push((m, i as f64, j as f64));
-                }
-            }
-        }
-        predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
-        minima.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let starts = predicted
-            .into_iter()
-            .take(CELL_STARTS)
-            .chain(minima.into_iter().take(STARTS_PER_BRANCH));
         let a_at = |i: f64, j: f64| {
-            family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)).final_error_rad()
+            family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j))
+                .final_error_rad()
         };
-        let d0_at = |i: f64| family::initial_error_rad(s, branch, heading(i));
+        let d0_at = |i: f64| family::initial_error_rad(s, branch, grid_heading(s, i));
         // Within a cell of (i, j): how far the path's turns can move (the ends of its legs
         // move by the change of D0 plus that of a).
         let slack = |i: f64, j: f64| {
@@ -150,16 +183,21 @@ fn grid_starts(
             bound
                 .is_some_and(|b| b.excludes(branch, d0_at(i), a_at(i, j), slack(i, j), b.incumbent))
         };
-        out.extend(starts.filter(|&(_, i, j)| !beaten(i, j)).map(|(_, i, j)| {
-            (
-                branch,
-                family::unknowns_from_relative(s, branch, heading(i), zeta_at(j)),
-            )
-        }));
+        out.extend(
+            branch_starts(ends)
+                .into_iter()
+                .filter(|&(i, j)| !beaten(i, j))
+                .map(|(i, j)| {
+                    (
+                        branch,
+                        family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j)),
+                    )
+                }),
+        );
     }
 }
 
-fn same_extremal(a: &Converged, b: &Converged) -> bool {
+pub(super) fn same_extremal(a: &Converged, b: &Converged) -> bool {
     a.branch == b.branch
         && wrap_angle(a.unknowns.collision_heading_rad - b.unknowns.collision_heading_rad).abs()
             < 1e-7

@@ -94,6 +94,9 @@ pub struct ExactSolution {
     pub path: Path,
     /// `v_u / R_c`, for reports of the path.
     pub(super) turn_rate_radps: f64,
+    /// The capture time the answer is held at (`timed`: the free optimum would capture
+    /// earlier); `None` for a free capture time.
+    pub held_capture_time_s: Option<f64>,
 }
 
 impl ExactSolution {
@@ -159,9 +162,26 @@ impl ExactSolution {
         }
     }
 
+    /// `dJ*/dT` of a held capture time (the Hamiltonian's constant value); 0 when it is free.
+    pub fn delay_cost_rate(&self) -> f64 {
+        match (&self.path, self.held_capture_time_s) {
+            (Path::Extremal(e), Some(_)) => e.endpoint.hamiltonian,
+            _ => 0.0,
+        }
+    }
+
+    /// Full oscillations between the turning points after the path's shape.
+    pub fn oscillations(&self) -> u32 {
+        match &self.path {
+            Path::Extremal(e) => e.endpoint.oscillations,
+            Path::MinimumTime(_) => 0,
+        }
+    }
+
     /// The warm start that follows this extremal from a later state (constant along it).
     pub fn warm_start(&self) -> Option<WarmStart> {
         match &self.path {
+            Path::Extremal(_) if self.held_capture_time_s.is_some() => None,
             Path::Extremal(e) => Some(WarmStart {
                 branch: e.branch,
                 unknowns: e.unknowns,

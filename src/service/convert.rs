@@ -209,6 +209,7 @@ pub fn plan_request_with_risk(
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
         carrier_turn_rate_radps,
+        earliest_capture_time_s: req.earliest_capture_time_s,
     };
     let plan = r.finish(ValidPlanRequest::new(plan))?;
     Ok((plan, risk.expect("its violations are in the reader's")))
@@ -315,6 +316,9 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
             lower_bound_gap: o.certificate.lower_bound_gap,
             shape: shape_to_pb(o.shape) as i32,
             final_heading_error_rad: o.final_heading_error_rad,
+            held_capture_time_s: o.held_capture_time_s,
+            delay_cost_rate: o.delay_cost_rate,
+            oscillations: o.oscillations,
         }),
         ..Default::default()
     }
@@ -580,6 +584,7 @@ pub fn plan_request_pb(req: &PlanRequest) -> pb::PlanInterceptRequest {
         capture_radius_m: s.capture_radius_m,
         trajectory_samples: req.trajectory_samples,
         compare_with_optimal: req.compare_with_optimal,
+        earliest_capture_time_s: req.earliest_capture_time_s,
         ..Default::default()
     }
 }

@@ -179,6 +179,7 @@ pub fn optimum_cost(sc: &Scenario, turn_rate: f64) -> Result<f64, planner::PlanE
         trajectory_samples: 0,
         compare_with_optimal: false,
         carrier_turn_rate_radps: turn_rate,
+        earliest_capture_time_s: None,
     };
     planner::plan(&req).map(|p| p.cost)
 }

@@ -13,6 +13,7 @@ pub fn paper_request(delta: f64, method: Method, samples: u32) -> pb::PlanInterc
         trajectory_samples: samples,
         compare_with_optimal: true,
         carrier_turn_rate_radps: 0.0,
+        earliest_capture_time_s: None,
     })
 }
 

@@ -1,0 +1,217 @@
+//! The exact optimum with the capture time bounded below, `t_f >= T` (a landing slot).
+//!
+//! Where the free optimum captures at or after `T` it is the answer. Otherwise the constrained
+//! optimum is either a free extremal that captures later than `T`, or an extremal held at
+//! `t_f = T`: the same pendulum `beta c^2 = M v_u (cos a - cos D)` (notes section 10), but with
+//! `H = h` constant instead of zero, so `M = (1 - h) / (v_u cos a - v_d cos theta_c)` is a third
+//! unknown and `t_f = T` the third equation. The time falls strictly with `M`, so `M` is
+//! eliminated per point (`family::endpoint_timed_at`) and the same 2x2 Newton in `(D0, zeta)`
+//! runs on each branch, with up to `MAX_OSCILLATIONS` full oscillations between the turning
+//! points after the branch's legs (a long wait). `h = dJ*/dT`: how much each second of delay
+//! costs, which the fleet planner's sequencing reads.
+//!
+//! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
+
+use super::family::{self, Branch, Converged, Timed};
+use super::search::{same_extremal, starts_on};
+use super::{checked, extremals, from_extremal, solve, ExactFailure, ExactSolution};
+use crate::dynamics::integrators::past_deadline;
+use crate::feasibility::NoIntercept;
+use crate::frames::RelativeState;
+use crate::problem::Params;
+
+/// Full oscillations searched after a branch's own legs. Each adds a turn of `2 (2 pi - 2 a)`:
+/// a wait is absorbed more cheaply by a lazier turn (the cost of a turn `A` spread over `T` is
+/// `beta (R_c A / v_u)^2 / T`), so extra oscillations pay only where the geometry leaves no
+/// lazier turn; past two the search's cost doubles for answers never seen to win.
+pub const MAX_OSCILLATIONS: u32 = 2;
+
+/// The exact optimum over paths that capture no earlier than `earliest_capture_s`. `beta > 0`
+/// (the planner's validation: with `beta = 0` every path that arrives at `T` would cost `T`).
+pub fn solve_no_earlier(
+    p: &Params,
+    s: &RelativeState,
+    earliest_capture_s: f64,
+) -> Result<ExactSolution, ExactFailure> {
+    let free = solve(p, s)?;
+    let target = earliest_capture_s;
+    if free.time_s >= target || p.control_weight == 0.0 {
+        return Ok(free);
+    }
+    if !reachable_from(p, s, target) {
+        return Err(ExactFailure::NoIntercept(NoIntercept::OutOfReachAfter {
+            time_s: target,
+        }));
+    }
+    // Free extremals that capture later (their `H = 0`: a local optimum of the inequality).
+    let mut found: Vec<Converged> = extremals(p, s, None)
+        .into_iter()
+        .filter(|c| c.endpoint.time_s >= target)
+        .collect();
+    let r0 = s.range_m();
+    for oscillations in 0..=MAX_OSCILLATIONS {
+        let timed = Timed {
+            capture_time_s: target,
+            oscillations,
+        };
+        for branch in Branch::ALL {
+            let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
+            let miss_at = |theta_c: f64, zeta: f64| {
+                let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
+                let d0 = family::initial_error_rad(s, branch, theta_c);
+                at(d0, u.log_tan_quarter_final_error).map(|e| e.miss_m / r0)
+            };
+            for seed in starts_on(s, branch, miss_at) {
+                if past_deadline() {
+                    return Err(ExactFailure::DeadlineExceeded);
+                }
+                let c = family::newton_with(s, branch, seed, family::Start::Seed, at, |_, _| false);
+                if let Some(c) = c {
+                    let dup = found.iter().any(|f| {
+                        f.endpoint.oscillations == c.endpoint.oscillations && same_extremal(f, &c)
+                    });
+                    if !dup {
+                        found.push(c);
+                    }
+                }
+            }
+        }
+    }
+    found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
+    let mut found = found.into_iter();
+    let Some(best) = found.next() else {
+        return Err(ExactFailure::NotConverged {
+            best_miss_m: f64::MAX,
+        });
+    };
+    let others: Vec<f64> = found.map(|c| c.endpoint.cost).collect();
+    // No path that captures at T or later costs less than T, nor less than any path at all.
+    let lower = target.max(free.certificate.lower_bound_cost);
+    let mut sol = from_extremal(p, s, best, lower, &others);
+    sol.held_capture_time_s = (best.endpoint.time_s < target * (1.0 + 1e-12)).then_some(target);
+    checked(p, s, sol)
+}
+
+/// Some path of length `v_u T` reaches the carrier at some `t >= T`. The shortfall
+/// `f(t) = v_u t - |p0 + v_d t e_x|` is concave (a norm of an affine map is convex); it is
+/// non-negative at the free optimum's time `t* < T`, so once negative at `T` it falls for ever.
+/// A slower carrier never escapes (`f -> (v_u - v_d) t`).
+fn reachable_from(p: &Params, s: &RelativeState, t: f64) -> bool {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    vd < vu || vu * t >= (s.x_m + vd * t).hypot(s.y_m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(vd: f64, beta: f64, hard: bool) -> Params {
+        Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: vd,
+            turn_radius_m: 50.0,
+            control_weight: beta,
+            hard_bound: hard,
+        }
+    }
+
+    const S: RelativeState = RelativeState {
+        x_m: 1000.0,
+        y_m: 300.0,
+        heading_rad: 2.0,
+    };
+
+    /// The cases of these tests: a carrier at rest, a slower one (soft and hard), and a faster
+    /// one coming from behind.
+    fn cases() -> Vec<(Params, RelativeState)> {
+        vec![
+            (params(0.0, 1.0, false), S),
+            (params(12.0, 2.0, false), S),
+            (params(12.0, 2.0, true), S),
+            (params(25.0, 1.0, true), RelativeState { x_m: -1000.0, ..S }),
+        ]
+    }
+
+    #[test]
+    fn a_held_capture_time_is_met_and_flown() {
+        for (p, s) in cases() {
+            let free = solve(&p, &s).unwrap();
+            let faster = p.carrier_speed_mps > p.uav_speed_mps;
+            let factors: &[f64] = if faster {
+                &[1.01, 1.1, 1.5, 2.0]
+            } else {
+                &[1.01, 1.1, 1.5, 2.0, 4.0]
+            };
+            for &k in factors {
+                let t = k * free.time_s;
+                let sol =
+                    solve_no_earlier(&p, &s, t).unwrap_or_else(|e| panic!("{p:?} T {t}: {e}"));
+                // Held at T to the solver's rounding; flown forward to the carrier (the check).
+                assert!(
+                    (sol.time_s - t).abs() < 1e-9 * t,
+                    "{p:?}: {} vs {t}",
+                    sol.time_s
+                );
+                assert_eq!(sol.held_capture_time_s, Some(t));
+                assert!(
+                    sol.residuals.passes(s.range_m()),
+                    "{p:?} T {t}: {:?}",
+                    sol.residuals
+                );
+                // A delay costs: J > J_free, J >= T; the cost rate h = dJ/dT is positive.
+                assert!(sol.cost > free.cost && sol.cost >= t, "{p:?} T {t}");
+                assert!(sol.delay_cost_rate() > 0.0, "{p:?} T {t}");
+                assert!(
+                    sol.residuals.hamiltonian < 1e-6,
+                    "{p:?} T {t}: {:?}",
+                    sol.residuals
+                );
+                assert!(sol.warm_start().is_none());
+            }
+        }
+    }
+
+    #[test]
+    fn the_delay_cost_rate_is_the_cost_s_slope() {
+        // dJ*/dT = h (the value's sensitivity to the fixed final time), checked by a central
+        // difference of independent solves. Its error is O(dT^2) (measured: 3.5e-5 of h at
+        // dT = 1e-3 T, so ~3.5e-7 at 1e-4 T) plus the costs' rounding, ~1e-12 J / dT < 1e-7 h.
+        for (p, s) in cases() {
+            let free = solve(&p, &s).unwrap();
+            for k in [1.05, 1.5] {
+                let t = k * free.time_s;
+                let dt = 1e-4 * t;
+                let at = |t: f64| solve_no_earlier(&p, &s, t).unwrap();
+                let h = at(t).delay_cost_rate();
+                let slope = (at(t + dt).cost - at(t - dt).cost) / (2.0 * dt);
+                assert!(
+                    (slope - h).abs() < 1e-5 * h,
+                    "{p:?} T {t}: slope {slope} h {h}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn an_earlier_bound_than_the_free_optimum_changes_nothing() {
+        for (p, s) in cases() {
+            let free = solve(&p, &s).unwrap();
+            for t in [0.0, 0.5 * free.time_s, free.time_s] {
+                assert_eq!(solve_no_earlier(&p, &s, t).unwrap(), free);
+            }
+        }
+    }
+
+    #[test]
+    fn a_faster_carrier_out_of_reach_from_then_on_is_no_intercept() {
+        // From behind at 25 m/s, 1000 m back: the UAV (20 m/s) reaches it only while
+        // 20 t >= |25 t - 1000| (t in [22.2, 200]) and the turn allows.
+        let (p, s) = cases()[3];
+        assert_eq!(
+            solve_no_earlier(&p, &s, 250.0),
+            Err(ExactFailure::NoIntercept(NoIntercept::OutOfReachAfter {
+                time_s: 250.0
+            }))
+        );
+    }
+}

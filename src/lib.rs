@@ -7,6 +7,7 @@
 pub mod dynamics;
 pub mod estimation;
 pub mod feasibility;
+pub mod fleet;
 pub mod frames;
 pub mod guidance;
 pub mod layer;

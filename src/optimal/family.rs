@@ -345,40 +345,41 @@ pub fn endpoint_timed_at(
     if p.turn_radius_m / p.uav_speed_mps * turns_rad >= target * (1.0 - 1e-12) {
         return None;
     }
-    // F(u) = ln t(e^u) - ln T falls with u, at a slope in [-1/2, 0): the soft M has F >= 0.
-    let f = |e: &Endpoint| (e.time_s / target).ln();
-    let (mut lo, mut hi) = (soft.ln(), f64::INFINITY);
-    let mut u = lo;
-    let mut fu = f(&e);
-    let mut slope = -0.5;
-    for _ in 0..200 {
-        if fu.abs() <= 1e-15 {
-            return Some(e);
+    // F(u) = ln t(e^u) - ln T falls with u = ln M at a slope in [-1/2, 0): bracket its root
+    // (a step of 2 |F| would cross it at the steepest slope; doubled until it does), then
+    // regula falsi with the Illinois halving.
+    let f = |u: f64| at(u.exp()).map(|e| ((e.time_s / target).ln(), e));
+    let (u0, f0) = (soft.ln(), (e.time_s / target).ln());
+    let dir = f0.signum();
+    let mut step = 2.0 * f0.abs();
+    let (mut a, mut fa) = (u0, f0);
+    let (mut b, mut fb) = loop {
+        let u = a + dir * step;
+        let (fu, eu) = f(u)?;
+        if fu == 0.0 || fu.signum() != dir {
+            e = eu;
+            break (u, fu);
         }
-        if fu > 0.0 {
-            lo = u;
-        } else {
-            hi = u;
+        (a, fa) = (u, fu);
+        step *= 2.0;
+        if step > 1e3 {
+            return None;
         }
-        let mut next = u - fu / slope;
-        if !(next > lo && next < hi) {
-            next = if hi.is_finite() {
-                0.5 * (lo + hi)
-            } else {
-                lo + 2.0 * (lo - u).abs().max(1.0)
-            };
-        }
-        let en = at(next.exp())?;
-        let fnext = f(&en);
-        if next != u && fnext != fu {
-            slope = ((fnext - fu) / (next - u)).min(-1e-12);
-        }
-        (u, fu, e) = (next, fnext, en);
-        if hi - lo <= 1e-15 * lo.abs().max(1.0) {
+    };
+    for _ in 0..100 {
+        if fb.abs() <= 1e-15 || (b - a).abs() <= 1e-16 * b.abs().max(1.0) {
             break;
         }
+        let u = (a * fb - b * fa) / (fb - fa);
+        let (fu, eu) = f(u)?;
+        if fu.signum() != fb.signum() {
+            (a, fa) = (b, fb);
+        } else {
+            fa *= 0.5;
+        }
+        (b, fb, e) = (u, fu, eu);
     }
-    (fu.abs() <= 1e-13).then_some(e)
+    (fb.abs() <= 1e-13).then_some(e)
 }
 
 /// The extremals of one `(a, M)`: the pendulum and its half-swing integrals, shared by the four

@@ -43,11 +43,27 @@ pub fn solve_no_earlier(
             time_s: target,
         }));
     }
-    // Free extremals that capture later (their `H = 0`: a local optimum of the inequality).
-    let mut found: Vec<Converged> = extremals(p, s, None)
-        .into_iter()
-        .filter(|c| c.endpoint.time_s >= target)
-        .collect();
+    // Free extremals that capture later (their `H = 0`: a local optimum of the inequality),
+    // and those that capture earlier followed to T (their family deforms continuously as T
+    // grows: the grid alone can miss the small delays, where the held path is the free one
+    // turned a little more lazily).
+    let free_extremals = extremals(p, s, None);
+    let mut found: Vec<Converged> = vec![];
+    let push = |c: Converged, found: &mut Vec<Converged>| {
+        let dup = found
+            .iter()
+            .any(|f| f.endpoint.oscillations == c.endpoint.oscillations && same_extremal(f, &c));
+        if !dup {
+            found.push(c);
+        }
+    };
+    for c in free_extremals {
+        if c.endpoint.time_s >= target {
+            push(c, &mut found);
+        } else if let Some(held) = follow_to(p, s, &c, target) {
+            push(held, &mut found);
+        }
+    }
     let r0 = s.range_m();
     for oscillations in 0..=MAX_OSCILLATIONS {
         let timed = Timed {
@@ -67,12 +83,7 @@ pub fn solve_no_earlier(
                 }
                 let c = family::newton_with(s, branch, seed, family::Start::Seed, at, |_, _| false);
                 if let Some(c) = c {
-                    let dup = found.iter().any(|f| {
-                        f.endpoint.oscillations == c.endpoint.oscillations && same_extremal(f, &c)
-                    });
-                    if !dup {
-                        found.push(c);
-                    }
+                    push(c, &mut found);
                 }
             }
         }
@@ -90,6 +101,45 @@ pub fn solve_no_earlier(
     let mut sol = from_extremal(p, s, best, lower, &others);
     sol.held_capture_time_s = (best.endpoint.time_s < target * (1.0 + 1e-12)).then_some(target);
     checked(p, s, sol)
+}
+
+/// Follows the extremal `c` (free, capturing before `target`) along its branch as its capture
+/// time is held later, to `target`: Newton from each held time's extremal to the next, the step
+/// doubled after a success and halved after a failure (given up below 1e-6 of the way).
+fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Option<Converged> {
+    let t0 = c.endpoint.time_s;
+    let (mut t, mut last) = (t0, *c);
+    let mut step = 0.25 * (target - t0);
+    while t < target {
+        if past_deadline() || step < 1e-6 * (target - t0) {
+            return None;
+        }
+        let next = if t + step >= target * (1.0 - 1e-12) {
+            target
+        } else {
+            t + step
+        };
+        let timed = Timed {
+            capture_time_s: next,
+            oscillations: 0,
+        };
+        let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, c.branch, d0, z, timed);
+        match family::newton_with(
+            s,
+            c.branch,
+            last.unknowns,
+            family::Start::Seed,
+            at,
+            |_, _| false,
+        ) {
+            Some(held) => {
+                (t, last) = (next, held);
+                step *= 2.0;
+            }
+            None => step *= 0.5,
+        }
+    }
+    Some(last)
 }
 
 /// Some path of length `v_u T` reaches the carrier at some `t >= T`. The shortfall

@@ -1,0 +1,511 @@
+//! Fleets: which UAV lands on which carrier, in which slot, when.
+//!
+//! Three stages, each a function of plain data that the edges drive (the service on its worker
+//! pool, the CLI and the benchmark on threads, `plan_fleet`):
+//! 1. `ValidFleet::plan_uav`: the free exact optimum of one UAV against every carrier
+//!    (`optimal::solve`, checked like every plan).
+//! 2. `ValidFleet::assign`: the assignment to landing slots, exact for the relaxation in which
+//!    every slot costs a UAV its free optimum (`assignment`): the most landings, then the least
+//!    objective. Its objective is a proven lower bound on any schedule with as many landings.
+//! 3. `ValidFleet::sequence_carrier`: per carrier, the order and the separated capture times,
+//!    re-planning a UAV held to a later time exactly (`sequencing`, a heuristic order).
+//!
+//! `ValidFleet::finish` puts them together with the gap between the schedule and the bound.
+
+pub mod assignment;
+pub mod sequencing;
+
+use crate::feasibility::NoIntercept;
+use crate::frames::{CarrierState, UavState};
+use crate::optimal::{self, ExactFailure, ExactSolution};
+use crate::problem::{
+    check_carrier, check_settings, check_uav, InvalidInput, Problem, Scenario, Violations,
+};
+use sequencing::{Turn, TurnFailure};
+use std::time::{Duration, Instant};
+
+/// The documented domain of a fleet request (the assignment is O(n^2 m) in the smaller and the
+/// larger of UAVs and slots).
+pub const MAX_FLEET_UAVS: usize = 1000;
+pub const MAX_FLEET_CARRIERS: usize = 100;
+pub const MAX_FLEET_PAIRS: usize = 50_000;
+pub const MAX_LANDING_SLOTS: u32 = 64;
+/// The sum of the carriers' slots.
+pub const MAX_FLEET_SLOTS: usize = 1000;
+pub const MAX_SEPARATION_S: f64 = 1e5;
+pub const MAX_ID_LEN: usize = 128;
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FleetUav {
+    pub id: String,
+    pub state: UavState,
+    pub min_turn_radius_m: f64,
+    /// `beta > 0`: a UAV held to a later capture needs it (with `beta = 0` every path that
+    /// arrives at the time costs the same).
+    pub control_weight: f64,
+    pub hard_control_bound: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FleetCarrier {
+    pub id: String,
+    pub state: CarrierState,
+    /// Landings it takes, 1 to `MAX_LANDING_SLOTS`.
+    pub landing_slots: u32,
+    /// Least time between two captures on it, s.
+    pub min_separation_s: f64,
+}
+
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+pub enum Objective {
+    /// The sum of the landed UAVs' costs.
+    SumOfCosts,
+    /// The latest capture time of the fleet (then the sum of costs).
+    LatestCapture,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FleetRequest {
+    pub uavs: Vec<FleetUav>,
+    pub carriers: Vec<FleetCarrier>,
+    pub objective: Objective,
+}
+
+/// A fleet request checked once, with every pair's problem in the relative frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidFleet {
+    request: FleetRequest,
+    /// `problems[i][j]`: UAV `i` against carrier `j`.
+    problems: Vec<Vec<Problem>>,
+}
+
+/// The exact plans of one UAV against every carrier.
+pub type UavPlans = Vec<Result<ExactSolution, ExactFailure>>;
+
+/// Why a UAV does not land.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub enum Unassigned {
+    /// It reaches no carrier: each carrier's reason, in the request's order.
+    Infeasible { reasons: Vec<String> },
+    /// It reaches some carrier, but the slots went to others (the most landings were kept).
+    NoSlotLeft,
+    /// Held to the capture time its turn gave it, no plan was found (the reason says why).
+    HeldTimeFailed {
+        carrier: usize,
+        held_capture_time_s: f64,
+        reason: String,
+    },
+}
+
+impl Unassigned {
+    /// A stable machine-readable cause.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::Infeasible { .. } => "INFEASIBLE",
+            Self::NoSlotLeft => "NO_SLOT_LEFT",
+            Self::HeldTimeFailed { .. } => "HELD_TIME_FAILED",
+        }
+    }
+
+    pub fn reason(&self, carriers: &[FleetCarrier]) -> String {
+        match self {
+            Self::Infeasible { reasons } => format!("reaches no carrier: {}", reasons.join("; ")),
+            Self::NoSlotLeft => {
+                "every slot it could take went to another UAV (the most landings were kept)".into()
+            }
+            Self::HeldTimeFailed {
+                carrier,
+                held_capture_time_s,
+                reason,
+            } => format!(
+                "held to capture on {} no earlier than {held_capture_time_s:.3} s: {reason}",
+                carriers[*carrier].id
+            ),
+        }
+    }
+}
+
+/// One landing of the schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Landing {
+    pub uav: usize,
+    pub carrier: usize,
+    /// 1 for the carrier's first capture, and so on.
+    pub slot: u32,
+    /// The plan flown: the free optimum, or held to its turn's time.
+    pub plan: ExactSolution,
+    pub free_cost: f64,
+    pub free_capture_time_s: f64,
+}
+
+/// Wall time of each stage (the driver's: stage 1 and 3 run in parallel).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    pub planning: Duration,
+    pub assignment: Duration,
+    pub sequencing: Duration,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetPlan {
+    pub objective: Objective,
+    /// By carrier, then slot.
+    pub landings: Vec<Landing>,
+    pub unassigned: Vec<(usize, Unassigned)>,
+    /// The schedule's objective: the sum of the landed costs, or the latest capture.
+    pub objective_value: f64,
+    /// The relaxation's objective over the assignment's landings (no separation): no schedule
+    /// with as many landings does better.
+    pub lower_bound: f64,
+    /// `(objective_value - lower_bound) / objective_value`: how far from optimal the schedule
+    /// can be (the assignment is exact, the order on each carrier a heuristic).
+    pub gap: f64,
+    pub pairs_planned: usize,
+    pub pairs_feasible: usize,
+    pub times: StageTimes,
+}
+
+impl ValidFleet {
+    /// Every field checked, every violation listed, each named by its place in the request
+    /// (`uavs[3].state.speed_mps`).
+    pub fn new(request: FleetRequest) -> Result<Self, InvalidInput> {
+        let mut v = Violations::default();
+        let (n, m) = (request.uavs.len(), request.carriers.len());
+        if n == 0 || n > MAX_FLEET_UAVS {
+            v.add(
+                "uavs",
+                format!("must hold 1 to {MAX_FLEET_UAVS} UAVs (got {n})"),
+            );
+        }
+        if m == 0 || m > MAX_FLEET_CARRIERS {
+            v.add(
+                "carriers",
+                format!("must hold 1 to {MAX_FLEET_CARRIERS} carriers (got {m})"),
+            );
+        }
+        if n * m > MAX_FLEET_PAIRS {
+            v.add(
+                "uavs",
+                format!(
+                    "UAVs x carriers must be <= {MAX_FLEET_PAIRS} (got {})",
+                    n * m
+                ),
+            );
+        }
+        check_ids(&mut v, "uavs", request.uavs.iter().map(|u| u.id.as_str()));
+        check_ids(
+            &mut v,
+            "carriers",
+            request.carriers.iter().map(|c| c.id.as_str()),
+        );
+        for (i, u) in request.uavs.iter().enumerate() {
+            let prefix = format!("uavs[{i}]");
+            check_uav(&mut v, &format!("{prefix}.state"), &u.state);
+            check_settings(
+                &mut v,
+                &format!("{prefix}."),
+                u.min_turn_radius_m,
+                u.control_weight,
+                0.0,
+            );
+            if u.control_weight == 0.0 {
+                v.add(
+                    format!("{prefix}.control_weight"),
+                    "must be > 0 in a fleet (a UAV held to a later capture needs it)",
+                );
+            }
+            if u.state.speed_mps == 0.0 {
+                v.add(
+                    format!("{prefix}.state.speed_mps"),
+                    "must be > 0 in a fleet",
+                );
+            }
+        }
+        let mut slots = 0usize;
+        for (j, c) in request.carriers.iter().enumerate() {
+            let prefix = format!("carriers[{j}]");
+            check_carrier(&mut v, &format!("{prefix}.state"), &c.state);
+            if !(1..=MAX_LANDING_SLOTS).contains(&c.landing_slots) {
+                v.add(
+                    format!("{prefix}.landing_slots"),
+                    format!(
+                        "must be in [1, {MAX_LANDING_SLOTS}] (got {})",
+                        c.landing_slots
+                    ),
+                );
+            }
+            slots += c.landing_slots as usize;
+            let sep = format!("{prefix}.min_separation_s");
+            if v.finite(&sep, c.min_separation_s)
+                && !(0.0..=MAX_SEPARATION_S).contains(&c.min_separation_s)
+            {
+                v.add(
+                    sep,
+                    format!(
+                        "must be in [0, {MAX_SEPARATION_S:.0}] s (got {})",
+                        c.min_separation_s
+                    ),
+                );
+            }
+        }
+        if slots > MAX_FLEET_SLOTS {
+            v.add(
+                "carriers",
+                format!("the landing slots must sum to <= {MAX_FLEET_SLOTS} (got {slots})"),
+            );
+        }
+        v.into_result(())?;
+        let problems = request
+            .uavs
+            .iter()
+            .map(|u| {
+                request
+                    .carriers
+                    .iter()
+                    .map(|c| {
+                        Scenario {
+                            uav: u.state,
+                            carrier: c.state,
+                            min_turn_radius_m: u.min_turn_radius_m,
+                            control_weight: u.control_weight,
+                            hard_control_bound: u.hard_control_bound,
+                            capture_radius_m: 0.0,
+                        }
+                        .validate()
+                    })
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { request, problems })
+    }
+
+    pub fn request(&self) -> &FleetRequest {
+        &self.request
+    }
+
+    pub fn problem(&self, uav: usize, carrier: usize) -> &Problem {
+        &self.problems[uav][carrier]
+    }
+
+    /// Stage 1 for one UAV: its free exact optimum against every carrier. A UAV at a carrier's
+    /// position already (range 0) cannot be planned there and is infeasible for it.
+    pub fn plan_uav(&self, uav: usize) -> UavPlans {
+        self.problems[uav]
+            .iter()
+            .map(|pr| {
+                if pr.initial.range_m() == 0.0 {
+                    return Err(ExactFailure::NotConverged {
+                        best_miss_m: f64::MAX,
+                    });
+                }
+                optimal::solve(&pr.params, &pr.initial)
+            })
+            .collect()
+    }
+
+    /// Stage 2: the assignment from every UAV's plans (`plans[i]` from `plan_uav(i)`).
+    pub fn assign(&self, plans: &[UavPlans]) -> assignment::Assignment {
+        let pairs: assignment::PairCosts = plans
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .map(|r| r.as_ref().ok().map(|s| (s.cost, s.time_s)))
+                    .collect()
+            })
+            .collect();
+        let slots: Vec<usize> = self
+            .request
+            .carriers
+            .iter()
+            .map(|c| c.landing_slots as usize)
+            .collect();
+        match self.request.objective {
+            Objective::SumOfCosts => assignment::min_total_cost(&pairs, &slots),
+            Objective::LatestCapture => assignment::min_latest_capture(&pairs, &slots),
+        }
+    }
+
+    /// Stage 3 for one carrier: its assigned UAVs' turns.
+    pub fn sequence_carrier(
+        &self,
+        carrier: usize,
+        plans: &[UavPlans],
+        assigned: &assignment::Assignment,
+    ) -> Vec<Turn> {
+        let members: Vec<_> = assigned
+            .carrier_of
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| **j == Some(carrier))
+            .filter_map(|(i, _)| {
+                let free = plans[i][carrier].as_ref().ok()?;
+                Some((i, &self.problems[i][carrier], free))
+            })
+            .collect();
+        sequencing::sequence(&members, self.request.carriers[carrier].min_separation_s)
+    }
+
+    /// The schedule from the three stages' results (`turns[j]` from `sequence_carrier(j)`).
+    pub fn finish(
+        &self,
+        plans: &[UavPlans],
+        assigned: &assignment::Assignment,
+        turns: Vec<Vec<Turn>>,
+        times: StageTimes,
+    ) -> FleetPlan {
+        let mut landings = vec![];
+        let mut unassigned = vec![];
+        for (j, carrier_turns) in turns.into_iter().enumerate() {
+            let mut slot = 0;
+            for Turn { uav, outcome } in carrier_turns {
+                let free = plans[uav][j].as_ref().expect("assigned pairs are feasible");
+                match outcome {
+                    Ok(plan) => {
+                        slot += 1;
+                        landings.push(Landing {
+                            uav,
+                            carrier: j,
+                            slot,
+                            plan,
+                            free_cost: free.cost,
+                            free_capture_time_s: free.time_s,
+                        });
+                    }
+                    Err(TurnFailure {
+                        held_capture_time_s,
+                        failure,
+                    }) => unassigned.push((
+                        uav,
+                        Unassigned::HeldTimeFailed {
+                            carrier: j,
+                            held_capture_time_s,
+                            reason: failure.to_string(),
+                        },
+                    )),
+                }
+            }
+        }
+        for (i, row) in plans.iter().enumerate() {
+            if assigned.carrier_of[i].is_some() {
+                continue;
+            }
+            let reason = if row.iter().any(|r| r.is_ok()) {
+                Unassigned::NoSlotLeft
+            } else {
+                let reasons = row
+                    .iter()
+                    .zip(&self.request.carriers)
+                    .map(|(r, c)| {
+                        format!(
+                            "{}: {}",
+                            c.id,
+                            r.as_ref().err().map_or(String::new(), reason_of)
+                        )
+                    })
+                    .collect();
+                Unassigned::Infeasible { reasons }
+            };
+            unassigned.push((i, reason));
+        }
+        unassigned.sort_by_key(|(i, _)| *i);
+        let objective_value = match self.request.objective {
+            Objective::SumOfCosts => landings.iter().map(|l| l.plan.cost).sum(),
+            Objective::LatestCapture => landings.iter().map(|l| l.plan.time_s).fold(0.0, f64::max),
+        };
+        let gap = if objective_value > 0.0 {
+            ((objective_value - assigned.lower_bound) / objective_value).max(0.0)
+        } else {
+            0.0
+        };
+        FleetPlan {
+            objective: self.request.objective,
+            landings,
+            unassigned,
+            objective_value,
+            lower_bound: assigned.lower_bound,
+            gap,
+            pairs_planned: plans.iter().map(Vec::len).sum(),
+            pairs_feasible: plans.iter().flatten().filter(|r| r.is_ok()).count(),
+            times,
+        }
+    }
+}
+
+fn reason_of(e: &ExactFailure) -> String {
+    match e {
+        ExactFailure::NotConverged { best_miss_m } if *best_miss_m == f64::MAX => {
+            "no plan (at the carrier already, or no extremal found)".into()
+        }
+        e => e.to_string(),
+    }
+}
+
+/// Ids non-empty, at most `MAX_ID_LEN` bytes, unique in their list.
+fn check_ids<'a>(v: &mut Violations, list: &str, ids: impl Iterator<Item = &'a str>) {
+    let mut seen = std::collections::HashSet::new();
+    for (k, id) in ids.enumerate() {
+        let field = format!("{list}[{k}].id");
+        if id.is_empty() || id.len() > MAX_ID_LEN {
+            v.add(&field, format!("must be 1 to {MAX_ID_LEN} bytes"));
+        } else if !seen.insert(id) {
+            v.add(&field, format!("duplicates the id {id:?}"));
+        }
+    }
+}
+
+/// Runs `f(k)` for `k` in `0..n` on `threads` threads, results in order.
+pub fn parallel_map<T: Send>(n: usize, threads: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<(usize, T)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads.clamp(1, n.max(1)))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = vec![];
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if k >= n {
+                            return mine;
+                        }
+                        mine.push((k, f(k)));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("fleet worker"))
+            .collect()
+    });
+    out.sort_by_key(|(k, _)| *k);
+    out.into_iter().map(|(_, t)| t).collect()
+}
+
+/// The three stages on `threads` threads (the CLI, the benchmark and the tests; the service
+/// drives the same stages on its worker pool).
+pub fn plan_fleet(valid: &ValidFleet, threads: usize) -> FleetPlan {
+    let t0 = Instant::now();
+    let plans = parallel_map(valid.request.uavs.len(), threads, |i| valid.plan_uav(i));
+    let t1 = Instant::now();
+    let assigned = valid.assign(&plans);
+    let t2 = Instant::now();
+    let turns = parallel_map(valid.request.carriers.len(), threads, |j| {
+        valid.sequence_carrier(j, &plans, &assigned)
+    });
+    let times = StageTimes {
+        planning: t1 - t0,
+        assignment: t2 - t1,
+        sequencing: t2.elapsed(),
+    };
+    valid.finish(&plans, &assigned, turns, times)
+}
+
+/// Why a pair has no plan, for scripts (`NoIntercept::code`, or the failure's kind).
+pub fn failure_code(e: &ExactFailure) -> &'static str {
+    match e {
+        ExactFailure::NoIntercept(n) => NoIntercept::code(n),
+        ExactFailure::NotConverged { .. } => "NOT_CONVERGED",
+        ExactFailure::DeadlineExceeded => "DEADLINE_EXCEEDED",
+    }
+}

@@ -1,0 +1,314 @@
+//! The fleet planner: its assignment against exhaustive enumeration on every size up to 7 UAVs
+//! x 3 carriers, its schedule's separation and held plans, and what it says about UAVs that do
+//! not land.
+
+use intercept_planner::fleet::{
+    self, assignment, FleetCarrier, FleetRequest, FleetUav, Objective, Unassigned, ValidFleet,
+};
+use intercept_planner::frames::{CarrierState, UavState};
+use nalgebra::Vector2;
+use std::f64::consts::{PI, TAU};
+
+/// SplitMix64, seeded: the same fleets on every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn within(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+}
+
+/// A random fleet: UAVs within 3 km of the origin heading anywhere (a quarter facing away from
+/// it), carriers within 2 km moving at up to 15 m/s, soft and hard bounds, separations of
+/// 0-60 s and 1-3 slots.
+fn fleet(seed: u64, n: usize, m: usize, objective: Objective) -> FleetRequest {
+    let mut r = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D));
+    let uavs = (0..n)
+        .map(|i| {
+            let bearing = r.within(-PI, PI);
+            let range = r.within(500.0, 3000.0);
+            let heading = if r.uniform() < 0.25 {
+                bearing
+            } else {
+                r.within(-PI, PI)
+            };
+            FleetUav {
+                id: format!("u{i}"),
+                state: UavState {
+                    position_m: Vector2::new(range * bearing.cos(), range * bearing.sin()),
+                    heading_rad: heading,
+                    speed_mps: r.within(15.0, 25.0),
+                },
+                min_turn_radius_m: r.within(20.0, 200.0),
+                control_weight: r.within(0.1, 5.0),
+                hard_control_bound: r.uniform() < 0.5,
+            }
+        })
+        .collect();
+    let carriers = (0..m)
+        .map(|j| {
+            let (b, d) = (r.within(0.0, TAU), r.within(0.0, 2000.0));
+            let (course, speed) = (r.within(0.0, TAU), r.within(0.0, 15.0));
+            FleetCarrier {
+                id: format!("c{j}"),
+                state: CarrierState {
+                    position_m: Vector2::new(d * b.cos(), d * b.sin()),
+                    velocity_mps: Vector2::new(speed * course.cos(), speed * course.sin()),
+                },
+                landing_slots: 1 + (r.uniform() * 3.0) as u32,
+                min_separation_s: r.within(0.0, 60.0),
+            }
+        })
+        .collect();
+    FleetRequest {
+        uavs,
+        carriers,
+        objective,
+    }
+}
+
+/// Every assignment of UAVs to carriers (or none) within the slots: the most landings, then
+/// the least objective, by enumeration.
+fn exhaustive(
+    pairs: &assignment::PairCosts,
+    slots: &[usize],
+    objective: Objective,
+) -> (usize, f64, f64) {
+    fn walk(
+        i: usize,
+        pairs: &assignment::PairCosts,
+        left: &mut Vec<usize>,
+        chosen: &mut Vec<(f64, f64)>,
+        best: &mut (usize, f64, f64),
+        objective: Objective,
+    ) {
+        if i == pairs.len() {
+            let count = chosen.len();
+            let sum: f64 = chosen.iter().map(|c| c.0).sum();
+            let late = chosen.iter().map(|c| c.1).fold(0.0, f64::max);
+            let key = match objective {
+                Objective::SumOfCosts => (sum, 0.0),
+                Objective::LatestCapture => (late, sum),
+            };
+            let best_key = match objective {
+                Objective::SumOfCosts => (best.1, 0.0),
+                Objective::LatestCapture => (best.2, best.1),
+            };
+            if count > best.0 || (count == best.0 && key < best_key) {
+                *best = (count, sum, late);
+            }
+            return;
+        }
+        walk(i + 1, pairs, left, chosen, best, objective);
+        for j in 0..left.len() {
+            if let (Some(c), true) = (pairs[i][j], left[j] > 0) {
+                left[j] -= 1;
+                chosen.push(c);
+                walk(i + 1, pairs, left, chosen, best, objective);
+                chosen.pop();
+                left[j] += 1;
+            }
+        }
+    }
+    let mut best = (0, f64::INFINITY, f64::INFINITY);
+    walk(
+        0,
+        pairs,
+        &mut slots.to_vec(),
+        &mut vec![],
+        &mut best,
+        objective,
+    );
+    if best.0 == 0 {
+        (0, 0.0, 0.0)
+    } else {
+        best
+    }
+}
+
+#[test]
+fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
+    // Costs from real exact plans (so infeasible pairs occur as they do), and each size drawn
+    // several times; the enumeration's (m + 1)^n <= 16,384 assignments per instance.
+    let mut instances = 0;
+    for n in 1..=7 {
+        for m in 1..=3 {
+            for rep in 0..3 {
+                for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
+                    let seed = (n * 100 + m * 10 + rep) as u64;
+                    let valid = ValidFleet::new(fleet(seed, n, m, objective)).unwrap();
+                    let plans: Vec<_> = (0..n).map(|i| valid.plan_uav(i)).collect();
+                    let pairs: assignment::PairCosts = plans
+                        .iter()
+                        .map(|row| {
+                            row.iter()
+                                .map(|r| r.as_ref().ok().map(|s| (s.cost, s.time_s)))
+                                .collect()
+                        })
+                        .collect();
+                    let slots: Vec<usize> = valid
+                        .request()
+                        .carriers
+                        .iter()
+                        .map(|c| c.landing_slots as usize)
+                        .collect();
+                    let got = valid.assign(&plans);
+                    let (count, sum, late) = exhaustive(&pairs, &slots, objective);
+                    assert_eq!(got.landings, count, "seed {seed} {objective:?}");
+                    // Kuhn-Munkres on costs scaled to 2^40 units of the dearest pair: exact to
+                    // ~n 2^-40 of it, far inside 1e-9.
+                    let want = match objective {
+                        Objective::SumOfCosts => sum,
+                        Objective::LatestCapture => late,
+                    };
+                    assert!(
+                        (got.lower_bound - want).abs() <= 1e-9 * want.max(1.0),
+                        "seed {seed} {objective:?}: {} vs {want}",
+                        got.lower_bound
+                    );
+                    // Within the slots, and only on feasible pairs.
+                    for (j, &k) in slots.iter().enumerate() {
+                        assert!(got.carrier_of.iter().filter(|c| **c == Some(j)).count() <= k);
+                    }
+                    for (i, c) in got.carrier_of.iter().enumerate() {
+                        if let Some(j) = c {
+                            assert!(pairs[i][*j].is_some());
+                        }
+                    }
+                    instances += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(instances, 7 * 3 * 3 * 2);
+}
+
+#[test]
+fn a_schedule_keeps_the_separation_and_flies_every_held_plan() {
+    for seed in 0..6 {
+        for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
+            let mut req = fleet(1000 + seed, 8, 2, objective);
+            // Crowd the carriers: three slots each and long separations, so UAVs are held.
+            for c in &mut req.carriers {
+                c.landing_slots = 3;
+                c.min_separation_s = 45.0;
+            }
+            let valid = ValidFleet::new(req).unwrap();
+            let plan = fleet::plan_fleet(&valid, 2);
+            let mut held = 0;
+            for j in 0..2 {
+                let mut on: Vec<_> = plan.landings.iter().filter(|l| l.carrier == j).collect();
+                on.sort_by_key(|l| l.slot);
+                for w in on.windows(2) {
+                    // The held time is met to the timed solver's 1e-9 (relative).
+                    let (a, b) = (w[0].plan.time_s, w[1].plan.time_s);
+                    assert!(b >= a + 45.0 - 1e-9 * b, "seed {seed}: {a} then {b}");
+                }
+                for l in &on {
+                    let pr = valid.problem(l.uav, l.carrier);
+                    assert!(
+                        l.plan.residuals.passes(pr.initial.range_m()),
+                        "{:?}",
+                        l.plan.residuals
+                    );
+                    assert!(l.plan.time_s >= l.free_capture_time_s * (1.0 - 1e-12));
+                    // Held or not, no plan beats the free optimum of its pair.
+                    assert!(l.plan.cost >= l.free_cost * (1.0 - 1e-12));
+                    if l.plan.held_capture_time_s.is_some() {
+                        held += 1;
+                        assert!(l.plan.delay_cost_rate() > 0.0);
+                    }
+                }
+            }
+            assert!(plan.objective_value >= plan.lower_bound * (1.0 - 1e-12));
+            assert!((0.0..1.0).contains(&plan.gap));
+            assert_eq!(plan.landings.len() + plan.unassigned.len(), 8);
+            if seed == 0 {
+                assert!(held > 0, "the crowded fleet should hold someone");
+            }
+        }
+    }
+}
+
+#[test]
+fn uavs_that_do_not_land_say_why() {
+    let mut req = fleet(7, 5, 1, Objective::SumOfCosts);
+    req.carriers[0].landing_slots = 2;
+    // A carrier at 30 m/s flying away from a 20 m/s UAV behind it: no intercept.
+    req.carriers.push(FleetCarrier {
+        id: "fast".into(),
+        state: CarrierState {
+            position_m: Vector2::new(50_000.0, 0.0),
+            velocity_mps: Vector2::new(30.0, 0.0),
+        },
+        landing_slots: 1,
+        min_separation_s: 0.0,
+    });
+    req.uavs[4] = FleetUav {
+        id: "lost".into(),
+        state: UavState {
+            position_m: Vector2::new(-1e6, 0.0),
+            heading_rad: 0.0,
+            speed_mps: 5.0,
+        },
+        ..req.uavs[4].clone()
+    };
+    let valid = ValidFleet::new(req).unwrap();
+    let plan = fleet::plan_fleet(&valid, 2);
+    let lost = plan
+        .unassigned
+        .iter()
+        .find(|(i, _)| *i == 4)
+        .expect("reported");
+    match &lost.1 {
+        Unassigned::Infeasible { reasons } => {
+            assert_eq!(reasons.len(), 2);
+            assert!(reasons[1].starts_with("fast: no intercept"), "{reasons:?}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Four UAVs that can land, three slots (two on c0, one on the fast carrier, which none
+    // reaches): two land, two find no slot.
+    assert_eq!(plan.landings.len(), 2);
+    let no_slot = plan
+        .unassigned
+        .iter()
+        .filter(|(_, u)| *u == Unassigned::NoSlotLeft)
+        .count();
+    assert_eq!(no_slot, 2);
+    assert_eq!(lost.1.code(), "INFEASIBLE");
+}
+
+#[test]
+fn bad_fleets_name_the_field_and_the_rule() {
+    let mut req = fleet(3, 3, 2, Objective::SumOfCosts);
+    req.uavs[2].id = "u0".into();
+    req.carriers[1].landing_slots = 0;
+    req.uavs[1].state.speed_mps = f64::NAN;
+    req.uavs[0].control_weight = 0.0;
+    let e = ValidFleet::new(req).unwrap_err();
+    let fields: Vec<&str> = e.violations.iter().map(|v| v.field.as_str()).collect();
+    for f in [
+        "uavs[2].id",
+        "carriers[1].landing_slots",
+        "uavs[1].state.speed_mps",
+        "uavs[0].control_weight",
+    ] {
+        assert!(fields.contains(&f), "{f} not in {fields:?}");
+    }
+    let mut big = fleet(4, 1, 1, Objective::SumOfCosts);
+    big.uavs = vec![big.uavs[0].clone(); fleet::MAX_FLEET_UAVS + 1];
+    for (i, u) in big.uavs.iter_mut().enumerate() {
+        u.id = format!("u{i}");
+    }
+    let e = ValidFleet::new(big).unwrap_err();
+    assert_eq!(e.violations[0].field, "uavs");
+}

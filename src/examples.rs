@@ -4,9 +4,11 @@
 //! the paper's printed numbers; the scenarios built from them are in metres, like every field
 //! named `_m`/`_mps` (times, costs and angles do not change with the unit of length).
 
+use crate::fleet::{FleetCarrier, FleetRequest, FleetUav, Objective};
 use crate::frames::{CarrierState, RelativeState, UavState};
 use crate::problem::{Params, Scenario};
 use nalgebra::Vector2;
+use std::f64::consts::{PI, TAU};
 
 /// Metres in one foot (exact, by definition): the one conversion of the paper's feet.
 pub const METRES_PER_FOOT: f64 = 0.3048;
@@ -110,17 +112,8 @@ impl Draws {
 }
 
 pub fn domain_case(seed: u64) -> (Params, RelativeState) {
-    // SplitMix64: a few lines, no dependency, the same stream on every machine.
-    let mut state = seed
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(0x2545_F491_4F6C_DD1D);
-    let mut uniform = || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = SplitMix64::new(seed);
+    let mut uniform = || rng.uniform();
     let log_uniform = |u: f64, lo: f64, hi: f64| (lo.ln() + u * (hi / lo).ln()).exp();
     let (vu, r0) = (20.0, 1000.0);
     let ratio = if uniform() < 0.2 {
@@ -155,4 +148,78 @@ pub fn domain_case(seed: u64) -> (Params, RelativeState) {
             heading_rad: crate::frames::wrap_angle(heading),
         },
     )
+}
+
+/// SplitMix64: a few lines, no dependency, the same stream on every machine.
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        Self(
+            seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(0x2545_F491_4F6C_DD1D),
+        )
+    }
+
+    /// Uniform on `[0, 1)`.
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn within(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+}
+
+/// A random fleet coming home (the fleet tests and benchmark): UAVs 500 m to 3 km from the
+/// origin at 15-25 m/s heading anywhere (a quarter straight away from it), turn radii 20-200 m,
+/// beta 0.1-5, both bounds; carriers within 2 km at up to 15 m/s, 1-3 slots, 0-60 s apart.
+pub fn random_fleet(seed: u64, uavs: usize, carriers: usize, objective: Objective) -> FleetRequest {
+    let mut r = SplitMix64::new(seed ^ 0x5EED_F1EE7);
+    let uavs = (0..uavs)
+        .map(|i| {
+            let bearing = r.within(-PI, PI);
+            let range = r.within(500.0, 3000.0);
+            let heading = if r.uniform() < 0.25 {
+                bearing
+            } else {
+                r.within(-PI, PI)
+            };
+            FleetUav {
+                id: format!("u{i}"),
+                state: UavState {
+                    position_m: Vector2::new(range * bearing.cos(), range * bearing.sin()),
+                    heading_rad: heading,
+                    speed_mps: r.within(15.0, 25.0),
+                },
+                min_turn_radius_m: r.within(20.0, 200.0),
+                control_weight: r.within(0.1, 5.0),
+                hard_control_bound: r.uniform() < 0.5,
+            }
+        })
+        .collect();
+    let carriers = (0..carriers)
+        .map(|j| {
+            let (b, d) = (r.within(0.0, TAU), r.within(0.0, 2000.0));
+            let (course, speed) = (r.within(0.0, TAU), r.within(0.0, 15.0));
+            FleetCarrier {
+                id: format!("c{j}"),
+                state: CarrierState {
+                    position_m: Vector2::new(d * b.cos(), d * b.sin()),
+                    velocity_mps: Vector2::new(speed * course.cos(), speed * course.sin()),
+                },
+                landing_slots: 1 + (r.uniform() * 3.0) as u32,
+                min_separation_s: r.within(0.0, 60.0),
+            }
+        })
+        .collect();
+    FleetRequest {
+        uavs,
+        carriers,
+        objective,
+    }
 }

@@ -208,7 +208,8 @@ fn diagnostics(pred: &SptPrediction, warnings: &mut Vec<String>) -> Diagnostics 
     d
 }
 
-fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
+/// The summary a plan (or a fleet landing) reports of its exact solution.
+pub fn summary(sol: &ExactSolution, initial_range_m: f64) -> OptimalSummary {
     OptimalSummary {
         time_s: sol.time_s,
         cost: sol.cost,

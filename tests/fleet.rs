@@ -7,72 +7,9 @@ use intercept_planner::fleet::{
 };
 use intercept_planner::frames::{CarrierState, UavState};
 use nalgebra::Vector2;
-use std::f64::consts::{PI, TAU};
 
-/// SplitMix64, seeded: the same fleets on every machine.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn within(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-}
-
-/// A random fleet: UAVs within 3 km of the origin heading anywhere (a quarter facing away from
-/// it), carriers within 2 km moving at up to 15 m/s, soft and hard bounds, separations of
-/// 0-60 s and 1-3 slots.
 fn fleet(seed: u64, n: usize, m: usize, objective: Objective) -> FleetRequest {
-    let mut r = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D));
-    let uavs = (0..n)
-        .map(|i| {
-            let bearing = r.within(-PI, PI);
-            let range = r.within(500.0, 3000.0);
-            let heading = if r.uniform() < 0.25 {
-                bearing
-            } else {
-                r.within(-PI, PI)
-            };
-            FleetUav {
-                id: format!("u{i}"),
-                state: UavState {
-                    position_m: Vector2::new(range * bearing.cos(), range * bearing.sin()),
-                    heading_rad: heading,
-                    speed_mps: r.within(15.0, 25.0),
-                },
-                min_turn_radius_m: r.within(20.0, 200.0),
-                control_weight: r.within(0.1, 5.0),
-                hard_control_bound: r.uniform() < 0.5,
-            }
-        })
-        .collect();
-    let carriers = (0..m)
-        .map(|j| {
-            let (b, d) = (r.within(0.0, TAU), r.within(0.0, 2000.0));
-            let (course, speed) = (r.within(0.0, TAU), r.within(0.0, 15.0));
-            FleetCarrier {
-                id: format!("c{j}"),
-                state: CarrierState {
-                    position_m: Vector2::new(d * b.cos(), d * b.sin()),
-                    velocity_mps: Vector2::new(speed * course.cos(), speed * course.sin()),
-                },
-                landing_slots: 1 + (r.uniform() * 3.0) as u32,
-                min_separation_s: r.within(0.0, 60.0),
-            }
-        })
-        .collect();
-    FleetRequest {
-        uavs,
-        carriers,
-        objective,
-    }
+    intercept_planner::examples::random_fleet(seed, n, m, objective)
 }
 
 /// Every assignment of UAVs to carriers (or none) within the slots: the most landings, then

@@ -156,6 +156,9 @@ pub struct ServeLimits {
     /// Per-request solve budget in milliseconds (also when the client sets no deadline).
     #[arg(long, env = "INTERCEPT_SOLVE_BUDGET_MS", default_value_t = defaults().limits.solve_budget.as_millis() as u64, value_parser = at_least_one())]
     solve_budget_ms: u64,
+    /// A PlanFleet call's budget in milliseconds (also when the client sets no deadline).
+    #[arg(long, env = "INTERCEPT_FLEET_BUDGET_MS", default_value_t = defaults().limits.fleet_budget.as_millis() as u64, value_parser = at_least_one())]
+    fleet_budget_ms: u64,
     /// A guidance stream must send its setup within this many seconds.
     #[arg(long, env = "INTERCEPT_SETUP_TIMEOUT_S", default_value_t = defaults().limits.setup_timeout.as_secs(), value_parser = at_least_one())]
     setup_timeout_s: u64,
@@ -223,6 +226,7 @@ impl ServeLimits {
                 max_concurrent_solves: self.max_concurrent_solves as usize,
                 max_streams: self.max_streams as usize,
                 solve_budget: Duration::from_millis(self.solve_budget_ms),
+                fleet_budget: Duration::from_millis(self.fleet_budget_ms),
                 setup_timeout: Duration::from_secs(self.setup_timeout_s),
                 idle_timeout: Duration::from_secs(self.idle_timeout_s),
                 max_realtime: Duration::from_secs(self.max_realtime_s),

@@ -138,6 +138,9 @@ pub struct Landing {
     pub plan: ExactSolution,
     pub free_cost: f64,
     pub free_capture_time_s: f64,
+    pub initial_range_m: f64,
+    /// The plan's collision-course heading in the world frame.
+    pub collision_heading_world_rad: f64,
 }
 
 /// Wall time of each stage (the driver's: stage 1 and 3 run in parallel).
@@ -364,10 +367,15 @@ impl ValidFleet {
                 match outcome {
                     Ok(plan) => {
                         slot += 1;
+                        let pr = &self.problems[uav][j];
                         landings.push(Landing {
                             uav,
                             carrier: j,
                             slot,
+                            initial_range_m: pr.initial.range_m(),
+                            collision_heading_world_rad: pr
+                                .frame
+                                .heading_to_world(plan.collision_heading_rad),
                             plan,
                             free_cost: free.cost,
                             free_capture_time_s: free.time_s,

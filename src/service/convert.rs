@@ -9,7 +9,7 @@ use crate::guidance::session::{SessionSetup, Telemetry, ValidSetup, WorldCommand
 use crate::guidance::timing::{TelemetryClock, TelemetrySettings};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
-use crate::planner::{Method, Plan, PlanRequest, Sample, ValidPlanRequest};
+use crate::planner::{Method, OptimalSummary, Plan, PlanRequest, Sample, ValidPlanRequest};
 use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
 use crate::risk::{Risk, RiskRequest};
 use crate::simulation::scenario::{
@@ -94,7 +94,7 @@ impl Reader {
         }
     }
 
-    fn turn_radius(&mut self, field: &str, l: Option<pb::UavLimits>) -> f64 {
+    pub fn turn_radius(&mut self, field: &str, l: Option<pb::UavLimits>) -> f64 {
         match l {
             Some(l) => l.min_turn_radius_m,
             None => {
@@ -294,33 +294,38 @@ pub fn plan_response(p: &Plan) -> pb::PlanInterceptResponse {
         warnings: p.warnings.clone(),
         method_reason: p.method_reason.clone(),
         captured: p.captured,
-        optimal: p.optimal.map(|o| pb::OptimalSolution {
-            time_s: o.time_s,
-            cost: o.cost,
-            #[allow(deprecated)]
-            solver: solver_name(o.method).into(),
-            solver_kind: match o.method {
-                ExactMethod::Extremal => pb::SolverKind::Extremal,
-                ExactMethod::MinimumTime => pb::SolverKind::MinimumTime,
-            } as i32,
-            iterations: o.iterations as u32,
-            long_turn: o.long_turn,
-            boundary_residual: o.residuals.miss_m / o.initial_range_m,
-            hamiltonian_residual: o.residuals.hamiltonian,
-            terminal_control_residual: o.residuals.terminal_control,
-            miss_m: o.residuals.miss_m,
-            cost_error: o.residuals.cost_error,
-            extremals_found: o.certificate.extremals_found as u32,
-            runner_up_cost: o.certificate.runner_up_cost,
-            lower_bound_cost: o.certificate.lower_bound_cost,
-            lower_bound_gap: o.certificate.lower_bound_gap,
-            shape: shape_to_pb(o.shape) as i32,
-            final_heading_error_rad: o.final_heading_error_rad,
-            held_capture_time_s: o.held_capture_time_s,
-            delay_cost_rate: o.delay_cost_rate,
-            oscillations: o.oscillations,
-        }),
+        optimal: p.optimal.as_ref().map(optimal_pb),
         ..Default::default()
+    }
+}
+
+/// An exact solution's summary as the protobuf (a plan's, a fleet landing's).
+pub fn optimal_pb(o: &OptimalSummary) -> pb::OptimalSolution {
+    pb::OptimalSolution {
+        time_s: o.time_s,
+        cost: o.cost,
+        #[allow(deprecated)]
+        solver: solver_name(o.method).into(),
+        solver_kind: match o.method {
+            ExactMethod::Extremal => pb::SolverKind::Extremal,
+            ExactMethod::MinimumTime => pb::SolverKind::MinimumTime,
+        } as i32,
+        iterations: o.iterations as u32,
+        long_turn: o.long_turn,
+        boundary_residual: o.residuals.miss_m / o.initial_range_m,
+        hamiltonian_residual: o.residuals.hamiltonian,
+        terminal_control_residual: o.residuals.terminal_control,
+        miss_m: o.residuals.miss_m,
+        cost_error: o.residuals.cost_error,
+        extremals_found: o.certificate.extremals_found as u32,
+        runner_up_cost: o.certificate.runner_up_cost,
+        lower_bound_cost: o.certificate.lower_bound_cost,
+        lower_bound_gap: o.certificate.lower_bound_gap,
+        shape: shape_to_pb(o.shape) as i32,
+        final_heading_error_rad: o.final_heading_error_rad,
+        held_capture_time_s: o.held_capture_time_s,
+        delay_cost_rate: o.delay_cost_rate,
+        oscillations: o.oscillations,
     }
 }
 

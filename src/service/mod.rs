@@ -4,6 +4,7 @@
 pub mod auth;
 pub mod convert;
 pub mod deadline_layer;
+pub mod fleet;
 pub mod incoming;
 pub mod metrics;
 pub mod otlp;
@@ -51,6 +52,8 @@ pub struct Limits {
     pub max_streams: usize,
     /// Per-request solve budget, also applied when the client sets no deadline.
     pub solve_budget: Duration,
+    /// The same for a PlanFleet call (hundreds of plans).
+    pub fleet_budget: Duration,
     /// A guidance stream must send its setup within this time.
     pub setup_timeout: Duration,
     /// A guidance stream silent for this long is ended.
@@ -167,6 +170,28 @@ impl InterceptService {
     }
 }
 
+impl InterceptService {
+    /// A fleet's stages on the pool (`fleet`), by the client's deadline or the fleet budget.
+    async fn fleet(
+        &self,
+        req: Request<pb::PlanFleetRequest>,
+    ) -> Result<pb::PlanFleetResponse, ServiceError> {
+        let deadline = grpc_timeout(&req);
+        let valid = fleet::fleet_request(req.into_inner())?;
+        let (limit, budget) = match deadline {
+            Some(d) if d < self.limits.fleet_budget => {
+                (d.saturating_sub(deadline_layer::DEADLINE_MARGIN), false)
+            }
+            _ => (self.limits.fleet_budget, true),
+        };
+        let request = valid.request().clone();
+        let plan = fleet::plan_on_pool(&self.pool, Instant::now() + limit, valid)
+            .await
+            .map_err(|e| pool_error(e, "too many solves queued", budget))?;
+        Ok(fleet::fleet_response(&request, &plan))
+    }
+}
+
 fn pool_error(e: PoolError, what: &'static str, budget: bool) -> ServiceError {
     match e {
         PoolError::Refused { retry_after } => ServiceError::Overloaded {
@@ -192,6 +217,16 @@ impl InterceptPlanner for InterceptService {
     ) -> Result<Response<PlanInterceptResponse>, Status> {
         // Counted and timed, like every call, by `rpc_layer`.
         self.plan(req)
+            .await
+            .map(Response::new)
+            .map_err(Status::from)
+    }
+
+    async fn plan_fleet(
+        &self,
+        req: Request<pb::PlanFleetRequest>,
+    ) -> Result<Response<pb::PlanFleetResponse>, Status> {
+        self.fleet(req)
             .await
             .map(Response::new)
             .map_err(Status::from)

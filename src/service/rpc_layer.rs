@@ -61,6 +61,7 @@ fn labels_of(path: &str) -> (&'static str, &'static str) {
         "PlanIntercept" => "PlanIntercept",
         "StreamGuidance" => "StreamGuidance",
         "SimulateIntercept" => "SimulateIntercept",
+        "PlanFleet" => "PlanFleet",
         "Check" => "Check",
         "Watch" => "Watch",
         "ServerReflectionInfo" => "ServerReflectionInfo",

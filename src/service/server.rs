@@ -65,6 +65,7 @@ impl Default for ServerConfig {
                 max_concurrent_solves: 1024,
                 max_streams: 20_000,
                 solve_budget: Duration::from_secs(10),
+                fleet_budget: Duration::from_secs(60),
                 setup_timeout: Duration::from_secs(10),
                 idle_timeout: Duration::from_secs_f64(
                     crate::guidance::timing::DEFAULT_SILENCE_TIMEOUT_S,
@@ -118,6 +119,7 @@ impl ServerConfig {
         ];
         let times = [
             ("solve-budget-ms", l.solve_budget),
+            ("fleet-budget-ms", l.fleet_budget),
             ("setup-timeout-s", l.setup_timeout),
             ("idle-timeout-s", l.idle_timeout),
             ("max-realtime-s", l.max_realtime),

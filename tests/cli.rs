@@ -427,3 +427,121 @@ fn montecarlo_writes_a_table_a_csv_and_a_plot_and_is_reproducible() {
     // Seeded: the same flights again.
     assert_eq!(run("b").1, csv);
 }
+
+/// Writes a fleet's CSV files (the README's format) into `dir`.
+fn fleet_files(
+    dir: &std::path::Path,
+    req: &intercept_planner::fleet::FleetRequest,
+) -> (String, String) {
+    let mut uavs = String::from(
+        "id,x_m,y_m,heading_rad,speed_mps,min_turn_radius_m,control_weight,hard_control_bound\n",
+    );
+    for u in &req.uavs {
+        uavs += &format!(
+            "{},{},{},{},{},{},{},{}\n",
+            u.id,
+            u.state.position_m.x,
+            u.state.position_m.y,
+            u.state.heading_rad,
+            u.state.speed_mps,
+            u.min_turn_radius_m,
+            u.control_weight,
+            u.hard_control_bound
+        );
+    }
+    let mut carriers = String::from("id,x_m,y_m,vx_mps,vy_mps,landing_slots,min_separation_s\n");
+    for c in &req.carriers {
+        carriers += &format!(
+            "{},{},{},{},{},{},{}\n",
+            c.id,
+            c.state.position_m.x,
+            c.state.position_m.y,
+            c.state.velocity_mps.x,
+            c.state.velocity_mps.y,
+            c.landing_slots,
+            c.min_separation_s
+        );
+    }
+    let (u, c) = (dir.join("uavs.csv"), dir.join("carriers.csv"));
+    std::fs::write(&u, uavs).unwrap();
+    std::fs::write(&c, carriers).unwrap();
+    (u.display().to_string(), c.display().to_string())
+}
+
+#[test]
+fn plan_fleet_reads_csv_and_writes_a_table_json_csv_and_svg() {
+    use intercept_planner::fleet::{self, Objective, ValidFleet};
+    let dir = tempfile::tempdir().unwrap();
+    let req = intercept_planner::examples::random_fleet(3, 6, 2, Objective::SumOfCosts);
+    let (u, c) = fleet_files(dir.path(), &req);
+    let svg_path = dir.path().join("fleet.svg");
+    let out = bin()
+        .args([
+            "plan-fleet",
+            "--uavs",
+            &u,
+            "--carriers",
+            &c,
+            "--json",
+            "--svg",
+        ])
+        .arg(&svg_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j = json(&out.stdout);
+    // The CSV round trip (shortest decimal) gives the same numbers: the core's schedule.
+    let core = fleet::plan_fleet(&ValidFleet::new(req.clone()).unwrap(), 2);
+    let landings = j["landings"].as_array().unwrap();
+    assert_eq!(landings.len(), core.landings.len());
+    assert_eq!(j["objective_value"].as_f64().unwrap(), core.objective_value);
+    assert_eq!(
+        landings.len() + j["unassigned"].as_array().unwrap().len(),
+        6
+    );
+    // The SVG: one dashed track per carrier in the legend, a mark per landing.
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let marks = doc
+        .descendants()
+        .filter(|n| n.has_attribute("data-mark"))
+        .count();
+    assert_eq!(marks, core.landings.len());
+    assert!(svg.contains("c0 (carrier)") && svg.contains("c1 (carrier)"));
+
+    let table = bin()
+        .args([
+            "plan-fleet",
+            "--uavs",
+            &u,
+            "--carriers",
+            &c,
+            "--objective",
+            "latest-capture",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8(table.stdout).unwrap();
+    assert!(text.contains("objective (latest capture)"), "{text}");
+    let csv = bin()
+        .args(["plan-fleet", "--uavs", &u, "--carriers", &c, "--csv"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        String::from_utf8(csv.stdout).unwrap().lines().count(),
+        1 + 6
+    );
+
+    // A bad file names the row; a bad fleet names the field.
+    std::fs::write(&c, "id,x_m\nc0,1\n").unwrap();
+    let bad = bin()
+        .args(["plan-fleet", "--uavs", &u, "--carriers", &c])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("row 1"));
+}

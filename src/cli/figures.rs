@@ -80,6 +80,7 @@ fn plot(
                 dashed: i == 2,
             })
             .collect(),
+        marks: vec![],
     }
 }
 
@@ -164,6 +165,7 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, super::Error> {
                     dashed: false,
                 },
             ],
+            marks: vec![],
         },
     )?;
     Ok(written)

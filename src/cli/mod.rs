@@ -1,8 +1,9 @@
 //! The command line: `serve` (the main job), `healthcheck`, and `plan`, `simulate`, `guide`,
-//! `figures` over the same core (offline) or against servers (`--server URL[,URL...]`).
+//! `plan-fleet`, `figures` over the same core (offline) or against servers (`--server URL[,URL...]`).
 
 mod batch;
 mod figures;
+mod fleet;
 mod guide;
 mod montecarlo;
 mod output;
@@ -47,6 +48,8 @@ enum Command {
     },
     /// Plan an intercept offline, or on servers with --server.
     Plan(plan::Args),
+    /// Decide a fleet's landings (which UAV on which carrier, in which slot, when) from CSV.
+    PlanFleet(fleet::Args),
     /// Fly a scenario closed-loop in the simulator (offline, or on a server with --server).
     Simulate(simulate::Args),
     /// Play a vehicle against servers: stream telemetry, fly the commands, show progress.
@@ -74,6 +77,7 @@ pub async fn run(cli: Cli) -> Result<i32, Error> {
             Ok(if ok { 0 } else { 1 })
         }
         Command::Plan(args) => args.run().await,
+        Command::PlanFleet(args) => args.run().await,
         Command::Simulate(args) => args.run().await,
         Command::Guide(args) => args.run().await,
         Command::Montecarlo(args) => args.run().await,

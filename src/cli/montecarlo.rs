@@ -207,6 +207,7 @@ impl Args {
                 log_x: true,
                 log_y: false,
                 series,
+                marks: vec![],
             };
             std::fs::write(path, plot.render())?;
         }

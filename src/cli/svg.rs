@@ -12,13 +12,23 @@ pub struct Series {
     pub dashed: bool,
 }
 
+/// A labelled point (a dot and its text), in data coordinates.
+pub struct Mark {
+    pub x: f64,
+    pub y: f64,
+    pub label: String,
+    pub color: &'static str,
+}
+
 pub struct Plot {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
     pub log_x: bool,
     pub log_y: bool,
+    /// A series without a name is drawn but left out of the legend.
     pub series: Vec<Series>,
+    pub marks: Vec<Mark>,
 }
 
 const W: f64 = 720.0;
@@ -146,9 +156,10 @@ impl Plot {
             r##"<rect x="{}" y="{}" width="196" height="{}" fill="white" fill-opacity="0.85" stroke="#999"/>"##,
             lx - 6.0,
             TOP + 4.0,
-            18.0 * self.series.len() as f64 + 6.0
+            18.0 * self.series.iter().filter(|s| !s.name.is_empty()).count() as f64 + 6.0
         );
-        for (i, ser) in self.series.iter().enumerate() {
+        let mut row = 0;
+        for ser in &self.series {
             let mut d = String::new();
             for &(x, y) in &ser.points {
                 let (x, y) = (tx(x), ty(y));
@@ -168,7 +179,11 @@ impl Plot {
                 d.trim_end(),
                 ser.color
             );
-            let ly = TOP + 16.0 + 18.0 * i as f64;
+            if ser.name.is_empty() {
+                continue;
+            }
+            let ly = TOP + 16.0 + 18.0 * row as f64;
+            row += 1;
             let _ = writeln!(
                 s,
                 r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="2"{dash}/><text x="{}" y="{}">{}</text>"#,
@@ -178,6 +193,20 @@ impl Plot {
                 ly + 4.0,
                 escape(&ser.name)
             );
+        }
+        for m in &self.marks {
+            let (x, y) = (px(tx(m.x)), py(ty(m.y)));
+            if x.is_finite() && y.is_finite() {
+                let _ = writeln!(
+                    s,
+                    r#"<circle data-mark="{}" cx="{x:.2}" cy="{y:.2}" r="3" fill="{}"/><text x="{:.2}" y="{:.2}" font-size="10">{}</text>"#,
+                    escape(&m.label),
+                    m.color,
+                    x + 4.0,
+                    y - 4.0,
+                    escape(&m.label)
+                );
+            }
         }
         s.push_str("</svg>\n");
         s

@@ -2,7 +2,8 @@
 proto/ by the client package in clients/python, which must be installed: .ci/run does).
 
 Starts the server binary given as the first argument on a free loopback port, then plans the
-paper case, reads Table I's error details, runs a short guidance stream, and checks health and
+paper case (free and held to a later capture), reads Table I's error details, runs a short
+guidance stream, decides a small fleet (and a bad one), and checks health and
 reflection (v1alpha, which grpcio-reflection speaks). TLS and tokens are the client package's
 tests (clients/python/tests). Prints 'N passed, N failed'.
 """
@@ -114,6 +115,43 @@ def main():
         assert abs(replies[0].time_to_go_s - 30.0) < 1e-12
         assert replies[5].phase == pb.PHASE_REJECTED and "time_s" in replies[5].detail
 
+    def plan_fleet():
+        def uav(i, x, y, heading):
+            return pb.FleetUav(id=f"u{i}", state=pb.UavState(position_m=pb.Vec2(x=x, y=y), heading_rad=heading,
+                                                             speed_mps=20), limits=pb.UavLimits(min_turn_radius_m=50),
+                               control_weight=1.0, hard_control_bound=True)
+        req = pb.PlanFleetRequest(
+            uavs=[uav(0, -1500, 0, 0), uav(1, -1200, 400, 0.5), uav(2, 0, -2000, 1.6)],
+            carriers=[pb.FleetCarrier(id="c0", state=pb.CarrierState(position_m=pb.Vec2(x=0, y=0),
+                                                                     velocity_mps=pb.Vec2(x=5, y=0)),
+                                      landing_slots=2, min_separation_s=60)],
+            objective=pb.FLEET_OBJECTIVE_SUM_OF_COSTS)
+        r = stub.PlanFleet(req, timeout=30)
+        # Two slots for three UAVs: two land, 60 s apart at least; the third finds no slot.
+        assert len(r.landings) == 2 and len(r.unassigned) == 1, r
+        assert r.unassigned[0].code == "NO_SLOT_LEFT", r.unassigned
+        a, b = sorted(r.landings, key=lambda l: l.slot)
+        assert b.capture_time_s >= a.capture_time_s + 60 - 1e-6, (a.capture_time_s, b.capture_time_s)
+        assert b.plan.HasField("held_capture_time_s") and b.plan.delay_cost_rate > 0, b.plan
+        assert r.objective_value >= r.lower_bound > 0 and 0 <= r.gap < 1 and r.pairs_planned == 3
+        req.uavs[1].id = "u0"
+        try:
+            stub.PlanFleet(req, timeout=30)
+            raise AssertionError("expected INVALID_ARGUMENT")
+        except grpc.RpcError as e:
+            assert e.code() == grpc.StatusCode.INVALID_ARGUMENT
+            bad = error_details_pb2.BadRequest()
+            assert rpc_status.from_call(e).details[0].Unpack(bad)
+            assert [v.field for v in bad.field_violations] == ["uavs[1].id"], bad
+
+    def earliest_capture_time():
+        free = stub.PlanIntercept(paper(0.08, pb.METHOD_AUTO), timeout=10)
+        req = paper(0.08, pb.METHOD_AUTO)
+        req.earliest_capture_time_s = 2 * free.time_to_intercept_s
+        r = stub.PlanIntercept(req, timeout=10)
+        assert abs(r.time_to_intercept_s - req.earliest_capture_time_s) < 1e-9 * r.time_to_intercept_s
+        assert r.optimal.held_capture_time_s == req.earliest_capture_time_s and r.cost > free.cost
+
     def health():
         h = health_pb2_grpc.HealthStub(channel)
         for service in ("", "intercept.v1.InterceptPlanner"):
@@ -128,7 +166,9 @@ def main():
         assert fd.package == "intercept.v1"
 
     for name, fn in [("plan_paper_case", plan_paper_case), ("table_one_error_details", table_one_error_details),
-                     ("guidance_stream", guidance_stream), ("health", health), ("reflection", reflection)]:
+                     ("guidance_stream", guidance_stream), ("plan_fleet", plan_fleet),
+                     ("earliest_capture_time", earliest_capture_time), ("health", health),
+                     ("reflection", reflection)]:
         check(name, fn)
     channel.close()
     server.terminate()

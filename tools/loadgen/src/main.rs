@@ -74,6 +74,7 @@ fn plan_request(delta: f64, method: Method) -> pb::PlanInterceptRequest {
         trajectory_samples: 0,
         compare_with_optimal: false,
         carrier_turn_rate_radps: 0.0,
+        earliest_capture_time_s: None,
     })
 }
 
@@ -304,6 +305,12 @@ impl pb::intercept_planner_server::InterceptPlanner for Echo {
         &self,
         _: tonic::Request<pb::SimulateInterceptRequest>,
     ) -> Result<tonic::Response<Self::SimulateInterceptStream>, tonic::Status> {
+        Err(tonic::Status::unimplemented("echo baseline"))
+    }
+    async fn plan_fleet(
+        &self,
+        _: tonic::Request<pb::PlanFleetRequest>,
+    ) -> Result<tonic::Response<pb::PlanFleetResponse>, tonic::Status> {
         Err(tonic::Status::unimplemented("echo baseline"))
     }
 }

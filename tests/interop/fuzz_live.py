@@ -1,6 +1,7 @@
 """A bounded hypothesis fuzzer against the live server (run by .ci/run).
 
-Starts the server binary given as the first argument, then sends PlanIntercept and
+Starts the server binary given as the first argument, then sends PlanIntercept (with and without
+an earliest capture time), PlanFleet and
 SimulateIntercept requests drawn from every double (NaN, infinities, subnormals, 1e308, the
 domain's edges and just past them), every enum value including unknown ones, and every sample
 count. The server must answer each with OK, INVALID_ARGUMENT (naming a field), FAILED_PRECONDITION
@@ -87,12 +88,33 @@ def main():
             limits=pb.UavLimits(min_turn_radius_m=v["limits.min_turn_radius_m"]),
             control_weight=v["control_weight"], capture_radius_m=v["capture_radius_m"])
 
+    def plan_request(v, hard, method, samples, compare, earliest):
+        req = pb.PlanInterceptRequest(**states(v), hard_control_bound=hard, method=method,
+                                      trajectory_samples=samples, compare_with_optimal=compare)
+        if earliest is not None:
+            req.earliest_capture_time_s = earliest
+        return req
+
     plan_requests = st.builds(
-        lambda v, hard, method, samples, compare: pb.PlanInterceptRequest(
-            **states(v), hard_control_bound=hard, method=method, trajectory_samples=samples,
-            compare_with_optimal=compare),
-        numbers({}), st.booleans(), st.integers(-1, 6),
-        st.one_of(st.integers(0, 20), st.integers(0, 2**32 - 1)), st.booleans())
+        plan_request, numbers({}), st.booleans(), st.integers(-1, 6),
+        st.one_of(st.integers(0, 20), st.integers(0, 2**32 - 1)), st.booleans(),
+        st.one_of(st.none(), st.floats(0, 400), DOUBLES))
+
+    def fleet_request(vs, hard, slots, separations, objective):
+        uavs, carriers = [], []
+        for k, v in enumerate(vs):
+            s = states(v)
+            uavs.append(pb.FleetUav(id=f"u{k % 3}" if k > 2 else f"u{k}", state=s["uav"], limits=s["limits"],
+                                    control_weight=s["control_weight"], hard_control_bound=hard))
+            if k < len(slots):
+                carriers.append(pb.FleetCarrier(id=f"c{k}", state=s["carrier"], landing_slots=slots[k],
+                                                min_separation_s=separations[k % len(separations)]))
+        return pb.PlanFleetRequest(uavs=uavs, carriers=carriers, objective=objective)
+
+    fleet_requests = st.builds(
+        fleet_request, st.lists(numbers({}), min_size=1, max_size=4), st.booleans(),
+        st.lists(st.integers(0, 70), max_size=3), st.lists(DOUBLES, min_size=1, max_size=2),
+        st.integers(-1, 3))
     sim_requests = st.builds(
         lambda v, hard, law, model: pb.SimulateInterceptRequest(
             **states(v), hard_control_bound=hard, law=law, model=model,
@@ -137,7 +159,16 @@ def main():
             return n
         answered(run, req)
 
-    for name, test in [("plans", plans), ("simulations", simulations)]:
+    @settings(max_examples=max(EXAMPLES // 6, 10), deadline=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(fleet_requests)
+    def fleets(req):
+        r = answered(lambda: stub.PlanFleet(req, timeout=30), req)
+        assert r is None or not non_finite(r), (non_finite(r), req)
+        if r is not None:
+            assert len(r.landings) + len(r.unassigned) == len(req.uavs), r
+
+    for name, test in [("plans", plans), ("simulations", simulations), ("fleets", fleets)]:
         try:
             test()
             print(f"ok   fuzz {name}")
@@ -150,7 +181,7 @@ def main():
     channel.close()
     server.terminate()
     server.wait(timeout=15)
-    print(f"fuzz: {2 - len(failures)} passed, {len(failures)} failed")
+    print(f"fuzz: {3 - len(failures)} passed, {len(failures)} failed")
     sys.exit(1 if failures else 0)
 
 

@@ -374,3 +374,67 @@ fn proportional_navigation_is_never_cheaper_than_the_optimum() {
     );
     assert_none_failed(&failures, n);
 }
+
+/// The earliest capture time over the domain (`optimal::timed`): each case with `beta > 0` and
+/// a free optimum, held to `T = t* (1 + u)`, `u` in `[0.01, 1.5]` (a quarter within 5%). The
+/// answer must capture at `T` (held) or later (a free extremal), fly to the carrier on this
+/// file's own RK4 flight, and cost at least the free optimum and at least `T`.
+#[test]
+fn held_captures_meet_their_time_and_fly_to_the_carrier_over_the_domain() {
+    use intercept_planner::optimal::timed::solve_no_earlier;
+    let n = cases(2000) / 5;
+    let stats = std::sync::Mutex::new((0usize, 0usize, [0usize; 3]));
+    let failures = over_domain(n, |seed| {
+        let (p, s) = domain_case(seed);
+        if p.control_weight == 0.0 {
+            return Ok(());
+        }
+        let Ok(free) = optimal::solve(&p, &s) else {
+            return Ok(());
+        };
+        let mut r = intercept_planner::examples::SplitMix64::new(seed ^ 0x71ED);
+        let u = if r.uniform() < 0.25 {
+            r.within(0.01, 0.05)
+        } else {
+            r.within(0.01, 1.5)
+        };
+        let t = free.time_s * (1.0 + u);
+        let sol = match solve_no_earlier(&p, &s, t) {
+            Ok(sol) => sol,
+            // Checked here: no path v_u t long reaches the carrier at T, nor later (at 2T, 4T).
+            Err(ExactFailure::NoIntercept(_))
+                if [1.0, 2.0, 4.0].iter().all(|k| {
+                    let tk = k * t;
+                    p.uav_speed_mps * tk < (s.x_m + p.carrier_speed_mps * tk).hypot(s.y_m)
+                }) =>
+            {
+                return Ok(());
+            }
+            Err(e) => return Err(format!("T {t} (free {}): {e}", free.time_s)),
+        };
+        if sol.time_s < t * (1.0 - 1e-9) {
+            return Err(format!("captures at {} before {t}", sol.time_s));
+        }
+        if sol.held_capture_time_s.is_some() && (sol.time_s - t).abs() > 1e-9 * t {
+            return Err(format!("held at {t} but captures at {}", sol.time_s));
+        }
+        if sol.cost < free.cost * (1.0 - 1e-12) || sol.cost < t * (1.0 - 1e-12) {
+            return Err(format!(
+                "J {} below the free {} or T {t}",
+                sol.cost, free.cost
+            ));
+        }
+        own_flight(&p, &s, &sol)?;
+        let mut st = stats.lock().unwrap();
+        st.0 += 1;
+        st.1 += sol.held_capture_time_s.is_some() as usize;
+        st.2[sol.oscillations().min(2) as usize] += 1;
+        Ok(())
+    });
+    let st = stats.lock().unwrap();
+    println!(
+        "held captures: {} answered, {} held, by oscillations {:?}",
+        st.0, st.1, st.2
+    );
+    assert_none_failed(&failures, n);
+}

@@ -75,19 +75,18 @@ fn exhaustive(
 fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
     // Costs from real exact plans (so infeasible pairs occur as they do), and each size drawn
     // several times; the enumeration's (m + 1)^n <= 16,384 assignments per instance.
-    let mut instances = 0;
+    let (mut instances, mut planned, mut total) = (0, 0, 0);
     for n in 1..=7 {
         for m in 1..=3 {
             for rep in 0..3 {
                 for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
                     let seed = (n * 100 + m * 10 + rep) as u64;
                     let valid = ValidFleet::new(fleet(seed, n, m, objective)).unwrap();
-                    let plans: Vec<_> = (0..n).map(|i| valid.plan_uav(i)).collect();
-                    let pairs: assignment::PairCosts = plans
-                        .iter()
-                        .map(|row| {
-                            row.iter()
-                                .map(|r| r.as_ref().ok().map(|s| (s.cost, s.time_s)))
+                    // Every pair planned, for the enumeration.
+                    let pairs: assignment::PairCosts = (0..n)
+                        .map(|i| {
+                            (0..m)
+                                .map(|j| valid.plan_pair(i, j).ok().map(|s| (s.cost, s.time_s)))
                                 .collect()
                         })
                         .collect();
@@ -97,7 +96,19 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
                         .iter()
                         .map(|c| c.landing_slots as usize)
                         .collect();
-                    let got = valid.assign(&plans);
+                    // The planner's own rounds: bounds standing in for the pairs not planned.
+                    let mut plans = valid.unplanned();
+                    let got = loop {
+                        let (a, need) = valid.next(&plans);
+                        if need.is_empty() {
+                            break a;
+                        }
+                        for (i, j) in need {
+                            plans[i][j] = Some(valid.plan_pair(i, j));
+                        }
+                    };
+                    planned += plans.iter().flatten().filter(|p| p.is_some()).count();
+                    total += n * m;
                     let (count, sum, late) = exhaustive(&pairs, &slots, objective);
                     assert_eq!(got.landings, count, "seed {seed} {objective:?}");
                     // Kuhn-Munkres on costs scaled to 2^40 units of the dearest pair: exact to
@@ -126,6 +137,7 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
         }
     }
     assert_eq!(instances, 7 * 3 * 3 * 2);
+    println!("the rounds planned {planned} of {total} pairs");
 }
 
 #[test]

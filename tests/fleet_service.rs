@@ -44,7 +44,8 @@ async fn plan_fleet_answers_what_the_core_decides() {
             .unassigned
             .iter()
             .all(|u| !u.code.is_empty() && !u.reason.is_empty()));
-        assert!(r.pairs_planned == 27 && r.planning_s > 0.0);
+        assert!(r.pairs_planned == core.pairs_planned as u32 && r.pairs_planned <= 27);
+        assert!(r.planning_s > 0.0);
     }
 }
 

@@ -37,31 +37,66 @@ pub fn min_total_cost(pairs: &PairCosts, slots: &[usize]) -> Assignment {
 
 /// Minimises the latest free capture time (a bottleneck assignment) over the assignments with
 /// the most landings, then the sum of free costs among those: a binary search over the pairs'
-/// capture times for the least threshold that keeps the most landings.
+/// capture times for the least threshold that keeps the most landings (each test a maximum
+/// matching, `max_landings`), then one weighted assignment under it.
 pub fn min_latest_capture(pairs: &PairCosts, slots: &[usize]) -> Assignment {
-    let most = count(&solve(pairs, slots, |c, _| Some(c)));
+    let usable = |tau: f64| move |i: usize, j: usize| pairs[i][j].is_some_and(|(_, t)| t <= tau);
+    let most = max_landings(pairs.len(), slots, usable(f64::INFINITY));
     let mut times: Vec<f64> = pairs.iter().flatten().flatten().map(|&(_, t)| t).collect();
     times.sort_by(f64::total_cmp);
     times.dedup();
-    let within = |tau: f64| move |c: f64, t: f64| (t <= tau).then_some(c);
     let (mut lo, mut hi) = (0, times.len().saturating_sub(1));
     while lo < hi {
         let mid = (lo + hi) / 2;
-        if count(&solve(pairs, slots, within(times[mid]))) == most {
+        if max_landings(pairs.len(), slots, usable(times[mid])) == most {
             hi = mid;
         } else {
             lo = mid + 1;
         }
     }
     let tau = times.get(lo).copied().unwrap_or(0.0);
-    let carrier_of = solve(pairs, slots, within(tau));
+    let carrier_of = solve(pairs, slots, |c, t| (t <= tau).then_some(c));
     summarise(pairs, carrier_of, |costs| {
         costs.iter().map(|&(_, t)| t).fold(0.0, f64::max)
     })
 }
 
-fn count(carrier_of: &[Option<usize>]) -> usize {
-    carrier_of.iter().flatten().count()
+/// The most UAVs that can land at once on the usable pairs, each carrier taking at most its
+/// slots: augmenting paths (Kuhn's algorithm with capacities), O(UAVs x pairs), far cheaper
+/// than a weighted assignment for the bottleneck's threshold tests.
+fn max_landings(n: usize, slots: &[usize], usable: impl Fn(usize, usize) -> bool) -> usize {
+    let m = slots.len();
+    let mut on: Vec<Vec<usize>> = vec![vec![]; m];
+    fn place(
+        i: usize,
+        m: usize,
+        slots: &[usize],
+        usable: &dyn Fn(usize, usize) -> bool,
+        on: &mut Vec<Vec<usize>>,
+        seen: &mut Vec<bool>,
+    ) -> bool {
+        for j in 0..m {
+            if seen[j] || !usable(i, j) {
+                continue;
+            }
+            seen[j] = true;
+            if on[j].len() < slots[j] {
+                on[j].push(i);
+                return true;
+            }
+            for k in 0..on[j].len() {
+                let other = on[j][k];
+                if place(other, m, slots, usable, on, seen) {
+                    on[j][k] = i;
+                    return true;
+                }
+            }
+        }
+        false
+    }
+    (0..n)
+        .filter(|&i| place(i, m, slots, &usable, &mut on, &mut vec![false; m]))
+        .count()
 }
 
 fn summarise(

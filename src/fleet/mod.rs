@@ -1,13 +1,18 @@
 //! Fleets: which UAV lands on which carrier, in which slot, when.
 //!
-//! Three stages, each a function of plain data that the edges drive (the service on its worker
+//! Two stages, each a function of plain data that the edges drive (the service on its worker
 //! pool, the CLI and the benchmark on threads, `plan_fleet`):
-//! 1. `ValidFleet::plan_uav`: the free exact optimum of one UAV against every carrier
-//!    (`optimal::solve`, checked like every plan).
-//! 2. `ValidFleet::assign`: the assignment to landing slots, exact for the relaxation in which
-//!    every slot costs a UAV its free optimum (`assignment`): the most landings, then the least
-//!    objective. Its objective is a proven lower bound on any schedule with as many landings.
-//! 3. `ValidFleet::sequence_carrier`: per carrier, the order and the separated capture times,
+//! 1. Planning and assignment, interleaved (`ValidFleet::next`): the assignment to landing slots
+//!    is exact for the relaxation in which every slot costs a UAV its free optimum there
+//!    (`assignment`): the most landings, then the least objective. A pair not planned yet
+//!    stands in with a proven lower bound (the collision course's time: no path captures
+//!    earlier, and `J >= t_f`); the pairs the assignment uses are planned exactly
+//!    (`optimal::solve`, checked like every plan) and the assignment is made again, until it
+//!    uses planned pairs only. It is then optimal for the relaxation (every other assignment
+//!    costs at least its value on bounds no higher than the truth), having planned a fraction
+//!    of the pairs. Its objective is a proven lower bound on any schedule with as many
+//!    landings.
+//! 2. `ValidFleet::sequence_carrier`: per carrier, the order and the separated capture times,
 //!    re-planning a UAV held to a later time exactly (`sequencing`, a heuristic order).
 //!
 //! `ValidFleet::finish` puts them together with the gap between the schedule and the bound.
@@ -15,7 +20,7 @@
 pub mod assignment;
 pub mod sequencing;
 
-use crate::feasibility::NoIntercept;
+use crate::feasibility::{collision_course, NoIntercept};
 use crate::frames::{CarrierState, UavState};
 use crate::optimal::{self, ExactFailure, ExactSolution};
 use crate::problem::{
@@ -79,10 +84,13 @@ pub struct ValidFleet {
     request: FleetRequest,
     /// `problems[i][j]`: UAV `i` against carrier `j`.
     problems: Vec<Vec<Problem>>,
+    /// The collision course's time of each pair (no capture is earlier), or why none exists.
+    bounds: Vec<Vec<Result<f64, ExactFailure>>>,
 }
 
-/// The exact plans of one UAV against every carrier.
-pub type UavPlans = Vec<Result<ExactSolution, ExactFailure>>;
+/// What is known of each pair (`plans[uav][carrier]`): its free exact plan, or `None` while
+/// its lower bound (`ValidFleet::bound`) stands in for it.
+pub type Plans = Vec<Vec<Option<Result<ExactSolution, ExactFailure>>>>;
 
 /// Why a UAV does not land.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -281,7 +289,29 @@ impl ValidFleet {
                     .collect::<Result<Vec<_>, _>>()
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { request, problems })
+        let bounds = problems
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .map(|pr| {
+                        let (p, s) = (&pr.params, &pr.initial);
+                        if s.range_m() == 0.0 {
+                            return Err(ExactFailure::NotConverged {
+                                best_miss_m: f64::MAX,
+                            });
+                        }
+                        collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+                            .map(|c| c.time_s)
+                            .map_err(ExactFailure::NoIntercept)
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Self {
+            request,
+            problems,
+            bounds,
+        })
     }
 
     pub fn request(&self) -> &FleetRequest {
@@ -292,29 +322,42 @@ impl ValidFleet {
         &self.problems[uav][carrier]
     }
 
-    /// Stage 1 for one UAV: its free exact optimum against every carrier. A UAV at a carrier's
-    /// position already (range 0) cannot be planned there and is infeasible for it.
-    pub fn plan_uav(&self, uav: usize) -> UavPlans {
-        self.problems[uav]
+    /// Nothing planned yet; a pair with no collision course (or at range 0) is decided at once
+    /// (no path captures: its bound's failure is the answer).
+    pub fn unplanned(&self) -> Plans {
+        self.bounds
             .iter()
-            .map(|pr| {
-                if pr.initial.range_m() == 0.0 {
-                    return Err(ExactFailure::NotConverged {
-                        best_miss_m: f64::MAX,
-                    });
-                }
-                optimal::solve(&pr.params, &pr.initial)
+            .map(|row| {
+                row.iter()
+                    .map(|b| b.as_ref().err().map(|e| Err(e.clone())))
+                    .collect()
             })
             .collect()
     }
 
-    /// Stage 2: the assignment from every UAV's plans (`plans[i]` from `plan_uav(i)`).
-    pub fn assign(&self, plans: &[UavPlans]) -> assignment::Assignment {
+    /// The free exact optimum of one pair.
+    pub fn plan_pair(&self, uav: usize, carrier: usize) -> Result<ExactSolution, ExactFailure> {
+        let pr = &self.problems[uav][carrier];
+        optimal::solve(&pr.params, &pr.initial)
+    }
+
+    /// Stage 1, one round: the assignment over what `plans` knows (a bound for a pair not
+    /// planned), and the pairs to plan before it can be trusted: those it uses that are only
+    /// bounded; once there are none, for each UAV it leaves out that has no feasible plan yet,
+    /// its pair of least bound (to tell "no slot left" from "reaches no carrier"). Done when
+    /// the list is empty.
+    pub fn next(&self, plans: &Plans) -> (assignment::Assignment, Vec<(usize, usize)>) {
         let pairs: assignment::PairCosts = plans
             .iter()
-            .map(|row| {
+            .zip(&self.bounds)
+            .map(|(row, bounds)| {
                 row.iter()
-                    .map(|r| r.as_ref().ok().map(|s| (s.cost, s.time_s)))
+                    .zip(bounds)
+                    .map(|(plan, bound)| match (plan, bound) {
+                        (Some(Ok(s)), _) => Some((s.cost, s.time_s)),
+                        (Some(Err(_)), _) | (None, Err(_)) => None,
+                        (None, Ok(t)) => Some((*t, *t)),
+                    })
                     .collect()
             })
             .collect();
@@ -324,17 +367,37 @@ impl ValidFleet {
             .iter()
             .map(|c| c.landing_slots as usize)
             .collect();
-        match self.request.objective {
+        let assigned = match self.request.objective {
             Objective::SumOfCosts => assignment::min_total_cost(&pairs, &slots),
             Objective::LatestCapture => assignment::min_latest_capture(&pairs, &slots),
+        };
+        let mut need: Vec<(usize, usize)> = assigned
+            .carrier_of
+            .iter()
+            .enumerate()
+            .filter_map(|(i, j)| j.filter(|&j| plans[i][j].is_none()).map(|j| (i, j)))
+            .collect();
+        if need.is_empty() {
+            need = (0..plans.len())
+                .filter(|&i| assigned.carrier_of[i].is_none())
+                .filter(|&i| !plans[i].iter().any(|p| matches!(p, Some(Ok(_)))))
+                .filter_map(|i| {
+                    (0..plans[i].len())
+                        .filter(|&j| plans[i][j].is_none())
+                        .filter_map(|j| self.bounds[i][j].as_ref().ok().map(|&t| (t, j)))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .map(|(_, j)| (i, j))
+                })
+                .collect();
         }
+        (assigned, need)
     }
 
     /// Stage 3 for one carrier: its assigned UAVs' turns.
     pub fn sequence_carrier(
         &self,
         carrier: usize,
-        plans: &[UavPlans],
+        plans: &Plans,
         assigned: &assignment::Assignment,
     ) -> Vec<Turn> {
         let members: Vec<_> = assigned
@@ -343,7 +406,7 @@ impl ValidFleet {
             .enumerate()
             .filter(|(_, j)| **j == Some(carrier))
             .filter_map(|(i, _)| {
-                let free = plans[i][carrier].as_ref().ok()?;
+                let free = plans[i][carrier].as_ref()?.as_ref().ok()?;
                 Some((i, &self.problems[i][carrier], free))
             })
             .collect();
@@ -353,7 +416,7 @@ impl ValidFleet {
     /// The schedule from the three stages' results (`turns[j]` from `sequence_carrier(j)`).
     pub fn finish(
         &self,
-        plans: &[UavPlans],
+        plans: &Plans,
         assigned: &assignment::Assignment,
         turns: Vec<Vec<Turn>>,
         times: StageTimes,
@@ -363,7 +426,10 @@ impl ValidFleet {
         for (j, carrier_turns) in turns.into_iter().enumerate() {
             let mut slot = 0;
             for Turn { uav, outcome } in carrier_turns {
-                let free = plans[uav][j].as_ref().expect("assigned pairs are feasible");
+                let free = match &plans[uav][j] {
+                    Some(Ok(free)) => free,
+                    _ => unreachable!("an assigned pair is planned and feasible"),
+                };
                 match outcome {
                     Ok(plan) => {
                         slot += 1;
@@ -399,18 +465,19 @@ impl ValidFleet {
             if assigned.carrier_of[i].is_some() {
                 continue;
             }
-            let reason = if row.iter().any(|r| r.is_ok()) {
+            // `next` planned every pair of a UAV it left out until one was feasible.
+            let reason = if row.iter().any(|r| matches!(r, Some(Ok(_)))) {
                 Unassigned::NoSlotLeft
             } else {
                 let reasons = row
                     .iter()
                     .zip(&self.request.carriers)
                     .map(|(r, c)| {
-                        format!(
-                            "{}: {}",
-                            c.id,
-                            r.as_ref().err().map_or(String::new(), reason_of)
-                        )
+                        let why = match r {
+                            Some(Err(e)) => reason_of(e),
+                            _ => "not planned".into(),
+                        };
+                        format!("{}: {why}", c.id)
                     })
                     .collect();
                 Unassigned::Infeasible { reasons }
@@ -434,8 +501,12 @@ impl ValidFleet {
             objective_value,
             lower_bound: assigned.lower_bound,
             gap,
-            pairs_planned: plans.iter().map(Vec::len).sum(),
-            pairs_feasible: plans.iter().flatten().filter(|r| r.is_ok()).count(),
+            pairs_planned: plans.iter().flatten().filter(|r| r.is_some()).count(),
+            pairs_feasible: plans
+                .iter()
+                .flatten()
+                .filter(|r| matches!(r, Some(Ok(_))))
+                .count(),
             times,
         }
     }
@@ -490,21 +561,34 @@ pub fn parallel_map<T: Send>(n: usize, threads: usize, f: impl Fn(usize) -> T + 
     out.into_iter().map(|(_, t)| t).collect()
 }
 
-/// The three stages on `threads` threads (the CLI, the benchmark and the tests; the service
-/// drives the same stages on its worker pool).
+/// The stages on `threads` threads (the CLI, the benchmark and the tests; the service drives
+/// the same stages on its worker pool).
 pub fn plan_fleet(valid: &ValidFleet, threads: usize) -> FleetPlan {
     let t0 = Instant::now();
-    let plans = parallel_map(valid.request.uavs.len(), threads, |i| valid.plan_uav(i));
+    let mut plans = valid.unplanned();
+    let mut assignment_time = Duration::ZERO;
+    let assigned = loop {
+        let ta = Instant::now();
+        let (assigned, need) = valid.next(&plans);
+        assignment_time += ta.elapsed();
+        if need.is_empty() {
+            break assigned;
+        }
+        let planned = parallel_map(need.len(), threads, |k| {
+            valid.plan_pair(need[k].0, need[k].1)
+        });
+        for (&(i, j), plan) in need.iter().zip(planned) {
+            plans[i][j] = Some(plan);
+        }
+    };
     let t1 = Instant::now();
-    let assigned = valid.assign(&plans);
-    let t2 = Instant::now();
     let turns = parallel_map(valid.request.carriers.len(), threads, |j| {
         valid.sequence_carrier(j, &plans, &assigned)
     });
     let times = StageTimes {
-        planning: t1 - t0,
-        assignment: t2 - t1,
-        sequencing: t2.elapsed(),
+        planning: (t1 - t0).saturating_sub(assignment_time),
+        assignment: assignment_time,
+        sequencing: t1.elapsed(),
     };
     valid.finish(&plans, &assigned, turns, times)
 }

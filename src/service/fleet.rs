@@ -2,8 +2,9 @@
 //! named), the fleet planner's three stages driven on the worker pool, and the schedule as the
 //! protobuf.
 //!
-//! Stage 1 (a UAV's plans against every carrier) and stage 3 (a carrier's sequence) are pool
-//! jobs in the solve lane, at most two per worker in flight at once: a large fleet never fills
+//! Each round of stage 1 (the assignment over what is known, a pool job; then the pairs it
+//! needs planned, a pool job each) and stage 2 (a carrier's sequence) are pool jobs in the
+//! solve lane, at most two per worker in flight at once: a large fleet never fills
 //! the queue, and other calls' jobs interleave with its own. Dropping the call drops the jobs
 //! (the pool stops them).
 
@@ -122,23 +123,32 @@ pub async fn plan_on_pool(
 ) -> Result<FleetPlan, PoolError> {
     let valid = Arc::new(valid);
     let t0 = Instant::now();
-    let v = valid.clone();
-    let plans = Arc::new(
-        on_pool(
+    let mut plans = valid.unplanned();
+    let mut assignment = std::time::Duration::ZERO;
+    let assigned = loop {
+        let (v, known) = (valid.clone(), Arc::new(plans.clone()));
+        let ta = Instant::now();
+        let (assigned, need) = pool
+            .run(Lane::Solve, deadline, move || v.next(&known))
+            .await?;
+        assignment += ta.elapsed();
+        if need.is_empty() {
+            break Arc::new(assigned);
+        }
+        let (v, pairs) = (valid.clone(), Arc::new(need.clone()));
+        let planned = on_pool(
             pool,
             deadline,
-            valid.request().uavs.len(),
-            Arc::new(move |i| v.plan_uav(i)),
+            need.len(),
+            Arc::new(move |k| v.plan_pair(pairs[k].0, pairs[k].1)),
         )
-        .await?,
-    );
-    let t1 = Instant::now();
-    let (v, p) = (valid.clone(), plans.clone());
-    let assigned = Arc::new(
-        pool.run(Lane::Solve, deadline, move || v.assign(&p))
-            .await?,
-    );
+        .await?;
+        for (&(i, j), plan) in need.iter().zip(planned) {
+            plans[i][j] = Some(plan);
+        }
+    };
     let t2 = Instant::now();
+    let plans = Arc::new(plans);
     let (v, p, a) = (valid.clone(), plans.clone(), assigned.clone());
     let turns = on_pool(
         pool,
@@ -148,8 +158,8 @@ pub async fn plan_on_pool(
     )
     .await?;
     let times = StageTimes {
-        planning: t1 - t0,
-        assignment: t2 - t1,
+        planning: (t2 - t0).saturating_sub(assignment),
+        assignment,
         sequencing: t2.elapsed(),
     };
     Ok(valid.finish(&plans, &assigned, turns, times))

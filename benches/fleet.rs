@@ -24,8 +24,8 @@ fn main() {
     } else {
         &[(100, 10, 0.05), (1000, 50, 2.0)]
     };
-    println!("| UAVs x carriers x slots | objective | wall | goal | planning | assignment | sequencing | landed | held | gap |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| UAVs x carriers x slots | objective | wall | goal | planning | assignment | sequencing | pairs planned | landed | held | gap |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for &(n, m, goal_s) in sizes {
         for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
             let mut req = random_fleet(11, n, m, objective);
@@ -43,12 +43,14 @@ fn main() {
                 .filter(|l| l.plan.held_capture_time_s.is_some())
                 .count();
             println!(
-                "| {n} x {m} x 4 | {objective:?} | {:.3} s | {goal_s} s{} | {:.0}% | {:.0}% | {:.0}% | {} | {held} | {:.2e} |",
+                "| {n} x {m} x 4 | {objective:?} | {:.3} s | {goal_s} s{} | {:.0}% | {:.0}% | {:.0}% | {} of {} | {} | {held} | {:.2e} |",
                 wall,
                 if wall <= goal_s { "" } else { " (NOT met)" },
                 share(plan.times.planning),
                 share(plan.times.assignment),
                 share(plan.times.sequencing),
+                plan.pairs_planned,
+                n * m,
                 plan.landings.len(),
                 plan.gap,
             );

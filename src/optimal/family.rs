@@ -587,6 +587,16 @@ pub fn initial_error_rad(s: &RelativeState, branch: Branch, collision_heading_ra
     (-branch.sense.sign() * (s.heading_rad - collision_heading_rad)).rem_euclid(TAU)
 }
 
+/// The net heading change of an extremal: its branch's legs from `D0` (mirrored for Left) to
+/// the turning point `a`, and two swings of `2 pi - 2 a` per full oscillation after them.
+pub fn net_turn_rad(shape: Shape, oscillations: u32, d0: f64, a: f64) -> f64 {
+    let legs = match shape {
+        Shape::Monotone => d0 - a,
+        Shape::STurn => (TAU - a - d0) + (TAU - 2.0 * a),
+    };
+    legs + 2.0 * oscillations as f64 * (TAU - 2.0 * a)
+}
+
 /// The largest final error `a` the branch allows at `theta_c`: the initial heading error must lie
 /// in the motion's range, `a <= min(D0, 2 pi - D0)` (`D0` mirrored for `Left`).
 pub fn max_final_error_rad(s: &RelativeState, branch: Branch, collision_heading_rad: f64) -> f64 {

@@ -30,7 +30,7 @@ use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
 use certificate::certificate;
 pub use check::Residuals;
-use family::{Converged, Shape};
+use family::Converged;
 use follow::follow;
 use minimum_time::MinimumTimePath;
 pub use search::extremals;
@@ -38,17 +38,13 @@ pub(crate) use solution::not_converged;
 pub use solution::{
     Certificate, ExactFailure, ExactMethod, ExactSolution, Path, PathShape, WarmStart,
 };
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::PI;
 
 /// The net heading change of an extremal, for `long_turn`.
 fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
     let a = c.unknowns.final_error_rad();
     let d0 = family::initial_error_rad(s, c.branch, c.unknowns.collision_heading_rad);
-    let legs = match c.branch.shape {
-        Shape::Monotone => d0 - a,
-        Shape::STurn => (TAU - a - d0) + (TAU - 2.0 * a),
-    };
-    legs + 2.0 * c.endpoint.oscillations as f64 * (TAU - 2.0 * a)
+    family::net_turn_rad(c.branch.shape, c.endpoint.oscillations, d0, a)
 }
 
 fn from_extremal(

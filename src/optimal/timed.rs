@@ -65,6 +65,14 @@ pub fn solve_no_earlier(
         }
     }
     let r0 = s.range_m();
+    // No held path costs less than `T + beta (R_c / v_u)^2 A^2 / T`, `A` its net turn
+    // (Cauchy-Schwarz: `integral c^2 >= (integral |c|)^2 / T`): a Newton run stops at an iterate
+    // whose bound is above the cheapest extremal found so far (the continuations, first).
+    let k = p.control_weight * (p.turn_radius_m / p.uav_speed_mps).powi(2);
+    let mut incumbent = found
+        .iter()
+        .map(|c| c.endpoint.cost)
+        .fold(f64::INFINITY, f64::min);
     for oscillations in 0..=MAX_OSCILLATIONS {
         let timed = Timed {
             capture_time_s: target,
@@ -81,8 +89,13 @@ pub fn solve_no_earlier(
                 if past_deadline() {
                     return Err(ExactFailure::DeadlineExceeded);
                 }
-                let c = family::newton_with(s, branch, seed, family::Start::Seed, at, |_, _| false);
+                let hopeless = |d0: f64, a: f64| {
+                    let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
+                    target + k * turn * turn / target > incumbent * (1.0 + 1e-9)
+                };
+                let c = family::newton_with(s, branch, seed, family::Start::Seed, at, hopeless);
                 if let Some(c) = c {
+                    incumbent = incumbent.min(c.endpoint.cost);
                     push(c, &mut found);
                 }
             }

@@ -71,6 +71,7 @@ pub struct OptimalSummary {
     pub final_heading_error_rad: f64,
     pub initial_range_m: f64,
     /// The capture time held (an earliest capture time later than the free optimum's).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub held_capture_time_s: Option<f64>,
     /// `dJ/dT` of the held capture time; 0 when free.
     pub delay_cost_rate: f64,

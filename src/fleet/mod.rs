@@ -393,7 +393,7 @@ impl ValidFleet {
         (assigned, need)
     }
 
-    /// Stage 3 for one carrier: its assigned UAVs' turns.
+    /// Stage 2 for one carrier: its assigned UAVs' turns.
     pub fn sequence_carrier(
         &self,
         carrier: usize,
@@ -413,7 +413,7 @@ impl ValidFleet {
         sequencing::sequence(&members, self.request.carriers[carrier].min_separation_s)
     }
 
-    /// The schedule from the three stages' results (`turns[j]` from `sequence_carrier(j)`).
+    /// The schedule from the two stages' results (`turns[j]` from `sequence_carrier(j)`).
     pub fn finish(
         &self,
         plans: &Plans,

@@ -1,5 +1,5 @@
 //! PlanFleet at the edge: the request read into the domain's `FleetRequest` (every bad field
-//! named), the fleet planner's three stages driven on the worker pool, and the schedule as the
+//! named), the fleet planner's stages driven on the worker pool, and the schedule as the
 //! protobuf.
 //!
 //! Each round of stage 1 (the assignment over what is known, a pool job; then the pairs it
@@ -115,7 +115,7 @@ async fn on_pool<T: Send + 'static>(
         .collect())
 }
 
-/// The three stages on the pool, by `deadline`.
+/// The stages on the pool, by `deadline`.
 pub async fn plan_on_pool(
     pool: &Arc<WorkerPool>,
     deadline: Instant,

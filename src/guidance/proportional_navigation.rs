@@ -54,7 +54,9 @@ impl ProportionalNavigation {
     /// UAV at rest turns at no rate; at zero range there is no line of sight).
     pub fn control(&self, s: &RelativeState) -> f64 {
         let p = &self.params;
-        if p.uav_speed_mps == 0.0 || s.range_m() == 0.0 {
+        // A speed so small that `v_u / R_c` underflows (4e-323 m/s, found by the fuzz target
+        // `guidance_session`) turns at no rate either: `0 / 0` below.
+        if p.turn_rate_gain_radps() == 0.0 || s.range_m() == 0.0 {
             return 0.0;
         }
         let los = line_of_sight(p, s);
@@ -189,6 +191,18 @@ mod tests {
         let cmd = l.command(0.0, &s);
         assert!(cmd.control.is_finite() && cmd.turn_rate_radps.is_finite());
         assert!(cmd.normal_accel_mps2.is_finite() && cmd.time_to_go_s.is_finite());
+        // A subnormal speed (the fuzz target's find): the gain underflows to zero, heading
+        // pi/2 across the line of sight.
+        l.params.uav_speed_mps = 4e-323;
+        l.params.turn_radius_m = 300.0;
+        let across = RelativeState {
+            heading_rad: std::f64::consts::FRAC_PI_2,
+            ..s
+        };
+        assert_eq!(l.control(&across), 0.0);
+        let cmd = l.command(0.5, &across);
+        assert!(cmd.control.is_finite() && cmd.turn_rate_radps.is_finite());
+        assert!(cmd.normal_accel_mps2.is_finite());
         let at = RelativeState {
             x_m: 0.0,
             y_m: 0.0,

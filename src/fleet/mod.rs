@@ -20,7 +20,7 @@
 pub mod assignment;
 pub mod sequencing;
 
-use crate::feasibility::{collision_course, NoIntercept};
+use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
 use crate::optimal::{self, ExactFailure, ExactSolution};
 use crate::problem::{
@@ -591,13 +591,4 @@ pub fn plan_fleet(valid: &ValidFleet, threads: usize) -> FleetPlan {
         sequencing: t1.elapsed(),
     };
     valid.finish(&plans, &assigned, turns, times)
-}
-
-/// Why a pair has no plan, for scripts (`NoIntercept::code`, or the failure's kind).
-pub fn failure_code(e: &ExactFailure) -> &'static str {
-    match e {
-        ExactFailure::NoIntercept(n) => NoIntercept::code(n),
-        ExactFailure::NotConverged { .. } => "NOT_CONVERGED",
-        ExactFailure::DeadlineExceeded => "DEADLINE_EXCEEDED",
-    }
 }

@@ -106,6 +106,9 @@ pub struct Endpoint {
 
 /// The pendulum of one `(a, lambda)`: its turning points, saturation, and the elliptic
 /// integrals `Q(D) = integral_a^D (1, cos D, sin D, beta c^2) dt` along the unfolded leg.
+/// What depends on `a` alone (the turning points, `G(pi)`) is kept apart from what `M` sets (the
+/// rate, the saturation): a held capture time searches `M` at a fixed `a` (`with_costate`).
+#[derive(Clone, Copy)]
 struct Pendulum {
     /// `a`, `sin(a/2)`, `cos(a/2)`, `ln sin(a/2)`, `cos a`.
     a: f64,
@@ -118,10 +121,13 @@ struct Pendulum {
     s_per_rad: f64,
     m_vu: f64,
     beta: f64,
+    hard_bound: bool,
     /// Start of the saturated arc (`pi` when the bound is never reached).
     d_sat: f64,
     /// `G(pi)`, the kernel's integrals over the half swing (see `leg_integrals`).
     full: [f64; 3],
+    /// `G(d_sat)`: every leg that saturates, and the half swing, reach it.
+    at_sat: [f64; 3],
 }
 
 /// Below this `sin(a/2)` the integrals take their small-`a` forms, exact to
@@ -135,13 +141,6 @@ impl Pendulum {
         let t2 = t * t;
         let sa = 2.0 * t / (1.0 + t2);
         let ca = (1.0 - t2) / (1.0 + t2);
-        let lambda = (m_vu / beta).sqrt();
-        let sat2 = sa * sa + 0.5 / (lambda * lambda);
-        let d_sat = if hard_bound && sat2 < 1.0 {
-            2.0 * sat2.sqrt().asin()
-        } else {
-            PI
-        };
         let mut pend = Self {
             a: 4.0 * t.atan(),
             sa,
@@ -149,12 +148,14 @@ impl Pendulum {
             // sin(a/2) = 2 e^z / (1 + e^2z)
             ln_sa: std::f64::consts::LN_2 + z - t2.ln_1p(),
             cos_a: ca * ca - sa * sa,
-            lambda,
+            lambda: 0.0,
             s_per_rad,
-            m_vu,
+            m_vu: 0.0,
             beta,
-            d_sat,
+            hard_bound,
+            d_sat: PI,
             full: [0.0; 3],
+            at_sat: [0.0; 3],
         };
         pend.full = if sa < ASYMPTOTIC_SIN_HALF {
             pend.small_a(PI)
@@ -163,6 +164,29 @@ impl Pendulum {
             let (k, e) = legendre_fe(1.0, 0.0, sa * sa, ca * ca);
             let (g0, g1) = (SQRT_2 * k, SQRT_2 * (k - 2.0 * e));
             [g0, g1, pend.cos_a * g0 - g1]
+        };
+        pend.with_costate(m_vu)
+    }
+
+    /// The same `a` with `M v_u = m_vu`.
+    fn with_costate(&self, m_vu: f64) -> Self {
+        let lambda = (m_vu / self.beta).sqrt();
+        let sat2 = self.sa * self.sa + 0.5 / (lambda * lambda);
+        let d_sat = if self.hard_bound && sat2 < 1.0 {
+            2.0 * sat2.sqrt().asin()
+        } else {
+            PI
+        };
+        let mut pend = Self {
+            lambda,
+            m_vu,
+            d_sat,
+            ..*self
+        };
+        pend.at_sat = if d_sat >= PI {
+            pend.full
+        } else {
+            pend.integrals_to(d_sat)
         };
         pend
     }
@@ -225,11 +249,19 @@ impl Pendulum {
 
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
     fn leg_integrals(&self, d: f64) -> [f64; 4] {
+        self.leg_integrals_with(d, |u| self.integrals_to(u))
+    }
+
+    /// `leg_integrals` with `G(d)` below the saturation given by `unsaturated` (a held capture
+    /// time's search in `M` computes it once).
+    fn leg_integrals_with(&self, d: f64, unsaturated: impl FnOnce(f64) -> [f64; 3]) -> [f64; 4] {
         let u = d.min(self.d_sat);
         let [g0, g1, g2] = if u >= PI {
             self.full
+        } else if u == self.d_sat {
+            self.at_sat
         } else {
-            self.integrals_to(u)
+            unsaturated(u)
         };
         let scale = self.s_per_rad / self.lambda;
         let mut q = [
@@ -253,10 +285,19 @@ impl Pendulum {
 
     /// `Q(D)` anywhere on `[a, 2 pi - a]`, by the symmetry `D -> 2 pi - D`.
     fn cumulative(&self, d: f64, q_pi: &[f64; 4]) -> [f64; 4] {
+        self.cumulative_with(d, q_pi, |u| self.integrals_to(u))
+    }
+
+    fn cumulative_with(
+        &self,
+        d: f64,
+        q_pi: &[f64; 4],
+        unsaturated: impl FnOnce(f64) -> [f64; 3],
+    ) -> [f64; 4] {
         if d <= PI {
-            self.leg_integrals(d)
+            self.leg_integrals_with(d, unsaturated)
         } else {
-            let m = self.leg_integrals(TAU - d);
+            let m = self.leg_integrals_with(TAU - d, unsaturated);
             [
                 2.0 * q_pi[0] - m[0],
                 2.0 * q_pi[1] - m[1],
@@ -320,16 +361,22 @@ pub fn endpoint_timed_at(
     let m = -branch.sense.sign();
     let theta_c = m * s.heading_rad - d0;
     let target = timed.capture_time_s;
-    let at = |costate: f64| {
-        let family = Family::with_costate(p, z, costate, timed.oscillations)?;
-        if !family.admits(d0) {
-            return None;
-        }
-        let q0 = family.pend.cumulative(d0, &family.q_pi);
-        Some(family.finish(p, s, branch, theta_c, d0, &q0))
-    };
     // Any M to start: the soft-bound time scales as 1 / sqrt(M).
     let m1 = 1.0 / p.uav_speed_mps;
+    let base = Family::with_costate(p, z, m1, timed.oscillations)?;
+    if !base.admits(d0) {
+        return None;
+    }
+    // What depends on `a` alone is computed once: `G(pi)` (in `base`) and `G(D0)` below the
+    // saturation; each `M` then costs at most `G(d_sat)`, and nothing without the hard bound.
+    let unsaturated = std::cell::OnceCell::new();
+    let at = |costate: f64| {
+        let family = base.at_costate(p, costate)?;
+        let q0 = family.pend.cumulative_with(d0, &family.q_pi, |u| {
+            *unsaturated.get_or_init(|| base.pend.integrals_to(u))
+        });
+        Some(family.finish(p, s, branch, theta_c, d0, &q0))
+    };
     let e1 = at(m1)?;
     let soft = m1 * (e1.time_s / target).powi(2);
     let mut e = at(soft)?;
@@ -425,6 +472,20 @@ impl Family {
             q_pi,
             costate,
             oscillations,
+        })
+    }
+
+    /// The family of the same `a` and oscillations with `M = costate`.
+    fn at_costate(&self, p: &Params, costate: f64) -> Option<Self> {
+        if !(costate > 0.0 && costate.is_finite()) {
+            return None;
+        }
+        let pend = self.pend.with_costate(costate * p.uav_speed_mps);
+        Some(Self {
+            pend,
+            q_pi: pend.leg_integrals(PI),
+            costate,
+            oscillations: self.oscillations,
         })
     }
 
@@ -556,13 +617,22 @@ pub enum Start {
     /// longer, and a tail that jumped to an S-turn of twice the cost, both accepted because
     /// their constants lay within the follow limits of the carried one).
     Carried,
+    /// A continuation step (`timed`): the extremal of a nearby held capture time, moved along
+    /// the secant of the last two. Up to `CONTINUATION_ITERATIONS` iterations (measured: steps
+    /// that succeed take 6 to 10 from such a start); a step that needs more is too long, and
+    /// halving it is cheaper than iterating on.
+    Continuation,
 }
+
+/// Iterations of a continuation step (`Start::Continuation`).
+pub const CONTINUATION_ITERATIONS: usize = 12;
 
 impl Start {
     fn iterations(self) -> usize {
         match self {
             Self::Seed => 60,
             Self::Carried => 40,
+            Self::Continuation => CONTINUATION_ITERATIONS,
         }
     }
 }

@@ -85,7 +85,18 @@ fn from_extremal(
 
 /// The exact optimum from a relative state (range > 0).
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, None, true)
+    solve_with(p, s, None, true, &mut vec![])
+}
+
+/// `solve`, with every extremal the search found (cheapest first; none where the answer came
+/// from a closed form): a held capture time continues them (`timed`).
+fn solve_keeping(
+    p: &Params,
+    s: &RelativeState,
+) -> (Result<ExactSolution, ExactFailure>, Vec<Converged>) {
+    let mut found = vec![];
+    let sol = solve_with(p, s, None, true, &mut found);
+    (sol, found)
 }
 
 /// Follows a warm start (the optimal-feedback law): Newton from the carried extremal on its own
@@ -96,7 +107,7 @@ pub fn resolve(
     s: &RelativeState,
     warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, Some(warm), true)
+    solve_with(p, s, Some(warm), true, &mut vec![])
 }
 
 /// As `resolve` without the search: `NotConverged` when the carried extremal has ceased to
@@ -106,7 +117,7 @@ pub fn follow_only(
     s: &RelativeState,
     warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, Some(warm), false)
+    solve_with(p, s, Some(warm), false, &mut vec![])
 }
 
 fn solve_with(
@@ -114,6 +125,7 @@ fn solve_with(
     s: &RelativeState,
     warm: Option<&WarmStart>,
     search: bool,
+    found_out: &mut Vec<Converged>,
 ) -> Result<ExactSolution, ExactFailure> {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let outer: CollisionCourse =
@@ -167,13 +179,13 @@ fn solve_with(
     }
     // The cheapest extremal, checked; should it fail its check the answer is "not converged",
     // never a dearer extremal presented as the optimum.
-    let mut found = found.into_iter();
-    let Some(best) = found.next() else {
+    *found_out = found;
+    let Some(&best) = found_out.first() else {
         return Err(ExactFailure::NotConverged {
             best_miss_m: f64::MAX,
         });
     };
-    let others: Vec<f64> = found.map(|c| c.endpoint.cost).collect();
+    let others: Vec<f64> = found_out[1..].iter().map(|c| c.endpoint.cost).collect();
     checked(p, s, from_extremal(p, s, best, lower_time_s, &others))
 }
 

@@ -124,16 +124,46 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
 }
 
 /// Newton's starts on one branch from the grid, for an endpoint function of `(theta_c, zeta)`
-/// (a timed family: `timed`).
+/// (a timed family: `timed`). A grid point is not evaluated where `excluded(D0, a, dD0, da)`
+/// holds: no extremal within its cell (`D0` and `a` within `dD0` and `da` of the point's, the
+/// most they move to a neighbour) can be the answer. A point alone is not enough: a Newton run
+/// from it can step into a narrow valley between grid points (excluding points by their own
+/// `(D0, a)` lost optima on 3 of 1,200 held cases).
 pub(super) fn starts_on(
     s: &RelativeState,
     branch: Branch,
     miss_at: impl Fn(f64, f64) -> Option<Vector2<f64>>,
+    excluded: impl Fn(f64, f64, f64, f64) -> bool,
 ) -> Vec<Unknowns> {
+    let nz = SEED_LOG_ERRORS.len();
+    let mut d0a = [[(0.0, 0.0); SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+    for (i, row) in d0a.iter_mut().enumerate() {
+        let theta_c = grid_heading(s, i as f64);
+        let d0 = family::initial_error_rad(s, branch, theta_c);
+        for (j, x) in row.iter_mut().enumerate() {
+            let u = family::unknowns_from_relative(s, branch, theta_c, SEED_LOG_ERRORS[j]);
+            *x = (d0, u.final_error_rad());
+        }
+    }
+    let skip = |i: usize, j: usize| {
+        let (d0, a) = d0a[i][j];
+        let (mut dd0, mut da) = (0f64, 0f64);
+        for di in -1i64..=1 {
+            let ii = (i as i64 + di).rem_euclid(SEED_HEADINGS as i64) as usize;
+            for &(n0, na) in &d0a[ii][j.saturating_sub(1)..=(j + 1).min(nz - 1)] {
+                // D0 is continuous across the grid except where it wraps at 0 / 2 pi.
+                dd0 = dd0.max(wrap_angle(n0 - d0).abs());
+                da = da.max((na - a).abs());
+            }
+        }
+        excluded(d0, a, dd0, da)
+    };
     let mut ends: GridMisses = [[None; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
     for (i, row) in ends.iter_mut().enumerate() {
         for (j, e) in row.iter_mut().enumerate() {
-            *e = miss_at(grid_heading(s, i as f64), SEED_LOG_ERRORS[j]);
+            if !skip(i, j) {
+                *e = miss_at(grid_heading(s, i as f64), SEED_LOG_ERRORS[j]);
+            }
         }
     }
     branch_starts(&ends)

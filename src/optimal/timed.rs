@@ -12,9 +12,9 @@
 //!
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
-use super::family::{self, Branch, Converged, Timed};
+use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{same_extremal, starts_on};
-use super::{checked, extremals, from_extremal, solve, ExactFailure, ExactSolution};
+use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
 use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::NoIntercept;
 use crate::frames::RelativeState;
@@ -33,7 +33,8 @@ pub fn solve_no_earlier(
     s: &RelativeState,
     earliest_capture_s: f64,
 ) -> Result<ExactSolution, ExactFailure> {
-    let free = solve(p, s)?;
+    let (free, free_extremals) = solve_keeping(p, s);
+    let free = free?;
     let target = earliest_capture_s;
     if free.time_s >= target || p.control_weight == 0.0 {
         return Ok(free);
@@ -47,7 +48,6 @@ pub fn solve_no_earlier(
     // and those that capture earlier followed to T (their family deforms continuously as T
     // grows: the grid alone can miss the small delays, where the held path is the free one
     // turned a little more lazily).
-    let free_extremals = extremals(p, s, None);
     let mut found: Vec<Converged> = vec![];
     let push = |c: Converged, found: &mut Vec<Converged>| {
         let dup = found
@@ -80,19 +80,33 @@ pub fn solve_no_earlier(
         };
         for branch in Branch::ALL {
             let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
+            let hopeless = |d0: f64, a: f64, incumbent: f64| {
+                let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
+                target + k * turn * turn / target > incumbent * (1.0 + 1e-9)
+            };
             let miss_at = |theta_c: f64, zeta: f64| {
                 let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
                 let d0 = family::initial_error_rad(s, branch, theta_c);
                 at(d0, u.log_tan_quarter_final_error).map(|e| e.miss_m / r0)
             };
-            for seed in starts_on(s, branch, miss_at) {
+            // Grid points whose cell no held path can make cheaper than the incumbent are not
+            // evaluated (under the hard bound each is a root in M): the net turn moves by at
+            // most |dD0| plus its weight on `a` times |da| across a cell.
+            let a_weight = match branch.shape {
+                Shape::Monotone => 1.0,
+                Shape::STurn => 3.0,
+            } + 4.0 * oscillations as f64;
+            let excluded = |d0: f64, a: f64, dd0: f64, da: f64| {
+                let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
+                let least = (turn - dd0 - a_weight * da).max(0.0);
+                target + k * least * least / target > incumbent * (1.0 + 1e-9)
+            };
+            let starts = starts_on(s, branch, miss_at, excluded);
+            for seed in starts {
                 if past_deadline() {
                     return Err(ExactFailure::DeadlineExceeded);
                 }
-                let hopeless = |d0: f64, a: f64| {
-                    let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
-                    target + k * turn * turn / target > incumbent * (1.0 + 1e-9)
-                };
+                let hopeless = |d0: f64, a: f64| hopeless(d0, a, incumbent);
                 let c = family::newton_with(s, branch, seed, family::Start::Seed, at, hopeless);
                 if let Some(c) = c {
                     incumbent = incumbent.min(c.endpoint.cost);
@@ -117,14 +131,17 @@ pub fn solve_no_earlier(
 }
 
 /// Follows the extremal `c` (free, capturing before `target`) along its branch as its capture
-/// time is held later, to `target`: Newton from each held time's extremal to the next, the step
-/// doubled after a success and halved after a failure (given up below 1e-6 of the way).
+/// time is held later, to `target`: Newton from each held time's extremal, moved along the
+/// secant of the last two, to the next; the step doubled after a success and halved after a
+/// failure, given up below `FOLLOW_MIN_STEP` of the way (seen: a branch that ends in a fold, or
+/// whose path turns into the other shape at a turning point; the grid finds what lies beyond).
 fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Option<Converged> {
     let t0 = c.endpoint.time_s;
     let (mut t, mut last) = (t0, *c);
+    let mut previous: Option<(f64, Unknowns)> = None;
     let mut step = 0.25 * (target - t0);
     while t < target {
-        if past_deadline() || step < 1e-6 * (target - t0) {
+        if past_deadline() || step < FOLLOW_MIN_STEP * (target - t0) {
             return None;
         }
         let next = if t + step >= target * (1.0 - 1e-12) {
@@ -136,16 +153,36 @@ fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Optio
             capture_time_s: next,
             oscillations: 0,
         };
+        let seed = match previous {
+            Some((tp, up)) => {
+                let f = (next - t) / (t - tp);
+                let (u, d) = (&last.unknowns, |a: f64, b: f64| a + f * (a - b));
+                Unknowns {
+                    collision_heading_rad: d(u.collision_heading_rad, up.collision_heading_rad),
+                    log_tan_quarter_final_error: d(
+                        u.log_tan_quarter_final_error,
+                        up.log_tan_quarter_final_error,
+                    )
+                    .min(0.0),
+                }
+            }
+            None => last.unknowns,
+        };
         let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, c.branch, d0, z, timed);
-        match family::newton_with(
-            s,
-            c.branch,
-            last.unknowns,
-            family::Start::Seed,
-            at,
-            |_, _| false,
-        ) {
+        let newton = |seed| {
+            family::newton_with(
+                s,
+                c.branch,
+                seed,
+                family::Start::Continuation,
+                at,
+                |_, _| false,
+            )
+        };
+        // The secant's prediction, or where it overshoots, the last extremal itself.
+        match newton(seed).or_else(|| previous.and_then(|_| newton(last.unknowns))) {
             Some(held) => {
+                previous = Some((t, last.unknowns));
                 (t, last) = (next, held);
                 step *= 2.0;
             }
@@ -154,6 +191,9 @@ fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Optio
     }
     Some(last)
 }
+
+/// The smallest continuation step, as a share of the whole delay.
+const FOLLOW_MIN_STEP: f64 = 1e-3;
 
 /// Some path of length `v_u T` reaches the carrier at some `t >= T`. The shortfall
 /// `f(t) = v_u t - |p0 + v_d t e_x|` is concave (a norm of an affine map is convex); it is
@@ -167,6 +207,7 @@ fn reachable_from(p: &Params, s: &RelativeState, t: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::optimal::solve;
 
     fn params(vd: f64, beta: f64, hard: bool) -> Params {
         Params {
@@ -263,6 +304,29 @@ mod tests {
                 assert_eq!(solve_no_earlier(&p, &s, t).unwrap(), free);
             }
         }
+    }
+
+    #[test]
+    fn a_held_optimum_between_grid_points_is_found() {
+        // A 0.1% delay of a nearly straight approach: the held optimum is a Left S-turn through
+        // 0.14 rad, in a valley narrower than a grid cell (0.2 rad of heading); the dearer Right
+        // S-turn (J 116.0986) was the answer when grid points were excluded by their own turn
+        // alone. 116.0674 is the cheapest extremal of the unpruned search.
+        let p = Params {
+            uav_speed_mps: 19.175670423260577,
+            carrier_speed_mps: 2.6921724666761286,
+            turn_radius_m: 67.76471047171201,
+            control_weight: 4.870757077099148,
+            hard_bound: false,
+        };
+        let s = RelativeState {
+            x_m: -2424.8855171096225,
+            y_m: 691.4682020723096,
+            heading_rad: 2.7721916758535006,
+        };
+        let t = 1.001 * solve(&p, &s).unwrap().time_s;
+        let sol = solve_no_earlier(&p, &s, t).unwrap();
+        assert!(sol.cost <= 116.06738740499684 * (1.0 + 1e-9), "{}", sol.cost);
     }
 
     #[test]

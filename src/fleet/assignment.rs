@@ -41,14 +41,14 @@ pub fn min_total_cost(pairs: &PairCosts, slots: &[usize]) -> Assignment {
 /// matching, `max_landings`), then one weighted assignment under it.
 pub fn min_latest_capture(pairs: &PairCosts, slots: &[usize]) -> Assignment {
     let usable = |tau: f64| move |i: usize, j: usize| pairs[i][j].is_some_and(|(_, t)| t <= tau);
-    let most = max_landings(pairs.len(), slots, usable(f64::INFINITY));
+    let most = max_landings(pairs.len(), slots, usize::MAX, usable(f64::INFINITY));
     let mut times: Vec<f64> = pairs.iter().flatten().flatten().map(|&(_, t)| t).collect();
     times.sort_by(f64::total_cmp);
     times.dedup();
     let (mut lo, mut hi) = (0, times.len().saturating_sub(1));
     while lo < hi {
         let mid = (lo + hi) / 2;
-        if max_landings(pairs.len(), slots, usable(times[mid])) == most {
+        if max_landings(pairs.len(), slots, most, usable(times[mid])) == most {
             hi = mid;
         } else {
             lo = mid + 1;
@@ -62,9 +62,14 @@ pub fn min_latest_capture(pairs: &PairCosts, slots: &[usize]) -> Assignment {
 }
 
 /// The most UAVs that can land at once on the usable pairs, each carrier taking at most its
-/// slots: augmenting paths (Kuhn's algorithm with capacities), O(UAVs x pairs), far cheaper
+/// slots, or `enough` if that many can: augmenting paths (Kuhn's algorithm with capacities), O(UAVs x pairs), far cheaper
 /// than a weighted assignment for the bottleneck's threshold tests.
-fn max_landings(n: usize, slots: &[usize], usable: impl Fn(usize, usize) -> bool) -> usize {
+fn max_landings(
+    n: usize,
+    slots: &[usize],
+    enough: usize,
+    usable: impl Fn(usize, usize) -> bool,
+) -> usize {
     let m = slots.len();
     let mut on: Vec<Vec<usize>> = vec![vec![]; m];
     fn place(
@@ -94,9 +99,19 @@ fn max_landings(n: usize, slots: &[usize], usable: impl Fn(usize, usize) -> bool
         }
         false
     }
-    (0..n)
-        .filter(|&i| place(i, m, slots, &usable, &mut on, &mut vec![false; m]))
-        .count()
+    // At most every slot, or `enough`, is filled: the search stops there (the UAVs left would
+    // each search every usable pair in vain).
+    let cap = slots.iter().sum::<usize>().min(n).min(enough);
+    let mut placed = 0;
+    for i in 0..n {
+        if placed == cap {
+            break;
+        }
+        if place(i, m, slots, &usable, &mut on, &mut vec![false; m]) {
+            placed += 1;
+        }
+    }
+    placed
 }
 
 fn summarise(

@@ -62,8 +62,11 @@ pub fn min_latest_capture(pairs: &PairCosts, slots: &[usize]) -> Assignment {
 }
 
 /// The most UAVs that can land at once on the usable pairs, each carrier taking at most its
-/// slots, or `enough` if that many can: augmenting paths (Kuhn's algorithm with capacities), O(UAVs x pairs), far cheaper
-/// than a weighted assignment for the bottleneck's threshold tests.
+/// slots, or `enough` if that many can: augmenting paths (Kuhn's algorithm with capacities),
+/// searched from the carriers' free slots. There are far fewer carriers than UAVs, and a search
+/// from a carrier that finds no path is never repeated (none appears as the matching grows),
+/// so a threshold the most landings cannot pass costs at most one failed search per carrier,
+/// where searching from each UAV cost one per UAV left out (800 of 1,000 at 1000 x 50).
 fn max_landings(
     n: usize,
     slots: &[usize],
@@ -71,43 +74,42 @@ fn max_landings(
     usable: impl Fn(usize, usize) -> bool,
 ) -> usize {
     let m = slots.len();
-    let mut on: Vec<Vec<usize>> = vec![vec![]; m];
-    fn place(
-        i: usize,
-        m: usize,
-        slots: &[usize],
+    let mut carrier_of: Vec<Option<usize>> = vec![None; n];
+    /// One more UAV on carrier `j`: a UAV that lands nowhere, or one that moves here from a
+    /// carrier that can take another in its place.
+    fn augment(
+        j: usize,
         usable: &dyn Fn(usize, usize) -> bool,
-        on: &mut Vec<Vec<usize>>,
-        seen: &mut Vec<bool>,
+        carrier_of: &mut [Option<usize>],
+        seen: &mut [bool],
     ) -> bool {
-        for j in 0..m {
-            if seen[j] || !usable(i, j) {
-                continue;
-            }
-            seen[j] = true;
-            if on[j].len() < slots[j] {
-                on[j].push(i);
+        seen[j] = true;
+        let n = carrier_of.len();
+        if let Some(i) = (0..n).find(|&i| carrier_of[i].is_none() && usable(i, j)) {
+            carrier_of[i] = Some(j);
+            return true;
+        }
+        for i in 0..n {
+            let Some(other) = carrier_of[i] else { continue };
+            if other != j
+                && !seen[other]
+                && usable(i, j)
+                && augment(other, usable, carrier_of, seen)
+            {
+                carrier_of[i] = Some(j);
                 return true;
-            }
-            for k in 0..on[j].len() {
-                let other = on[j][k];
-                if place(other, m, slots, usable, on, seen) {
-                    on[j][k] = i;
-                    return true;
-                }
             }
         }
         false
     }
-    // At most every slot, or `enough`, is filled: the search stops there (the UAVs left would
-    // each search every usable pair in vain).
+    // At most every slot, or `enough`, is filled: the search stops there.
     let cap = slots.iter().sum::<usize>().min(n).min(enough);
     let mut placed = 0;
-    for i in 0..n {
-        if placed == cap {
-            break;
-        }
-        if place(i, m, slots, &usable, &mut on, &mut vec![false; m]) {
+    for (j, &k) in slots.iter().enumerate() {
+        for _ in 0..k {
+            if placed == cap || !augment(j, &usable, &mut carrier_of, &mut vec![false; m]) {
+                break;
+            }
             placed += 1;
         }
     }

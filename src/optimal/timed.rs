@@ -326,7 +326,11 @@ mod tests {
         };
         let t = 1.001 * solve(&p, &s).unwrap().time_s;
         let sol = solve_no_earlier(&p, &s, t).unwrap();
-        assert!(sol.cost <= 116.06738740499684 * (1.0 + 1e-9), "{}", sol.cost);
+        assert!(
+            sol.cost <= 116.06738740499684 * (1.0 + 1e-9),
+            "{}",
+            sol.cost
+        );
     }
 
     #[test]

@@ -54,6 +54,32 @@ fn plan_json_matches_the_library() {
 }
 
 #[test]
+fn a_held_plan_says_so_in_its_table_and_json() {
+    // The paper's case held 10 s past its free optimum: the table and the JSON name the held
+    // time and its cost rate, the library's own numbers; a free plan names neither.
+    let (p, s) = common::paper(0.08);
+    let free = optimal::solve(&p, &s).unwrap();
+    let t = free.time_s + 10.0;
+    let held = optimal::timed::solve_no_earlier(&p, &s, t).unwrap();
+    let arg = format!("{t}");
+    let v = json(&plan_paper("m", &["--earliest-capture-time", &arg, "--json"]).stdout);
+    assert!((v["held_capture_time_s"].as_f64().unwrap() - t).abs() < 1e-9 * t);
+    assert!((v["delay_cost_rate"].as_f64().unwrap() - held.delay_cost_rate()).abs() < 1e-9);
+    assert!((v["cost"].as_f64().unwrap() - held.cost).abs() < 1e-9 * held.cost);
+    let table = plan_paper("m", &["--earliest-capture-time", &arg]);
+    let text = String::from_utf8_lossy(&table.stdout);
+    let row = text.lines().find(|l| l.starts_with("held capture time"));
+    assert!(
+        row.is_some_and(|r| r.ends_with(&format!(" {t:.6} s"))),
+        "{text}"
+    );
+    assert!(text.contains("delay cost rate"), "{text}");
+    let free_json = json(&plan_paper("m", &["--json"]).stdout);
+    assert!(free_json.get("held_capture_time_s").is_none());
+    assert!(free_json.get("delay_cost_rate").is_none());
+}
+
+#[test]
 fn plan_table_csv_and_table_one() {
     let out = plan_paper("ft", &[]);
     let text = String::from_utf8_lossy(&out.stdout);

@@ -35,6 +35,12 @@ pub struct PlanOut {
     pub predicted_cost: f64,
     pub optimal_cost: Option<f64>,
     pub optimality_gap: Option<f64>,
+    /// The capture time the plan was held to (`--earliest-capture-time` later than the free
+    /// optimum's), and its cost per second of delay `dJ/dT`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_capture_time_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay_cost_rate: Option<f64>,
     pub warnings: Vec<String>,
     pub trajectory: Vec<SampleOut>,
 }
@@ -59,6 +65,11 @@ impl PlanOut {
             predicted_cost: d.predicted_cost,
             optimal_cost: p.optimal.map(|o| o.cost),
             optimality_gap: p.optimality_gap,
+            held_capture_time_s: p.optimal.and_then(|o| o.held_capture_time_s),
+            delay_cost_rate: p
+                .optimal
+                .filter(|o| o.held_capture_time_s.is_some())
+                .map(|o| o.delay_cost_rate),
             warnings: p.warnings.clone(),
             trajectory: p
                 .trajectory
@@ -112,6 +123,12 @@ impl PlanOut {
             predicted_cost: d.predicted_cost,
             optimal_cost: r.optimal_cost,
             optimality_gap: r.optimality_gap,
+            held_capture_time_s: r.optimal.as_ref().and_then(|o| o.held_capture_time_s),
+            delay_cost_rate: r
+                .optimal
+                .as_ref()
+                .filter(|o| o.held_capture_time_s.is_some())
+                .map(|o| o.delay_cost_rate),
             warnings: r.warnings.clone(),
             trajectory: r
                 .trajectory
@@ -168,6 +185,10 @@ impl PlanOut {
         }
         if let Some(g) = self.optimality_gap {
             rows.push(("optimality gap", format!("{g:.3e}")));
+        }
+        if let (Some(t), Some(h)) = (self.held_capture_time_s, self.delay_cost_rate) {
+            rows.push(("held capture time", format!("{t:.6} s")));
+            rows.push(("delay cost rate", format!("{h:.6} per s")));
         }
         for w in &self.warnings {
             rows.push(("warning", w.clone()));

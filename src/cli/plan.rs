@@ -101,7 +101,7 @@ impl Args {
 
 /// The outcome of one plan: a plan, or a reason it is not one.
 pub(super) enum Outcome {
-    Planned(PlanOut),
+    Planned(Box<PlanOut>),
     Infeasible { cause: String, reason: String },
     Invalid(String),
 }
@@ -113,7 +113,7 @@ pub(super) async fn plan_one(
 ) -> Result<Outcome, Error> {
     match servers {
         None => Ok(match planner::plan(req) {
-            Ok(p) => Outcome::Planned(PlanOut::from_plan(&p, u)),
+            Ok(p) => Outcome::Planned(Box::new(PlanOut::from_plan(&p, u))),
             Err(PlanError::NoIntercept(n)) => Outcome::Infeasible {
                 cause: n.code().into(),
                 reason: n.to_string(),
@@ -132,7 +132,7 @@ pub(super) async fn plan_one(
         }),
         Some(r) => Ok(
             match r.plan(crate::service::convert::plan_request_pb(req)).await {
-                Ok(reply) => Outcome::Planned(PlanOut::from_reply(&reply, u)),
+                Ok(reply) => Outcome::Planned(Box::new(PlanOut::from_reply(&reply, u))),
                 Err(s)
                     if s.code() == tonic::Code::FailedPrecondition
                         || s.code() == tonic::Code::Internal =>

@@ -180,7 +180,10 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
                     return Err(format!("flight check: {:?}", sol.residuals));
                 }
                 own_flight(&p, &s, &sol)?;
+                // The proven lower bound holds under both optima: ours and the reference's
+                // (found without our search, so a bound that only our answers satisfy fails).
                 if !(sol.certificate.lower_bound_cost <= sol.cost
+                    && sol.certificate.lower_bound_cost <= r.cost * (1.0 + 1e-12)
                     && sol.certificate.runner_up_cost.is_none_or(|c| c >= sol.cost))
                 {
                     return Err(format!("certificate {:?}", sol.certificate));

@@ -16,7 +16,7 @@
 use super::family::{Branch, Shape};
 use crate::frames::{wrap_angle, RelativeState};
 use crate::problem::Params;
-use std::f64::consts::{SQRT_2, TAU};
+use std::f64::consts::{FRAC_PI_2, PI, SQRT_2, TAU};
 
 /// `Phi(u) = integral_0^u sqrt(1 - cos v) dv = integral_0^u sqrt(2) |sin(v / 2)| dv`: odd,
 /// increasing, `4 sqrt(2)` a full turn.
@@ -142,6 +142,123 @@ impl CostBound {
     }
 }
 
+/// The least total variation of `Phi(e)` along any heading path that starts at `|e(0)| = u`
+/// (`u` in `[0, pi]`) and meets a capture point in the direction `e = 0`: its lateral
+/// displacement cancels (`integral sin e = 0`, so `e` reaches the side of `0` or `pi` opposite
+/// `e(0)`) and it closes (`integral cos e > 0`, so `|e|` drops below `pi / 2` somewhere). With
+/// `[lo, hi]` the range `e` covers (`e(0) = u > 0` by symmetry), the variation is at least the
+/// span `Phi(hi) - Phi(lo)` plus the way from `u` to the end reached first. Three ways satisfy
+/// both: down through `0` (`Phi(u)`); past `pi` with `|e|` below `pi / 2` before or after
+/// (`Phi(pi) - Phi(min(u, pi / 2))`, plus `min(Phi(pi) - Phi(u), Phi(u) - Phi(pi / 2))` when
+/// `u > pi / 2`); and on round to `3 pi / 2` (`Phi(3 pi / 2) - Phi(u)`). Each way's value is
+/// monotone in `u` on either side of `pi / 2`, which `least_variation_over` uses.
+fn least_variation_over(u_lo: f64, u_hi: f64) -> f64 {
+    // Phi(pi / 2), Phi(pi), Phi(3 pi / 2) in closed form: 2 sqrt 2 (1 - cos(u / 2)).
+    const P_HALF: f64 = 2.0 * SQRT_2 - 2.0;
+    const P_PI: f64 = 2.0 * SQRT_2;
+    const P_3HALF: f64 = 2.0 * SQRT_2 + 2.0;
+    let (p_lo, p_hi) = (phi(u_lo), phi(u_hi));
+    let down = p_lo;
+    let round = P_3HALF - p_hi;
+    let near = if u_lo < FRAC_PI_2 {
+        P_PI - if u_hi < FRAC_PI_2 { p_hi } else { P_HALF }
+    } else {
+        f64::INFINITY
+    };
+    let far = if u_hi >= FRAC_PI_2 {
+        (P_PI - P_HALF) + (P_PI - p_hi).min(if u_lo > FRAC_PI_2 { p_lo } else { P_HALF } - P_HALF)
+    } else {
+        f64::INFINITY
+    };
+    down.min(round).min(near).min(far).max(0.0)
+}
+
+/// Splits of the window of capture times `least_cost` may make: each costs ~0.2 us; over
+/// 20,000 domain cases 8 splits give 94% of what 48 add to the earliest capture time (4: 82%).
+pub const LEAST_COST_PIECES: usize = 8;
+
+/// A proven lower bound on the cost of every path from `s` that meets the carrier (not only an
+/// extremal's), for the certificate and the fleet's pairs not yet planned. For capture at `t`,
+/// `J = |d(t)| / v_u + integral (1 - cos e + k e'^2) dt >= |d(t)| / v_u + 2 sqrt(k) V(e(0))`
+/// (module doc; `V = least_variation_over` at the one point) and `J >= t >= t_lb`. The least of
+/// `max(t, ..)` over `t` lies in `[t_lb, T]`, `T` its value at `t_lb` (beyond, `J >= t > T`);
+/// the window is split where its piece's bound is least (at most `pieces` times), each piece
+/// bounded by its least `|d| / v_u` and the least `V` over the directions `d` takes on it.
+/// Equal to `lower_time_s` when `beta = 0`.
+pub fn least_cost(p: &Params, s: &RelativeState, lower_time_s: f64, pieces: usize) -> f64 {
+    let beta = p.control_weight;
+    let t_lb = lower_time_s;
+    if !(beta > 0.0 && t_lb.is_finite() && t_lb >= 0.0) {
+        return t_lb;
+    }
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    let two_sqrt_k = 2.0 * beta.sqrt() * p.turn_radius_m / vu;
+    // A capture time's point: (t, |d(t)| / v_u, the heading off d(t)); and its bound.
+    let point = |t: f64| {
+        let (x, y) = (s.x_m + vd * t, s.y_m);
+        (t, x.hypot(y) / vu, wrap_angle(s.heading_rad - y.atan2(x)))
+    };
+    let value = |(t, range_time, e): (f64, f64, f64)| {
+        let u = e.abs();
+        t.max(range_time + two_sqrt_k * least_variation_over(u, u))
+    };
+    let closest = if vd > 0.0 { -s.x_m / vd } else { f64::NAN };
+    let on_piece = |(t0, r0, e0): (f64, f64, f64), (t1, r1, e1w): (f64, f64, f64)| {
+        let inside = closest > t0 && closest < t1;
+        // |d(t)| is convex: least at the closest approach, clamped to the piece.
+        let least = if inside { s.y_m.abs() / vu } else { r0.min(r1) };
+        // d(t) runs along a line: its direction turns one way, by less than pi, except through
+        // the UAV's start (y0 = 0), where it has none.
+        let (u_lo, u_hi) = if inside && s.y_m == 0.0 {
+            (0.0, PI)
+        } else {
+            let e1 = e0 + wrap_angle(e1w - e0);
+            let (lo, hi) = (e0.min(e1), e0.max(e1));
+            let holds = |x: f64| lo <= x && x <= hi;
+            let (w0, w1) = (e0.abs(), e1w.abs());
+            (
+                if holds(0.0) || holds(TAU) || holds(-TAU) {
+                    0.0
+                } else {
+                    w0.min(w1)
+                },
+                if holds(PI) || holds(-PI) {
+                    PI
+                } else {
+                    w0.max(w1)
+                },
+            )
+        };
+        t0.max(least + two_sqrt_k * least_variation_over(u_lo, u_hi))
+    };
+    let first = point(t_lb);
+    let top = value(first);
+    if top.is_nan() || top <= t_lb {
+        return t_lb;
+    }
+    // Split the piece of least bound until it is within rounding of a value attained (the
+    // bound of the window is then the relaxation's own least value) or the budget is spent.
+    let last = point(top);
+    let mut open = vec![(on_piece(first, last), first, last)];
+    let mut attained = top;
+    for _ in 0..pieces {
+        let (k, &(v, a, b)) = open
+            .iter()
+            .enumerate()
+            .min_by(|x, y| x.1 .0.total_cmp(&y.1 .0))
+            .expect("non-empty");
+        if v >= attained * (1.0 - 1e-12) {
+            break;
+        }
+        open.swap_remove(k);
+        let mid = point(0.5 * (a.0 + b.0));
+        attained = attained.min(value(mid));
+        open.push((on_piece(a, mid), a, mid));
+        open.push((on_piece(mid, b), mid, b));
+    }
+    open.iter().map(|x| x.0).fold(top, f64::min).max(t_lb)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,6 +297,122 @@ mod tests {
             }
         }
         assert!(checked > 300, "{checked}");
+    }
+
+    /// `least_variation_over` against a search of its own: heading paths of two monotone legs
+    /// `u -> x1 -> x2` over a grid of turning points, kept when the range they cover satisfies
+    /// both constraints (a point with `sin e < 0`, one with `cos e > 0`); their least total
+    /// variation of `Phi` is at least the formula's (it is a lower bound) and within the grid's
+    /// resolution of it (the formula is not loose: the grid steps 0.02 rad, and `|Phi'| <=
+    /// sqrt 2` moves a leg's variation by at most 0.03 per turning point).
+    #[test]
+    fn the_least_variation_is_that_of_the_best_path() {
+        let grid: Vec<f64> = (-350..=350).map(|i| i as f64 * 0.02).collect();
+        let meets = |lo: f64, hi: f64| {
+            // Some point of [lo, hi] in (pi, 2 pi) + 2 pi n, and some in (-pi/2, pi/2) + 2 pi n.
+            let hits = |a: f64, b: f64| {
+                (-3..=3).any(|n| {
+                    let o = TAU * n as f64;
+                    lo < b + o && hi > a + o
+                })
+            };
+            hits(PI, TAU) && hits(-FRAC_PI_2, FRAC_PI_2)
+        };
+        for k in 0..=16 {
+            let u = PI * k as f64 / 16.0;
+            let mut best = f64::INFINITY;
+            for &x1 in &grid {
+                for &x2 in &grid {
+                    let (lo, hi) = (u.min(x1).min(x2), u.max(x1).max(x2));
+                    if meets(lo, hi) {
+                        let tv = (phi(x1) - phi(u)).abs() + (phi(x2) - phi(x1)).abs();
+                        best = best.min(tv);
+                    }
+                }
+            }
+            let m = least_variation_over(u, u);
+            assert!(
+                m <= best + 1e-12,
+                "u {u}: formula {m} above a path's {best}"
+            );
+            assert!(best - m < 0.07, "u {u}: formula {m}, best path {best}");
+        }
+    }
+
+    /// The bound over an interval of `u` is the least of the point bounds in it (sampled).
+    #[test]
+    fn the_least_variation_over_an_interval_is_its_least_point() {
+        let us: Vec<f64> = (0..=200).map(|i| PI * i as f64 / 200.0).collect();
+        for (a, &lo) in us.iter().enumerate().step_by(7) {
+            for &hi in us[a..].iter().step_by(5) {
+                let sampled = us
+                    .iter()
+                    .filter(|&&u| u >= lo && u <= hi)
+                    .map(|&u| least_variation_over(u, u))
+                    .fold(f64::INFINITY, f64::min);
+                let v = least_variation_over(lo, hi);
+                assert!(v <= sampled + 1e-12, "[{lo}, {hi}]: {v} > {sampled}");
+                // Between samples 0.0157 apart the point bound moves by less than 0.03.
+                assert!(sampled - v < 0.03, "[{lo}, {hi}]: {v} << {sampled}");
+            }
+        }
+    }
+
+    /// The whole-problem bound holds under every plan the planner returns (flight-checked
+    /// optima), is never below the earliest capture time, and is not that time alone: facing
+    /// away from the carrier it adds the turn.
+    #[test]
+    fn no_plan_costs_less_than_the_least_cost() {
+        let (mut checked, mut above) = (0, 0);
+        for seed in 0..400 {
+            let (p, s) = domain_case(seed);
+            let Ok(cc) = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+            else {
+                continue;
+            };
+            let Ok(sol) = crate::optimal::solve(&p, &s) else {
+                continue;
+            };
+            let t_lb = cc.time_s.min(sol.time_s);
+            let lower = least_cost(&p, &s, t_lb, LEAST_COST_PIECES);
+            assert!(
+                lower <= sol.cost * (1.0 + 1e-12) && lower >= t_lb,
+                "seed {seed}: bound {lower}, cost {}, t_lb {t_lb}",
+                sol.cost
+            );
+            checked += 1;
+            if lower > t_lb * (1.0 + 1e-3) {
+                above += 1;
+            }
+        }
+        assert!(
+            checked > 250 && above > checked / 4,
+            "{checked} checked, {above} above"
+        );
+    }
+
+    /// Issue 8's first case: facing straight away from a carrier at rest 1000 m off (20 m/s,
+    /// `R_c` 50 m, `beta` 1, so `sqrt(k) = 2.5`). The bound is closed-form there: the range
+    /// time 50 s plus `2 sqrt(k)` times the least variation from `pi`, 2 (round to `pi / 2`),
+    /// so 60 s; the true optimum is 64.642136.
+    #[test]
+    fn facing_away_the_bound_counts_the_turn() {
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 0.0,
+            turn_radius_m: 50.0,
+            control_weight: 1.0,
+            hard_bound: false,
+        };
+        let s = RelativeState {
+            x_m: 1000.0,
+            y_m: 0.0,
+            heading_rad: PI,
+        };
+        let lower = least_cost(&p, &s, 50.0, LEAST_COST_PIECES);
+        assert!((lower - 60.0).abs() < 1e-9, "{lower}");
+        let sol = crate::optimal::solve(&p, &s).unwrap();
+        assert!((sol.cost - 64.642136).abs() < 1e-6 && lower < sol.cost);
     }
 
     #[test]

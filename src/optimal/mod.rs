@@ -47,13 +47,17 @@ fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
     family::net_turn_rad(c.branch.shape, c.endpoint.oscillations, d0, a)
 }
 
+/// The solution of the extremal `c`, its certificate's bound the greater of `least_cost` from
+/// `lower_time_s` (no capture earlier) and `lower_cost` (another proven bound).
 fn from_extremal(
     p: &Params,
     s: &RelativeState,
     c: Converged,
     lower_time_s: f64,
+    lower_cost: f64,
     others: &[f64],
 ) -> ExactSolution {
+    let lower = bound::least_cost(p, s, lower_time_s, bound::LEAST_COST_PIECES).max(lower_cost);
     let mut sol = ExactSolution {
         method: ExactMethod::Extremal,
         time_s: c.endpoint.time_s,
@@ -71,7 +75,7 @@ fn from_extremal(
             hamiltonian: 0.0,
             terminal_control: 0.0,
         },
-        certificate: certificate(p, c.endpoint.cost, lower_time_s, others),
+        certificate: certificate(c.endpoint.cost, lower, others),
         path: Path::Extremal(c),
         turn_rate_radps: p.turn_rate_gain_radps(),
         held_capture_time_s: None,
@@ -186,7 +190,11 @@ fn solve_with(
         });
     };
     let others: Vec<f64> = found_out[1..].iter().map(|c| c.endpoint.cost).collect();
-    checked(p, s, from_extremal(p, s, best, lower_time_s, &others))
+    checked(
+        p,
+        s,
+        from_extremal(p, s, best, lower_time_s, lower_time_s, &others),
+    )
 }
 
 fn pick_minimum_time(
@@ -226,7 +234,7 @@ fn pick_minimum_time(
             hamiltonian: 0.0,
             terminal_control: 0.0,
         },
-        certificate: certificate(p, best.time_s, lower_time_s.min(best.time_s), &others),
+        certificate: certificate(best.time_s, lower_time_s, &others),
         path: Path::MinimumTime(best),
         turn_rate_radps: p.turn_rate_gain_radps(),
         held_capture_time_s: None,

@@ -50,9 +50,10 @@ pub struct Certificate {
     pub extremals_found: usize,
     /// The cost of the second-best of them.
     pub runner_up_cost: Option<f64>,
-    /// No path costs less: the earliest possible capture (the collision course `t_f*`, or under
-    /// the hard bound the minimum time when it was computed), plus `beta` times the Cauchy-Schwarz
-    /// bound on the control the net turn needs.
+    /// No path costs less (`bound::least_cost`): from the earliest possible capture (the
+    /// collision course `t_f*`, or under the hard bound the minimum time when it was computed,
+    /// or a held capture time), the range to the capture point plus the least turn any path
+    /// that reaches it must make, weighted by `2 sqrt(beta) R_c / v_u`.
     pub lower_bound_cost: f64,
     /// `(cost - lower bound) / cost`.
     pub lower_bound_gap: f64,

@@ -80,9 +80,11 @@ pub fn solve_no_earlier(
         };
         for branch in Branch::ALL {
             let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
-            let hopeless = |d0: f64, a: f64, incumbent: f64| {
+            // The least net turn of a cell (`dd0`, `da` its reach; zero at a point) is too dear.
+            let beaten = |d0: f64, a: f64, dd0: f64, da: f64, incumbent: f64| {
                 let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
-                target + k * turn * turn / target > incumbent * (1.0 + 1e-9)
+                let least = (turn - dd0 - a_weight(branch.shape, oscillations) * da).max(0.0);
+                target + k * least * least / target > incumbent * (1.0 + 1e-9)
             };
             let miss_at = |theta_c: f64, zeta: f64| {
                 let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
@@ -90,23 +92,14 @@ pub fn solve_no_earlier(
                 at(d0, u.log_tan_quarter_final_error).map(|e| e.miss_m / r0)
             };
             // Grid points whose cell no held path can make cheaper than the incumbent are not
-            // evaluated (under the hard bound each is a root in M): the net turn moves by at
-            // most |dD0| plus its weight on `a` times |da| across a cell.
-            let a_weight = match branch.shape {
-                Shape::Monotone => 1.0,
-                Shape::STurn => 3.0,
-            } + 4.0 * oscillations as f64;
-            let excluded = |d0: f64, a: f64, dd0: f64, da: f64| {
-                let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
-                let least = (turn - dd0 - a_weight * da).max(0.0);
-                target + k * least * least / target > incumbent * (1.0 + 1e-9)
-            };
+            // evaluated (under the hard bound each is a root in M).
+            let excluded = |d0: f64, a: f64, dd0: f64, da: f64| beaten(d0, a, dd0, da, incumbent);
             let starts = starts_on(s, branch, miss_at, excluded);
             for seed in starts {
                 if past_deadline() {
                     return Err(ExactFailure::DeadlineExceeded);
                 }
-                let hopeless = |d0: f64, a: f64| hopeless(d0, a, incumbent);
+                let hopeless = |d0: f64, a: f64| beaten(d0, a, 0.0, 0.0, incumbent);
                 let c = family::newton_with(s, branch, seed, family::Start::Seed, at, hopeless);
                 if let Some(c) = c {
                     incumbent = incumbent.min(c.endpoint.cost);
@@ -123,9 +116,16 @@ pub fn solve_no_earlier(
         });
     };
     let others: Vec<f64> = found.map(|c| c.endpoint.cost).collect();
-    // No path that captures at T or later costs less than T, nor less than any path at all.
-    let lower = target.max(free.certificate.lower_bound_cost);
-    let mut sol = from_extremal(p, s, best, lower, &others);
+    // No path that captures at T or later costs less than the bound from T, nor less than
+    // the free problem's.
+    let mut sol = from_extremal(
+        p,
+        s,
+        best,
+        target,
+        free.certificate.lower_bound_cost,
+        &others,
+    );
     sol.held_capture_time_s = (best.endpoint.time_s < target * (1.0 + 1e-12)).then_some(target);
     checked(p, s, sol)
 }
@@ -202,6 +202,16 @@ const FOLLOW_MIN_STEP: f64 = 1e-3;
 fn reachable_from(p: &Params, s: &RelativeState, t: f64) -> bool {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     vd < vu || vu * t >= (s.x_m + vd * t).hypot(s.y_m)
+}
+
+/// How far the net turn moves per unit of `a` (`family::net_turn_rad`): across a grid cell it
+/// moves by at most `|dD0|` plus this times `|da|`.
+fn a_weight(shape: Shape, oscillations: u32) -> f64 {
+    let legs = match shape {
+        Shape::Monotone => 1.0,
+        Shape::STurn => 3.0,
+    };
+    legs + 4.0 * oscillations as f64
 }
 
 #[cfg(test)]

@@ -368,16 +368,17 @@ pub fn endpoint_timed_at(
         return None;
     }
     // What depends on `a` alone is computed once: `G(pi)` (in `base`) and `G(D0)` below the
-    // saturation; each `M` then costs at most `G(d_sat)`, and nothing without the hard bound.
+    // saturation; each further `M` costs at most `G(d_sat)`, and nothing without the hard bound
+    // (the first is `base` itself).
     let unsaturated = std::cell::OnceCell::new();
-    let at = |costate: f64| {
-        let family = base.at_costate(p, costate)?;
+    let on = |family: &Family| {
         let q0 = family.pend.cumulative_with(d0, &family.q_pi, |u| {
             *unsaturated.get_or_init(|| base.pend.integrals_to(u))
         });
-        Some(family.finish(p, s, branch, theta_c, d0, &q0))
+        family.finish(p, s, branch, theta_c, d0, &q0)
     };
-    let e1 = at(m1)?;
+    let at = |costate: f64| base.at_costate(p, costate).map(|f| on(&f));
+    let e1 = on(&base);
     let soft = m1 * (e1.time_s / target).powi(2);
     let mut e = at(soft)?;
     if !p.hard_bound || (e.time_s - target).abs() <= 1e-15 * target {

@@ -24,16 +24,18 @@ fn main() {
     } else {
         &[(100, 10, 0.05), (1000, 50, 2.0)]
     };
-    println!("| UAVs x carriers x slots | objective | wall | goal | planning | assignment | sequencing | pairs planned | landed | held | gap |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| UAVs x carriers x slots | objective | wall | goal | validation | planning | assignment | sequencing | pairs planned | landed | held | gap |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &(n, m, goal_s) in sizes {
         for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
             let mut req = random_fleet(11, n, m, objective);
             for c in &mut req.carriers {
                 c.landing_slots = 4;
             }
-            let valid = ValidFleet::new(req).expect("a valid fleet");
+            // The wall includes the validation (every pair's problem in its relative frame).
             let t0 = Instant::now();
+            let valid = ValidFleet::new(req).expect("a valid fleet");
+            let validation = t0.elapsed();
             let plan = fleet::plan_fleet(&valid, threads);
             let wall = t0.elapsed().as_secs_f64();
             let share = |d: std::time::Duration| 100.0 * d.as_secs_f64() / wall;
@@ -43,9 +45,10 @@ fn main() {
                 .filter(|l| l.plan.held_capture_time_s.is_some())
                 .count();
             println!(
-                "| {n} x {m} x 4 | {objective:?} | {:.3} s | {goal_s} s{} | {:.0}% | {:.0}% | {:.0}% | {} of {} | {} | {held} | {:.2e} |",
+                "| {n} x {m} x 4 | {objective:?} | {:.3} s | {goal_s} s{} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {} of {} | {} | {held} | {:.2e} |",
                 wall,
                 if wall <= goal_s { "" } else { " (NOT met)" },
+                share(validation),
                 share(plan.times.planning),
                 share(plan.times.assignment),
                 share(plan.times.sequencing),

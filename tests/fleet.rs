@@ -97,9 +97,10 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
                         .map(|c| c.landing_slots as usize)
                         .collect();
                     // The planner's own rounds: bounds standing in for the pairs not planned.
-                    let mut plans = valid.unplanned();
+                    let bounds: Vec<_> = (0..n).map(|i| valid.bounds_of(i)).collect();
+                    let mut plans = valid.unplanned(&bounds);
                     let got = loop {
-                        let (a, need) = valid.next(&plans);
+                        let (a, need) = valid.next(&bounds, &plans);
                         if need.is_empty() {
                             break a;
                         }

@@ -5,8 +5,9 @@
 //! 1. Planning and assignment, interleaved (`ValidFleet::next`): the assignment to landing slots
 //!    is exact for the relaxation in which every slot costs a UAV its free optimum there
 //!    (`assignment`): the most landings, then the least objective. A pair not planned yet
-//!    stands in with a proven lower bound (the collision course's time: no path captures
-//!    earlier, and `J >= t_f`); the pairs the assignment uses are planned exactly
+//!    stands in with proven lower bounds (the collision course's time: no path captures
+//!    earlier; and its cost, at least the range to the capture point plus the least turn the
+//!    path must make, `optimal::bound::least_cost`); the pairs the assignment uses are planned exactly
 //!    (`optimal::solve`, checked like every plan) and the assignment is made again, until it
 //!    uses planned pairs only. It is then optimal for the relaxation (every other assignment
 //!    costs at least its value on bounds no higher than the truth), having planned a fraction
@@ -22,6 +23,7 @@ pub mod sequencing;
 
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
+use crate::optimal::bound::{least_cost, LEAST_COST_PIECES};
 use crate::optimal::{self, ExactFailure, ExactSolution};
 use crate::problem::{
     check_carrier, check_settings, check_uav, InvalidInput, Problem, Scenario, Violations,
@@ -84,9 +86,20 @@ pub struct ValidFleet {
     request: FleetRequest,
     /// `problems[i][j]`: UAV `i` against carrier `j`.
     problems: Vec<Vec<Problem>>,
-    /// The collision course's time of each pair (no capture is earlier), or why none exists.
-    bounds: Vec<Vec<Result<f64, ExactFailure>>>,
 }
+
+/// What stands in for a pair not planned yet: no path captures earlier than `time_s` (the
+/// collision course) nor costs less than `cost` (`optimal::bound::least_cost`: the range plus
+/// the least turn the path must make).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairBound {
+    pub cost: f64,
+    pub time_s: f64,
+}
+
+/// Every pair's bounds (`bounds[uav][carrier]`, rows from `ValidFleet::bounds_of`), or why no
+/// path captures.
+pub type Bounds = Vec<Vec<Result<PairBound, ExactFailure>>>;
 
 /// What is known of each pair (`plans[uav][carrier]`): its free exact plan, or `None` while
 /// its lower bound (`ValidFleet::bound`) stands in for it.
@@ -154,6 +167,7 @@ pub struct Landing {
 /// Wall time of each stage (the driver's: stage 1 and 3 run in parallel).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StageTimes {
+    /// Stage 1 less its assignments: every pair's bounds, and the plans the rounds need.
     pub planning: Duration,
     pub assignment: Duration,
     pub sequencing: Duration,
@@ -289,29 +303,7 @@ impl ValidFleet {
                     .collect::<Result<Vec<_>, _>>()
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let bounds = problems
-            .iter()
-            .map(|row| {
-                row.iter()
-                    .map(|pr| {
-                        let (p, s) = (&pr.params, &pr.initial);
-                        if s.range_m() == 0.0 {
-                            return Err(ExactFailure::NotConverged {
-                                best_miss_m: f64::MAX,
-                            });
-                        }
-                        collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
-                            .map(|c| c.time_s)
-                            .map_err(ExactFailure::NoIntercept)
-                    })
-                    .collect()
-            })
-            .collect();
-        Ok(Self {
-            request,
-            problems,
-            bounds,
-        })
+        Ok(Self { request, problems })
     }
 
     pub fn request(&self) -> &FleetRequest {
@@ -322,10 +314,32 @@ impl ValidFleet {
         &self.problems[uav][carrier]
     }
 
+    /// Stage 1's start, one UAV's row of `Bounds` (cheap next to a plan, but the fleet has
+    /// many pairs: the edges run the rows in parallel).
+    pub fn bounds_of(&self, uav: usize) -> Vec<Result<PairBound, ExactFailure>> {
+        self.problems[uav]
+            .iter()
+            .map(|pr| {
+                let (p, s) = (&pr.params, &pr.initial);
+                if s.range_m() == 0.0 {
+                    return Err(ExactFailure::NotConverged {
+                        best_miss_m: f64::MAX,
+                    });
+                }
+                collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+                    .map(|c| PairBound {
+                        cost: least_cost(p, s, c.time_s, LEAST_COST_PIECES),
+                        time_s: c.time_s,
+                    })
+                    .map_err(ExactFailure::NoIntercept)
+            })
+            .collect()
+    }
+
     /// Nothing planned yet; a pair with no collision course (or at range 0) is decided at once
     /// (no path captures: its bound's failure is the answer).
-    pub fn unplanned(&self) -> Plans {
-        self.bounds
+    pub fn unplanned(&self, bounds: &Bounds) -> Plans {
+        bounds
             .iter()
             .map(|row| {
                 row.iter()
@@ -346,17 +360,21 @@ impl ValidFleet {
     /// bounded; once there are none, for each UAV it leaves out that has no feasible plan yet,
     /// its pair of least bound (to tell "no slot left" from "reaches no carrier"). Done when
     /// the list is empty.
-    pub fn next(&self, plans: &Plans) -> (assignment::Assignment, Vec<(usize, usize)>) {
+    pub fn next(
+        &self,
+        bounds: &Bounds,
+        plans: &Plans,
+    ) -> (assignment::Assignment, Vec<(usize, usize)>) {
         let pairs: assignment::PairCosts = plans
             .iter()
-            .zip(&self.bounds)
+            .zip(bounds)
             .map(|(row, bounds)| {
                 row.iter()
                     .zip(bounds)
                     .map(|(plan, bound)| match (plan, bound) {
                         (Some(Ok(s)), _) => Some((s.cost, s.time_s)),
                         (Some(Err(_)), _) | (None, Err(_)) => None,
-                        (None, Ok(t)) => Some((*t, *t)),
+                        (None, Ok(b)) => Some((b.cost, b.time_s)),
                     })
                     .collect()
             })
@@ -384,7 +402,7 @@ impl ValidFleet {
                 .filter_map(|i| {
                     (0..plans[i].len())
                         .filter(|&j| plans[i][j].is_none())
-                        .filter_map(|j| self.bounds[i][j].as_ref().ok().map(|&t| (t, j)))
+                        .filter_map(|j| bounds[i][j].as_ref().ok().map(|b| (b.cost, j)))
                         .min_by(|a, b| a.0.total_cmp(&b.0))
                         .map(|(_, j)| (i, j))
                 })
@@ -565,11 +583,12 @@ pub fn parallel_map<T: Send>(n: usize, threads: usize, f: impl Fn(usize) -> T + 
 /// the same stages on its worker pool).
 pub fn plan_fleet(valid: &ValidFleet, threads: usize) -> FleetPlan {
     let t0 = Instant::now();
-    let mut plans = valid.unplanned();
+    let bounds = parallel_map(valid.request.uavs.len(), threads, |i| valid.bounds_of(i));
+    let mut plans = valid.unplanned(&bounds);
     let mut assignment_time = Duration::ZERO;
     let assigned = loop {
         let ta = Instant::now();
-        let (assigned, need) = valid.next(&plans);
+        let (assigned, need) = valid.next(&bounds, &plans);
         assignment_time += ta.elapsed();
         if need.is_empty() {
             break assigned;

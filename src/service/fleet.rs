@@ -123,13 +123,22 @@ pub async fn plan_on_pool(
 ) -> Result<FleetPlan, PoolError> {
     let valid = Arc::new(valid);
     let t0 = Instant::now();
-    let mut plans = valid.unplanned();
+    let v = valid.clone();
+    let bounds = on_pool(
+        pool,
+        deadline,
+        valid.request().uavs.len(),
+        Arc::new(move |i| v.bounds_of(i)),
+    )
+    .await?;
+    let bounds = Arc::new(bounds);
+    let mut plans = valid.unplanned(&bounds);
     let mut assignment = std::time::Duration::ZERO;
     let assigned = loop {
-        let (v, known) = (valid.clone(), Arc::new(plans.clone()));
+        let (v, b, known) = (valid.clone(), bounds.clone(), Arc::new(plans.clone()));
         let ta = Instant::now();
         let (assigned, need) = pool
-            .run(Lane::Solve, deadline, move || v.next(&known))
+            .run(Lane::Solve, deadline, move || v.next(&b, &known))
             .await?;
         assignment += ta.elapsed();
         if need.is_empty() {

@@ -47,17 +47,14 @@ fn sweep_rad(s: &RelativeState, c: &Converged) -> f64 {
     family::net_turn_rad(c.branch.shape, c.endpoint.oscillations, d0, a)
 }
 
-/// The solution of the extremal `c`, its certificate's bound the greater of `least_cost` from
-/// `lower_time_s` (no capture earlier) and `lower_cost` (another proven bound).
+/// The solution of the extremal `c`, `lower_cost` its certificate's proven bound.
 fn from_extremal(
     p: &Params,
     s: &RelativeState,
     c: Converged,
-    lower_time_s: f64,
     lower_cost: f64,
     others: &[f64],
 ) -> ExactSolution {
-    let lower = bound::least_cost(p, s, lower_time_s, bound::LEAST_COST_PIECES).max(lower_cost);
     let mut sol = ExactSolution {
         method: ExactMethod::Extremal,
         time_s: c.endpoint.time_s,
@@ -75,7 +72,7 @@ fn from_extremal(
             hamiltonian: 0.0,
             terminal_control: 0.0,
         },
-        certificate: certificate(c.endpoint.cost, lower, others),
+        certificate: certificate(c.endpoint.cost, lower_cost, others),
         path: Path::Extremal(c),
         turn_rate_radps: p.turn_rate_gain_radps(),
         held_capture_time_s: None,
@@ -190,11 +187,13 @@ fn solve_with(
         });
     };
     let others: Vec<f64> = found_out[1..].iter().map(|c| c.endpoint.cost).collect();
-    checked(
-        p,
-        s,
-        from_extremal(p, s, best, lower_time_s, lower_time_s, &others),
-    )
+    // A following solve (the optimal-feedback law, whose commands carry no certificate) skips
+    // the cost bound: about 2 us of a warm step.
+    let lower_cost = match warm {
+        Some(_) => lower_time_s,
+        None => bound::least_cost(p, s, lower_time_s, bound::LEAST_COST_PIECES),
+    };
+    checked(p, s, from_extremal(p, s, best, lower_cost, &others))
 }
 
 fn pick_minimum_time(

@@ -53,7 +53,8 @@ pub struct Certificate {
     /// No path costs less (`bound::least_cost`): from the earliest possible capture (the
     /// collision course `t_f*`, or under the hard bound the minimum time when it was computed,
     /// or a held capture time), the range to the capture point plus the least turn any path
-    /// that reaches it must make, weighted by `2 sqrt(beta) R_c / v_u`.
+    /// that reaches it must make, weighted by `2 sqrt(beta) R_c / v_u`. A following solve
+    /// (`resolve`, `follow_only`: the optimal-feedback law) reports the earliest capture alone.
     pub lower_bound_cost: f64,
     /// `(cost - lower bound) / cost`.
     pub lower_bound_gap: f64,

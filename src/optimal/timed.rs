@@ -12,6 +12,7 @@
 //!
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
+use super::bound::{least_cost, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{same_extremal, starts_on};
 use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
@@ -118,14 +119,8 @@ pub fn solve_no_earlier(
     let others: Vec<f64> = found.map(|c| c.endpoint.cost).collect();
     // No path that captures at T or later costs less than the bound from T, nor less than
     // the free problem's.
-    let mut sol = from_extremal(
-        p,
-        s,
-        best,
-        target,
-        free.certificate.lower_bound_cost,
-        &others,
-    );
+    let lower = least_cost(p, s, target, LEAST_COST_PIECES).max(free.certificate.lower_bound_cost);
+    let mut sol = from_extremal(p, s, best, lower, &others);
     sol.held_capture_time_s = (best.endpoint.time_s < target * (1.0 + 1e-12)).then_some(target);
     checked(p, s, sol)
 }

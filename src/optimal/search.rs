@@ -79,11 +79,27 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
         }
         ends[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
     };
+    // The misses' squared norms, once (NaN where no extremal exists).
+    let mut norm2 = [[f64::NAN; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+    for (row, ends) in norm2.iter_mut().zip(ends) {
+        for (n, e) in row.iter_mut().zip(ends) {
+            if let Some(r) = e {
+                *n = r.norm_squared();
+            }
+        }
+    }
+    let norm2_at = |i: i64, j: i64| -> f64 {
+        if !(0..nz as i64).contains(&j) {
+            return f64::NAN;
+        }
+        norm2[i.rem_euclid(SEED_HEADINGS as i64) as usize][j as usize]
+    };
     let mut predicted = vec![];
     let mut minima = vec![];
     for i in 0..SEED_HEADINGS as i64 {
         for j in 0..nz as i64 {
             let Some(r) = at(i, j) else { continue };
+            let m2 = norm2[i as usize][j as usize];
             // The derivative along each grid direction in index units: central where both
             // neighbours exist, one-sided otherwise.
             let diff = |lo: Option<Vector2<f64>>, hi: Option<Vector2<f64>>| match (lo, hi) {
@@ -96,20 +112,29 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
                 diff(at(i - 1, j), at(i + 1, j)),
                 diff(at(i, j - 1), at(i, j + 1)),
             ) {
-                if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
-                    let reach = step.amax();
-                    if reach <= CELL_REACH {
-                        predicted.push((reach, i as f64 + step.x, (j as f64 + step.y).max(0.0)));
+                // The step's largest component is at least |r| / (sqrt 2 |J|_F): a point whose
+                // miss is far beyond that of a cell needs no solve (with a margin for rounding).
+                let far =
+                    m2 > 2.05 * CELL_REACH * CELL_REACH * (di.norm_squared() + dj.norm_squared());
+                if !far {
+                    if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
+                        let reach = step.amax();
+                        if reach <= CELL_REACH {
+                            predicted.push((
+                                reach,
+                                i as f64 + step.x,
+                                (j as f64 + step.y).max(0.0),
+                            ));
+                        }
                     }
                 }
             }
-            let m = r.norm();
             let lower = (-1i64..=1)
                 .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
                 .filter(|&d| d != (0, 0))
-                .any(|(di, dj)| at(i + di, j + dj).is_some_and(|n| n.norm() < m));
+                .any(|(di, dj)| norm2_at(i + di, j + dj) < m2);
             if !lower {
-                minima.push((m, i as f64, j as f64));
+                minima.push((m2.sqrt(), i as f64, j as f64));
             }
         }
     }

@@ -23,7 +23,7 @@ pub mod sequencing;
 
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
-use crate::optimal::bound::{least_cost, LEAST_COST_PIECES};
+use crate::optimal::bound::{earliest_capture_s, least_cost, LEAST_COST_PIECES};
 use crate::optimal::{self, ExactFailure, ExactSolution};
 use crate::problem::{
     check_carrier, check_settings, check_uav, InvalidInput, Problem, Scenario, Violations,
@@ -89,8 +89,9 @@ pub struct ValidFleet {
 }
 
 /// What stands in for a pair not planned yet: no path captures earlier than `time_s` (the
-/// collision course) nor costs less than `cost` (`optimal::bound::least_cost`: the range plus
-/// the least turn the path must make).
+/// collision course's, or under the hard bound `optimal::bound::earliest_capture_s`: the range
+/// plus the least turn at full rate) nor costs less than `cost` (`optimal::bound::least_cost`:
+/// the range plus the least turn the path must make).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairBound {
     pub cost: f64,
@@ -327,9 +328,12 @@ impl ValidFleet {
                     });
                 }
                 collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
-                    .map(|c| PairBound {
-                        cost: least_cost(p, s, c.time_s, LEAST_COST_PIECES),
-                        time_s: c.time_s,
+                    .map(|c| {
+                        let time_s = earliest_capture_s(p, s, c.time_s, LEAST_COST_PIECES);
+                        PairBound {
+                            cost: least_cost(p, s, time_s, LEAST_COST_PIECES),
+                            time_s,
+                        }
                     })
                     .map_err(ExactFailure::NoIntercept)
             })

@@ -142,45 +142,129 @@ impl CostBound {
     }
 }
 
-/// The least total variation of `Phi(e)` along any heading path that starts at `|e(0)| = u`
-/// (`u` in `[0, pi]`) and meets a capture point in the direction `e = 0`: its lateral
-/// displacement cancels (`integral sin e = 0`, so `e` reaches the side of `0` or `pi` opposite
-/// `e(0)`) and it closes (`integral cos e > 0`, so `|e|` drops below `pi / 2` somewhere). With
-/// `[lo, hi]` the range `e` covers (`e(0) = u > 0` by symmetry), the variation is at least the
-/// span `Phi(hi) - Phi(lo)` plus the way from `u` to the end reached first. Three ways satisfy
-/// both: down through `0` (`Phi(u)`); past `pi` with `|e|` below `pi / 2` before or after
-/// (`Phi(pi) - Phi(min(u, pi / 2))`, plus `min(Phi(pi) - Phi(u), Phi(u) - Phi(pi / 2))` when
-/// `u > pi / 2`); and on round to `3 pi / 2` (`Phi(3 pi / 2) - Phi(u)`). Each way's value is
-/// monotone in `u` on either side of `pi / 2`, which `least_variation_over` uses.
-fn least_variation_over(u_lo: f64, u_hi: f64) -> f64 {
-    // Phi(pi / 2), Phi(pi), Phi(3 pi / 2) in closed form: 2 sqrt 2 (1 - cos(u / 2)).
-    const P_HALF: f64 = 2.0 * SQRT_2 - 2.0;
-    const P_PI: f64 = 2.0 * SQRT_2;
-    const P_3HALF: f64 = 2.0 * SQRT_2 + 2.0;
-    let (p_lo, p_hi) = (phi(u_lo), phi(u_hi));
-    let down = p_lo;
-    let round = P_3HALF - p_hi;
+/// The least total variation of `F(e)` (`F` odd and increasing: `Phi`, or `Psi` below) along
+/// any heading path that starts at `|e(0)| = u` (`u` in `[0, pi]`) and meets a capture point in
+/// the direction `e = 0`: its lateral displacement cancels (`integral sin e = 0`, so `e` reaches
+/// the side of `0` or `pi` opposite `e(0)`) and it closes (`integral cos e > 0`, so `|e|` drops
+/// below `pi / 2` somewhere). With `[lo, hi]` the range `e` covers (`e(0) = u > 0` by symmetry),
+/// the variation is at least the span `F(hi) - F(lo)` plus the way from `u` to the end reached
+/// first. Three ways satisfy both: down through `0` (`F(u)`); past `pi` with `|e|` below
+/// `pi / 2` before or after (`F(pi) - F(min(u, pi / 2))`, plus `min(F(pi) - F(u), F(u) -
+/// F(pi / 2))` when `u > pi / 2`); and on round to `3 pi / 2` (`F(3 pi / 2) - F(u)`). Each way's
+/// value is monotone in `u` on either side of `pi / 2`, so over `u` in `[u_lo, u_hi]` the least
+/// is at the ends (or `pi / 2`). `at` is `[F(pi / 2), F(pi), F(3 pi / 2)]`.
+fn least_variation_over(u_lo: f64, u_hi: f64, f: impl Fn(f64) -> f64, at: [f64; 3]) -> f64 {
+    let [f_half, f_pi, f_3half] = at;
+    let (f_lo, f_hi) = (f(u_lo), f(u_hi));
+    let down = f_lo;
+    let round = f_3half - f_hi;
     let near = if u_lo < FRAC_PI_2 {
-        P_PI - if u_hi < FRAC_PI_2 { p_hi } else { P_HALF }
+        f_pi - if u_hi < FRAC_PI_2 { f_hi } else { f_half }
     } else {
         f64::INFINITY
     };
     let far = if u_hi >= FRAC_PI_2 {
-        (P_PI - P_HALF) + (P_PI - p_hi).min(if u_lo > FRAC_PI_2 { p_lo } else { P_HALF } - P_HALF)
+        (f_pi - f_half) + (f_pi - f_hi).min(if u_lo > FRAC_PI_2 { f_lo } else { f_half } - f_half)
     } else {
         f64::INFINITY
     };
     down.min(round).min(near).min(far).max(0.0)
 }
 
-/// Splits of the window of capture times `least_cost` may make: each costs ~0.2 us; over
-/// 20,000 domain cases 8 splits give 94% of what 48 add to the earliest capture time (4: 82%).
+/// `least_variation_over` of `Phi` (`Phi(pi / 2), Phi(pi), Phi(3 pi / 2)` in closed form,
+/// `2 sqrt 2 (1 - cos(u / 2))`): the cost bound's.
+fn least_phi_variation(u_lo: f64, u_hi: f64) -> f64 {
+    let at = [2.0 * SQRT_2 - 2.0, 2.0 * SQRT_2, 2.0 * SQRT_2 + 2.0];
+    least_variation_over(u_lo, u_hi, phi, at)
+}
+
+/// `least_variation_over` of `Psi(u) = integral_0^u (1 - cos v) dv = u - sin u`: the time
+/// bound's under the hard bound.
+fn least_psi_variation(u_lo: f64, u_hi: f64) -> f64 {
+    let at = [FRAC_PI_2 - 1.0, PI, 1.5 * PI + 1.0];
+    least_variation_over(u_lo, u_hi, |u| u - u.sin(), at)
+}
+
+/// A capture time `t` seen from the start: `|d(t)| / v_u` and the initial heading off `d(t)`.
+#[derive(Debug, Clone, Copy)]
+struct Capture {
+    t_s: f64,
+    range_time_s: f64,
+    error_rad: f64,
+}
+
+/// The capture points `d(t) = (x0 + v_d t, y0)` of a window of capture times, for the whole
+/// problem's bounds (`least_cost`, `earliest_capture_s`).
+struct Window<'a> {
+    s: &'a RelativeState,
+    vu: f64,
+    vd: f64,
+    closest_s: f64,
+}
+
+impl<'a> Window<'a> {
+    fn new(p: &Params, s: &'a RelativeState) -> Self {
+        let vd = p.carrier_speed_mps;
+        Self {
+            s,
+            vu: p.uav_speed_mps,
+            vd,
+            closest_s: if vd > 0.0 { -s.x_m / vd } else { f64::NAN },
+        }
+    }
+
+    fn at(&self, t: f64) -> Capture {
+        let (x, y) = (self.s.x_m + self.vd * t, self.s.y_m);
+        Capture {
+            t_s: t,
+            range_time_s: x.hypot(y) / self.vu,
+            error_rad: wrap_angle(self.s.heading_rad - y.atan2(x)),
+        }
+    }
+
+    /// Over the capture times between `a` and `b`: the least `|d| / v_u` and the range of
+    /// `|e(0)|`.
+    fn between(&self, a: &Capture, b: &Capture) -> (f64, f64, f64) {
+        let inside = self.closest_s > a.t_s && self.closest_s < b.t_s;
+        // |d(t)| is convex: least at the closest approach, clamped to the piece.
+        let least = if inside {
+            self.s.y_m.abs() / self.vu
+        } else {
+            a.range_time_s.min(b.range_time_s)
+        };
+        // d(t) runs along a line: its direction turns one way, by less than pi, except through
+        // the UAV's start (y0 = 0), where it has none.
+        if inside && self.s.y_m == 0.0 {
+            return (least, 0.0, PI);
+        }
+        let (e0, e1w) = (a.error_rad, b.error_rad);
+        let e1 = e0 + wrap_angle(e1w - e0);
+        let (lo, hi) = (e0.min(e1), e0.max(e1));
+        let holds = |x: f64| lo <= x && x <= hi;
+        let (w0, w1) = (e0.abs(), e1w.abs());
+        let u_lo = if holds(0.0) || holds(TAU) || holds(-TAU) {
+            0.0
+        } else {
+            w0.min(w1)
+        };
+        let u_hi = if holds(PI) || holds(-PI) {
+            PI
+        } else {
+            w0.max(w1)
+        };
+        (least, u_lo, u_hi)
+    }
+}
+
+/// Splits of the window of capture times `least_cost` (and `earliest_capture_s`) may make: each
+/// costs ~0.2 us; over 20,000 domain cases 8 splits give 94% of what 48 add to the earliest
+/// capture time (4: 82%).
 pub const LEAST_COST_PIECES: usize = 8;
 
 /// A proven lower bound on the cost of every path from `s` that meets the carrier (not only an
 /// extremal's), for the certificate and the fleet's pairs not yet planned. For capture at `t`,
 /// `J = |d(t)| / v_u + integral (1 - cos e + k e'^2) dt >= |d(t)| / v_u + 2 sqrt(k) V(e(0))`
-/// (module doc; `V = least_variation_over` at the one point) and `J >= t >= t_lb`. The least of
+/// (module doc; `V = least_phi_variation` at the one point) and `J >= t >= t_lb`. The least of
 /// `max(t, ..)` over `t` lies in `[t_lb, T]`, `T` its value at `t_lb` (beyond, `J >= t > T`);
 /// the window is split where its piece's bound is least (at most `pieces` times), each piece
 /// bounded by its least `|d| / v_u` and the least `V` over the directions `d` takes on it.
@@ -191,55 +275,27 @@ pub fn least_cost(p: &Params, s: &RelativeState, lower_time_s: f64, pieces: usiz
     if !(beta > 0.0 && t_lb.is_finite() && t_lb >= 0.0) {
         return t_lb;
     }
-    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
-    let two_sqrt_k = 2.0 * beta.sqrt() * p.turn_radius_m / vu;
-    // A capture time's point: (t, |d(t)| / v_u, the heading off d(t)); and its bound.
-    let point = |t: f64| {
-        let (x, y) = (s.x_m + vd * t, s.y_m);
-        (t, x.hypot(y) / vu, wrap_angle(s.heading_rad - y.atan2(x)))
+    let w = Window::new(p, s);
+    let two_sqrt_k = 2.0 * beta.sqrt() * p.turn_radius_m / p.uav_speed_mps;
+    let value = |c: &Capture| {
+        let u = c.error_rad.abs();
+        c.t_s
+            .max(c.range_time_s + two_sqrt_k * least_phi_variation(u, u))
     };
-    let value = |(t, range_time, e): (f64, f64, f64)| {
-        let u = e.abs();
-        t.max(range_time + two_sqrt_k * least_variation_over(u, u))
+    let on_piece = |a: &Capture, b: &Capture| {
+        let (least, u_lo, u_hi) = w.between(a, b);
+        a.t_s
+            .max(least + two_sqrt_k * least_phi_variation(u_lo, u_hi))
     };
-    let closest = if vd > 0.0 { -s.x_m / vd } else { f64::NAN };
-    let on_piece = |(t0, r0, e0): (f64, f64, f64), (t1, r1, e1w): (f64, f64, f64)| {
-        let inside = closest > t0 && closest < t1;
-        // |d(t)| is convex: least at the closest approach, clamped to the piece.
-        let least = if inside { s.y_m.abs() / vu } else { r0.min(r1) };
-        // d(t) runs along a line: its direction turns one way, by less than pi, except through
-        // the UAV's start (y0 = 0), where it has none.
-        let (u_lo, u_hi) = if inside && s.y_m == 0.0 {
-            (0.0, PI)
-        } else {
-            let e1 = e0 + wrap_angle(e1w - e0);
-            let (lo, hi) = (e0.min(e1), e0.max(e1));
-            let holds = |x: f64| lo <= x && x <= hi;
-            let (w0, w1) = (e0.abs(), e1w.abs());
-            (
-                if holds(0.0) || holds(TAU) || holds(-TAU) {
-                    0.0
-                } else {
-                    w0.min(w1)
-                },
-                if holds(PI) || holds(-PI) {
-                    PI
-                } else {
-                    w0.max(w1)
-                },
-            )
-        };
-        t0.max(least + two_sqrt_k * least_variation_over(u_lo, u_hi))
-    };
-    let first = point(t_lb);
-    let top = value(first);
+    let first = w.at(t_lb);
+    let top = value(&first);
     if top.is_nan() || top <= t_lb {
         return t_lb;
     }
     // Split the piece of least bound until it is within rounding of a value attained (the
     // bound of the window is then the relaxation's own least value) or the budget is spent.
-    let last = point(top);
-    let mut open = vec![(on_piece(first, last), first, last)];
+    let last = w.at(top);
+    let mut open = vec![(on_piece(&first, &last), first, last)];
     let mut attained = top;
     for _ in 0..pieces {
         let (k, &(v, a, b)) = open
@@ -251,12 +307,58 @@ pub fn least_cost(p: &Params, s: &RelativeState, lower_time_s: f64, pieces: usiz
             break;
         }
         open.swap_remove(k);
-        let mid = point(0.5 * (a.0 + b.0));
-        attained = attained.min(value(mid));
-        open.push((on_piece(a, mid), a, mid));
-        open.push((on_piece(mid, b), mid, b));
+        let mid = w.at(0.5 * (a.t_s + b.t_s));
+        attained = attained.min(value(&mid));
+        open.push((on_piece(&a, &mid), a, mid));
+        open.push((on_piece(&mid, &b), mid, b));
     }
     open.iter().map(|x| x.0).fold(top, f64::min).max(t_lb)
+}
+
+/// A proven lower bound on the capture time of every path under the hard bound
+/// (`|theta'| <= v_u / R_c`), from `t_cc` (the collision course's: no capture earlier). For
+/// capture at `t`, `t = |d(t)| / v_u + integral (1 - cos e) dt`, and `|e'| R_c / v_u <= 1`
+/// makes the integral at least `R_c / v_u` times the variation of `Psi(e)`, `Psi' = 1 - cos e`:
+/// at least `least_psi_variation` of `|e(0)|`. So no capture happens in a piece of capture
+/// times whose end is below its least `|d| / v_u + (R_c / v_u) V`; the pieces are examined
+/// earliest first, split where one admits a capture (at most `pieces` examined), and the
+/// answer is where the first that admits one may start. `t_cc` without the hard bound.
+pub fn earliest_capture_s(p: &Params, s: &RelativeState, t_cc: f64, pieces: usize) -> f64 {
+    if !(p.hard_bound && t_cc.is_finite() && t_cc >= 0.0) {
+        return t_cc;
+    }
+    let w = Window::new(p, s);
+    let turn_s = p.turn_radius_m / p.uav_speed_mps;
+    let earliest_in = |a: &Capture, b: &Capture| {
+        let (least, u_lo, u_hi) = w.between(a, b);
+        least + turn_s * least_psi_variation(u_lo, u_hi)
+    };
+    // Pieces to examine, the earliest last; a window of a few turn times at a time.
+    let mut width = 4.0 * turn_s;
+    let mut start = w.at(t_cc);
+    let mut open: Vec<(Capture, Capture)> = vec![];
+    for examined in 0..pieces.max(1) {
+        let (a, b) = open.pop().unwrap_or_else(|| {
+            let end = w.at(start.t_s + width);
+            width *= 2.0;
+            (start, end)
+        });
+        let earliest = earliest_in(&a, &b);
+        if earliest > b.t_s {
+            // No capture up to b.
+            start = b;
+            continue;
+        }
+        // A capture at `a` itself is not excluded: no split can raise the bound.
+        if examined + 1 == pieces.max(1) || earliest_in(&a, &a) <= a.t_s {
+            return a.t_s.max(earliest);
+        }
+        let mid = w.at(0.5 * (a.t_s + b.t_s));
+        open.push((mid, b));
+        open.push((a, mid));
+    }
+    // The budget went on pieces with no capture: none before the last one's end.
+    start.t_s.max(t_cc)
 }
 
 #[cfg(test)]
@@ -330,7 +432,7 @@ mod tests {
                     }
                 }
             }
-            let m = least_variation_over(u, u);
+            let m = least_phi_variation(u, u);
             assert!(
                 m <= best + 1e-12,
                 "u {u}: formula {m} above a path's {best}"
@@ -348,9 +450,9 @@ mod tests {
                 let sampled = us
                     .iter()
                     .filter(|&&u| u >= lo && u <= hi)
-                    .map(|&u| least_variation_over(u, u))
+                    .map(|&u| least_phi_variation(u, u))
                     .fold(f64::INFINITY, f64::min);
-                let v = least_variation_over(lo, hi);
+                let v = least_phi_variation(lo, hi);
                 assert!(v <= sampled + 1e-12, "[{lo}, {hi}]: {v} > {sampled}");
                 // Between samples 0.0157 apart the point bound moves by less than 0.03.
                 assert!(sampled - v < 0.03, "[{lo}, {hi}]: {v} << {sampled}");
@@ -413,6 +515,77 @@ mod tests {
         assert!((lower - 60.0).abs() < 1e-9, "{lower}");
         let sol = crate::optimal::solve(&p, &s).unwrap();
         assert!((sol.cost - 64.642136).abs() < 1e-6 && lower < sol.cost);
+    }
+
+    /// The hard bound's earliest capture is a lower bound on every plan's capture time; against
+    /// the minimum-time problem's own optimum (`beta = 0`: the CS / CC paths in closed form, not
+    /// this bound) it is at most that time and adds to the collision course's a good part of
+    /// the turn the UAV must make.
+    #[test]
+    fn no_plan_captures_before_the_earliest_capture() {
+        let (mut checked, mut min_time, mut gained) = (0, 0, 0.0);
+        for seed in 0..600 {
+            let (p, s) = domain_case(seed);
+            if !p.hard_bound {
+                continue;
+            }
+            let Ok(cc) = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+            else {
+                continue;
+            };
+            let Ok(sol) = crate::optimal::solve(&p, &s) else {
+                continue;
+            };
+            let t = earliest_capture_s(&p, &s, cc.time_s, LEAST_COST_PIECES);
+            assert!(
+                t >= cc.time_s && t <= sol.time_s * (1.0 + 1e-12),
+                "seed {seed}: earliest {t}, plan's {}, collision course {}",
+                sol.time_s,
+                cc.time_s
+            );
+            checked += 1;
+            if p.control_weight == 0.0 && sol.time_s > cc.time_s * (1.0 + 1e-9) {
+                min_time += 1;
+                gained += (t - cc.time_s) / (sol.time_s - cc.time_s);
+            }
+        }
+        let share = gained / min_time as f64;
+        assert!(
+            checked > 200 && min_time > 20,
+            "{checked} checked, {min_time} minimum-time"
+        );
+        assert!(
+            share > 0.3,
+            "the bound covers {share:.2} of the turn's time on average"
+        );
+    }
+
+    /// Facing straight away from a carrier at rest far off, the minimum time turns through `pi`
+    /// (`pi R_c / v_u`) and flies back; the bound adds `(R_c / v_u) (pi / 2 + 1)` to the range
+    /// time (the least variation of `Psi` from `pi`: round to `pi / 2`).
+    #[test]
+    fn facing_away_the_earliest_capture_counts_the_turn() {
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 0.0,
+            turn_radius_m: 50.0,
+            control_weight: 0.0,
+            hard_bound: true,
+        };
+        let s = RelativeState {
+            x_m: 1000.0,
+            y_m: 0.0,
+            heading_rad: PI,
+        };
+        let t = earliest_capture_s(&p, &s, 50.0, LEAST_COST_PIECES);
+        let want = 50.0 + 2.5 * (FRAC_PI_2 + 1.0);
+        assert!((t - want).abs() < 1e-9 * want, "{t} vs {want}");
+        let sol = crate::optimal::solve(&p, &s).unwrap();
+        assert!(
+            t < sol.time_s && sol.time_s < 50.0 + 2.5 * PI + 1.0,
+            "{}",
+            sol.time_s
+        );
     }
 
     #[test]

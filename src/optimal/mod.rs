@@ -188,10 +188,14 @@ fn solve_with(
     };
     let others: Vec<f64> = found_out[1..].iter().map(|c| c.endpoint.cost).collect();
     // A following solve (the optimal-feedback law, whose commands carry no certificate) skips
-    // the cost bound: about 2 us of a warm step.
+    // the whole problem's bounds: about 2-4 us of a warm step.
     let lower_cost = match warm {
         Some(_) => lower_time_s,
-        None => bound::least_cost(p, s, lower_time_s, bound::LEAST_COST_PIECES),
+        None => {
+            let pieces = bound::LEAST_COST_PIECES;
+            let t_lb = lower_time_s.max(bound::earliest_capture_s(p, s, outer.time_s, pieces));
+            bound::least_cost(p, s, t_lb, pieces)
+        }
     };
     checked(p, s, from_extremal(p, s, best, lower_cost, &others))
 }

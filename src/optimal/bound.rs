@@ -48,6 +48,8 @@ pub struct CostBound {
 /// Pieces of the window: `phi` sweeps less than `pi` on it (a line seen from a point), so
 /// a few pieces keep the Lipschitz term small.
 const PIECES: usize = 4;
+/// Legs an extremal's bound follows: an S-turn's two and two oscillations' four swings.
+const MAX_LEGS: usize = 6;
 
 impl CostBound {
     pub fn new(p: &Params, s: &RelativeState, lower_time_s: f64, incumbent: f64) -> Option<Self> {
@@ -94,15 +96,56 @@ impl CostBound {
         })
     }
 
+    /// The bound for paths that capture at `t` exactly (a held capture time): one piece, the
+    /// direction of `d(t)` known (none when `d(t) = 0`).
+    pub fn at_time(p: &Params, s: &RelativeState, t: f64) -> Option<Self> {
+        let beta = p.control_weight;
+        if !(t.is_finite() && t >= 0.0 && beta > 0.0) {
+            return None;
+        }
+        let (x, y) = (s.x_m + p.carrier_speed_mps * t, s.y_m);
+        let vu = p.uav_speed_mps;
+        Some(Self {
+            pieces: vec![Piece {
+                least_range_time_s: x.hypot(y) / vu,
+                phi_mid_rad: y.atan2(x),
+                phi_half_rad: if x == 0.0 && y == 0.0 { TAU } else { 0.0 },
+            }],
+            two_sqrt_k: 2.0 * beta.sqrt() * p.turn_radius_m / vu,
+            heading_rad: s.heading_rad,
+            incumbent: f64::INFINITY,
+        })
+    }
+
     /// The heading changes of the extremal `(D0, a)` of `branch`, leg by leg (`D0` the initial
     /// heading error, mirrored for Left, in `[0, 2 pi)`: Newton's own variable, exact where
     /// `theta_c` cannot resolve it).
-    fn legs(&self, branch: Branch, d0: f64, a: f64) -> ([f64; 2], usize) {
+    /// After them, each full oscillation (a held capture time, `family::Timed`) swings from `a`
+    /// to `2 pi - a` and back; past `MAX_LEGS` legs the rest are left out (the variation of a
+    /// prefix of the path is a bound on the whole's too).
+    fn legs(&self, branch: Branch, oscillations: u32, d0: f64, a: f64) -> ([f64; MAX_LEGS], usize) {
         let m = -branch.sense.sign();
-        match branch.shape {
-            Shape::Monotone => ([-m * (d0 - a), 0.0], 1),
-            Shape::STurn => ([m * (TAU - a - d0), -m * (TAU - 2.0 * a)], 2),
+        let mut legs = [0.0; MAX_LEGS];
+        let mut n = match branch.shape {
+            Shape::Monotone => {
+                legs[0] = -m * (d0 - a);
+                1
+            }
+            Shape::STurn => {
+                legs[0] = m * (TAU - a - d0);
+                legs[1] = -m * (TAU - 2.0 * a);
+                2
+            }
+        };
+        for _ in 0..oscillations {
+            for sign in [1.0, -1.0] {
+                if n < MAX_LEGS {
+                    legs[n] = sign * m * (TAU - 2.0 * a);
+                    n += 1;
+                }
+            }
         }
+        (legs, n)
     }
 
     /// The bound on one piece of the window.
@@ -124,8 +167,8 @@ impl CostBound {
     /// A lower bound on the cost of any extremal of `branch` at `(D0, a)` that meets the
     /// carrier by `incumbent`, less `slack_rad` of heading movement of each leg's ends (for a
     /// grid cell around the point).
-    pub fn lower(&self, branch: Branch, d0: f64, a: f64, slack_rad: f64) -> f64 {
-        let (turns, n) = self.legs(branch, d0, a);
+    pub fn lower(&self, branch: Branch, oscillations: u32, d0: f64, a: f64, slack_rad: f64) -> f64 {
+        let (turns, n) = self.legs(branch, oscillations, d0, a);
         self.pieces
             .iter()
             .map(|pc| self.on_piece(pc, &turns[..n], slack_rad))
@@ -134,8 +177,17 @@ impl CostBound {
 
     /// `lower(..) > level`, stopping at the first piece that does not exceed it (the search
     /// asks at every Newton iterate, and most iterates are not excluded).
-    pub fn excludes(&self, branch: Branch, d0: f64, a: f64, slack_rad: f64, level: f64) -> bool {
-        let (turns, n) = self.legs(branch, d0, a);
+    #[allow(clippy::too_many_arguments)]
+    pub fn excludes(
+        &self,
+        branch: Branch,
+        oscillations: u32,
+        d0: f64,
+        a: f64,
+        slack_rad: f64,
+        level: f64,
+    ) -> bool {
+        let (turns, n) = self.legs(branch, oscillations, d0, a);
         self.pieces
             .iter()
             .all(|pc| self.on_piece(pc, &turns[..n], slack_rad) > level)
@@ -389,7 +441,7 @@ mod tests {
                     continue;
                 };
                 let d0 = family::initial_error_rad(&s, c.branch, c.unknowns.collision_heading_rad);
-                let lower = b.lower(c.branch, d0, c.unknowns.final_error_rad(), 0.0);
+                let lower = b.lower(c.branch, 0, d0, c.unknowns.final_error_rad(), 0.0);
                 assert!(
                     lower <= j * (1.0 + 1e-9),
                     "seed {seed} {:?}: {lower} > {j}",
@@ -586,6 +638,29 @@ mod tests {
             "{}",
             sol.time_s
         );
+    }
+
+    /// The legs the bound follows are the family's: their heading changes add up to its net
+    /// turn (`family::net_turn_rad`), oscillations included, on every branch.
+    #[test]
+    fn the_bound_s_legs_make_the_family_s_net_turn() {
+        let (p, s) = domain_case(3);
+        let b = CostBound::at_time(&p, &s, 100.0).unwrap();
+        for branch in Branch::ALL {
+            for oscillations in 0..=2 {
+                for &(d0, a) in &[(2.0, 0.3), (5.5, 0.01), (3.2, 1.4)] {
+                    let (legs, n) = b.legs(branch, oscillations, d0, a);
+                    let sum: f64 = legs[..n].iter().map(|l| l.abs()).sum();
+                    let net = family::net_turn_rad(branch.shape, oscillations, d0, a);
+                    assert!(
+                        (sum - net).abs() < 1e-12,
+                        "{branch:?} {oscillations}: {sum} vs {net}"
+                    );
+                    // Each leg turns the other way from the one before (a turning point).
+                    assert!(legs[..n].windows(2).all(|w| w[0] * w[1] < 0.0), "{legs:?}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -235,8 +235,9 @@ fn grid_starts(
                 .fold(0.0, f64::max)
         };
         let beaten = |i: f64, j: f64| {
-            bound
-                .is_some_and(|b| b.excludes(branch, d0_at(i), a_at(i, j), slack(i, j), b.incumbent))
+            bound.is_some_and(|b| {
+                b.excludes(branch, 0, d0_at(i), a_at(i, j), slack(i, j), b.incumbent)
+            })
         };
         out.extend(
             branch_starts(ends)
@@ -285,7 +286,7 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
             let hopeless = |d0: f64, a: f64| {
                 bound
                     .get()
-                    .is_some_and(|bd: &CostBound| bd.excludes(b, d0, a, 0.0, incumbent.get()))
+                    .is_some_and(|bd: &CostBound| bd.excludes(b, 0, d0, a, 0.0, incumbent.get()))
             };
             if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
                 incumbent.set(incumbent.get().min(c.endpoint.cost));

@@ -12,7 +12,7 @@
 //!
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
-use super::bound::{least_cost, LEAST_COST_PIECES};
+use super::bound::{least_cost, CostBound, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{same_extremal, starts_on};
 use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
@@ -74,6 +74,7 @@ pub fn solve_no_earlier(
         .iter()
         .map(|c| c.endpoint.cost)
         .fold(f64::INFINITY, f64::min);
+    let at_target = CostBound::at_time(p, s, target);
     for oscillations in 0..=MAX_OSCILLATIONS {
         let timed = Timed {
             capture_time_s: target,
@@ -81,11 +82,17 @@ pub fn solve_no_earlier(
         };
         for branch in Branch::ALL {
             let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
-            // The least net turn of a cell (`dd0`, `da` its reach; zero at a point) is too dear.
+            // A cell (`dd0`, `da` its reach; zero at a point) is too dear: by its least net turn,
+            // or by the range and the heading's variation at T (`CostBound`; its turning points
+            // move by at most `dd0 + da` across the cell).
             let beaten = |d0: f64, a: f64, dd0: f64, da: f64, incumbent: f64| {
                 let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
                 let least = (turn - dd0 - a_weight(branch.shape, oscillations) * da).max(0.0);
-                target + k * least * least / target > incumbent * (1.0 + 1e-9)
+                let level = incumbent * (1.0 + 1e-9);
+                target + k * least * least / target > level
+                    || at_target
+                        .as_ref()
+                        .is_some_and(|b| b.excludes(branch, oscillations, d0, a, dd0 + da, level))
             };
             let miss_at = |theta_c: f64, zeta: f64| {
                 let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
@@ -212,7 +219,7 @@ fn a_weight(shape: Shape, oscillations: u32) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::optimal::solve;
+    use crate::optimal::{solve, Path};
 
     fn params(vd: f64, beta: f64, hard: bool) -> Params {
         Params {
@@ -239,6 +246,53 @@ mod tests {
             (params(12.0, 2.0, true), S),
             (params(25.0, 1.0, true), RelativeState { x_m: -1000.0, ..S }),
         ]
+    }
+
+    /// The held search's cost bound at T (`CostBound::at_time`, the branch's legs and its
+    /// oscillations' swings) holds under every held optimum of 300 domain cases (delays of 1%
+    /// to 150%) and of long waits.
+    #[test]
+    fn no_held_optimum_costs_less_than_its_bound_at_the_time() {
+        use crate::examples::{domain_case, SplitMix64};
+        let mut checked = [0usize; 3];
+        // The domain's cases, and this module's with long waits (their optima oscillate).
+        let long = cases()
+            .into_iter()
+            .flat_map(|c| [2.0, 4.0, 8.0].map(|f| (c, f)));
+        let domain = (0..300).map(|seed| {
+            let f = 1.0 + SplitMix64::new(seed).within(0.01, 1.5);
+            (domain_case(seed), f)
+        });
+        for ((p, s), factor) in domain.chain(long) {
+            let Ok(free) = solve(&p, &s) else { continue };
+            if p.control_weight == 0.0 {
+                continue;
+            }
+            let t = free.time_s * factor;
+            let Ok(sol) = solve_no_earlier(&p, &s, t) else {
+                continue;
+            };
+            let Path::Extremal(c) = sol.path else {
+                continue;
+            };
+            if sol.held_capture_time_s.is_none() {
+                continue;
+            }
+            let b = CostBound::at_time(&p, &s, t).unwrap();
+            let d0 = family::initial_error_rad(&s, c.branch, c.unknowns.collision_heading_rad);
+            let osc = c.endpoint.oscillations;
+            let lower = b.lower(c.branch, osc, d0, c.unknowns.final_error_rad(), 0.0);
+            assert!(
+                lower <= sol.cost * (1.0 + 1e-9),
+                "{p:?} {s:?} T {t}: {lower} > {}",
+                sol.cost
+            );
+            checked[osc.min(2) as usize] += 1;
+        }
+        // No held optimum has oscillated in these cases (nor in 1,200 domain cases held 3 to 12
+        // times their free time): the swings' legs are checked against the family's net turn
+        // in bound.rs.
+        assert!(checked[0] > 150, "{checked:?}");
     }
 
     #[test]

@@ -545,24 +545,30 @@ mod tests {
         );
     }
 
-    /// Issue 8's first case: facing straight away from a carrier at rest 1000 m off (20 m/s,
-    /// `R_c` 50 m, `beta` 1, so `sqrt(k) = 2.5`). The bound is closed-form there: the range
-    /// time 50 s plus `2 sqrt(k)` times the least variation from `pi`, 2 (round to `pi / 2`),
-    /// so 60 s; the true optimum is 64.642136.
-    #[test]
-    fn facing_away_the_bound_counts_the_turn() {
+    /// 20 m/s, `R_c` 50 m, facing straight away from a carrier at rest 1000 m off.
+    fn facing_away(beta: f64, hard: bool) -> (Params, RelativeState) {
         let p = Params {
             uav_speed_mps: 20.0,
             carrier_speed_mps: 0.0,
             turn_radius_m: 50.0,
-            control_weight: 1.0,
-            hard_bound: false,
+            control_weight: beta,
+            hard_bound: hard,
         };
         let s = RelativeState {
             x_m: 1000.0,
             y_m: 0.0,
             heading_rad: PI,
         };
+        (p, s)
+    }
+
+    /// Issue 8's first case: facing straight away from a carrier at rest 1000 m off (20 m/s,
+    /// `R_c` 50 m, `beta` 1, so `sqrt(k) = 2.5`). The bound is closed-form there: the range
+    /// time 50 s plus `2 sqrt(k)` times the least variation from `pi`, 2 (round to `pi / 2`),
+    /// so 60 s; the true optimum is 64.642136.
+    #[test]
+    fn facing_away_the_bound_counts_the_turn() {
+        let (p, s) = facing_away(1.0, false);
         let lower = least_cost(&p, &s, 50.0, LEAST_COST_PIECES);
         assert!((lower - 60.0).abs() < 1e-9, "{lower}");
         let sol = crate::optimal::solve(&p, &s).unwrap();
@@ -617,18 +623,7 @@ mod tests {
     /// time (the least variation of `Psi` from `pi`: round to `pi / 2`).
     #[test]
     fn facing_away_the_earliest_capture_counts_the_turn() {
-        let p = Params {
-            uav_speed_mps: 20.0,
-            carrier_speed_mps: 0.0,
-            turn_radius_m: 50.0,
-            control_weight: 0.0,
-            hard_bound: true,
-        };
-        let s = RelativeState {
-            x_m: 1000.0,
-            y_m: 0.0,
-            heading_rad: PI,
-        };
+        let (p, s) = facing_away(0.0, true);
         let t = earliest_capture_s(&p, &s, 50.0, LEAST_COST_PIECES);
         let want = 50.0 + 2.5 * (FRAC_PI_2 + 1.0);
         assert!((t - want).abs() < 1e-9 * want, "{t} vs {want}");

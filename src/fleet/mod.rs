@@ -103,7 +103,7 @@ pub struct PairBound {
 pub type Bounds = Vec<Vec<Result<PairBound, ExactFailure>>>;
 
 /// What is known of each pair (`plans[uav][carrier]`): its free exact plan, or `None` while
-/// its lower bound (`ValidFleet::bound`) stands in for it.
+/// its lower bounds (`ValidFleet::bounds_of`) stand in for it.
 pub type Plans = Vec<Vec<Option<Result<ExactSolution, ExactFailure>>>>;
 
 /// Why a UAV does not land.

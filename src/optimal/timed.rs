@@ -255,7 +255,7 @@ mod tests {
     fn no_held_optimum_costs_less_than_its_bound_at_the_time() {
         use crate::examples::{domain_case, SplitMix64};
         let mut checked = [0usize; 3];
-        // The domain's cases, and this module's with long waits (their optima oscillate).
+        // The domain's cases, and this module's with long waits (the likeliest to oscillate).
         let long = cases()
             .into_iter()
             .flat_map(|c| [2.0, 4.0, 8.0].map(|f| (c, f)));

@@ -377,10 +377,10 @@ pub fn endpoint_timed_at(
         });
         family.finish(p, s, branch, theta_c, d0, &q0)
     };
-    let at = |costate: f64| base.at_costate(p, costate).map(|f| on(&f));
+    let at = |costate: f64| base.at_costate(p, costate).map(|f| (on(&f), f.pend.d_sat));
     let e1 = on(&base);
     let soft = m1 * (e1.time_s / target).powi(2);
-    let mut e = at(soft)?;
+    let (mut e, mut d_sat) = at(soft)?;
     if !p.hard_bound || (e.time_s - target).abs() <= 1e-15 * target {
         return Some(e);
     }
@@ -390,44 +390,57 @@ pub fn endpoint_timed_at(
         Shape::Monotone => d0 - pend_a,
         Shape::STurn => (TAU - pend_a - d0) + (TAU - 2.0 * pend_a),
     } + 2.0 * timed.oscillations as f64 * (TAU - 2.0 * pend_a);
-    if p.turn_radius_m / p.uav_speed_mps * turns_rad >= target * (1.0 - 1e-12) {
+    let s_per_rad = p.turn_radius_m / p.uav_speed_mps;
+    if s_per_rad * turns_rad >= target * (1.0 - 1e-12) {
         return None;
     }
-    // F(u) = ln t(e^u) - ln T falls with u = ln M at a slope in [-1/2, 0): bracket its root
-    // (a step of 2 |F| would cross it at the steepest slope; doubled until it does), then
-    // regula falsi with the Illinois halving.
-    let f = |u: f64| at(u.exp()).map(|e| ((e.time_s / target).ln(), e));
-    let (u0, f0) = (soft.ln(), (e.time_s / target).ln());
-    let dir = f0.signum();
-    let mut step = 2.0 * f0.abs();
-    let (mut a, mut fa) = (u0, f0);
-    let (mut b, mut fb) = loop {
-        let u = a + dir * step;
-        let (fu, eu) = f(u)?;
-        if fu == 0.0 || fu.signum() != dir {
-            e = eu;
-            break (u, fu);
+    // Newton on F(u) = ln t(e^u) - ln T, u = ln M. With lambda ~ sqrt(M), the unsaturated arcs'
+    // time scales as 1 / lambda and the saturated arcs' ends move where the rate is continuous
+    // (|c| = 1 on both sides), so F'(u) = -(unsaturated share of t) / 2, in [-1/2, 0): F falls,
+    // and Newton is kept inside the bracket its iterates build (bisection where a step leaves it).
+    let saturated_rad = |d_sat: f64| {
+        if d_sat >= PI {
+            return 0.0;
         }
-        (a, fa) = (u, fu);
-        step *= 2.0;
-        if step > 1e3 {
-            return None;
-        }
+        let arc = TAU - 2.0 * d_sat;
+        let first = match branch.shape {
+            Shape::Monotone => (d0.min(TAU - d_sat) - d_sat).max(0.0),
+            Shape::STurn => (TAU - d_sat - d0.max(d_sat)).max(0.0) + arc,
+        };
+        first + 2.0 * timed.oscillations as f64 * arc
     };
-    for _ in 0..100 {
-        if fb.abs() <= 1e-15 || (b - a).abs() <= 1e-16 * b.abs().max(1.0) {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let mut u = soft.ln();
+    for _ in 0..60 {
+        let f = (e.time_s / target).ln();
+        if f.abs() <= 1e-15 {
             break;
         }
-        let u = (a * fb - b * fa) / (fb - fa);
-        let (fu, eu) = f(u)?;
-        if fu.signum() != fb.signum() {
-            (a, fa) = (b, fb);
+        // A longer time than T wants a larger M.
+        if f > 0.0 {
+            lo = u;
         } else {
-            fa *= 0.5;
+            hi = u;
         }
-        (b, fb, e) = (u, fu, eu);
+        let unsaturated = 1.0 - s_per_rad * saturated_rad(d_sat) / e.time_s;
+        let slope = -0.5 * unsaturated.max(1e-12);
+        let mut next = u - f / slope;
+        if !(next > lo && next < hi) {
+            next = if lo.is_finite() && hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                // No bracket yet on that side: the steepest slope's step, which cannot cross
+                // the root by more than a factor of the slopes.
+                u + 2.0 * f
+            };
+        }
+        if (next - u).abs() <= 1e-16 * u.abs().max(1.0) {
+            break;
+        }
+        u = next;
+        (e, d_sat) = at(u.exp())?;
     }
-    (fb.abs() <= 1e-13).then_some(e)
+    ((e.time_s / target).ln().abs() <= 1e-13).then_some(e)
 }
 
 /// The extremals of one `(a, M)`: the pendulum and its half-swing integrals, shared by the four

@@ -361,9 +361,9 @@ impl ValidFleet {
 
     /// Stage 1, one round: the assignment over what `plans` knows (a bound for a pair not
     /// planned), and the pairs to plan before it can be trusted: those it uses that are only
-    /// bounded; once there are none, for each UAV it leaves out that has no feasible plan yet,
-    /// its pair of least bound (to tell "no slot left" from "reaches no carrier"). Done when
-    /// the list is empty.
+    /// bounded; once there are none, for each UAV it leaves out that is not known to reach a
+    /// carrier (`reaches_a_carrier`), its pair of least bound (to tell "no slot left" from
+    /// "reaches no carrier"). Done when the list is empty.
     pub fn next(
         &self,
         bounds: &Bounds,
@@ -402,7 +402,7 @@ impl ValidFleet {
         if need.is_empty() {
             need = (0..plans.len())
                 .filter(|&i| assigned.carrier_of[i].is_none())
-                .filter(|&i| !plans[i].iter().any(|p| matches!(p, Some(Ok(_)))))
+                .filter(|&i| !self.reaches_a_carrier(i, &plans[i]))
                 .filter_map(|i| {
                     (0..plans[i].len())
                         .filter(|&j| plans[i][j].is_none())
@@ -413,6 +413,21 @@ impl ValidFleet {
                 .collect();
         }
         (assigned, need)
+    }
+
+    /// The UAV reaches some carrier: a pair has a feasible plan, or a carrier is slower than
+    /// it, which never escapes (the UAV can turn onto any course within one full turn and then
+    /// gains `v_u - v_d` every second; time to spare is lost in a loop, as `optimal::timed`
+    /// argues). A UAV left out needs no plan to be told "no slot left" then.
+    fn reaches_a_carrier(
+        &self,
+        uav: usize,
+        plans: &[Option<Result<ExactSolution, ExactFailure>>],
+    ) -> bool {
+        plans.iter().any(|p| matches!(p, Some(Ok(_))))
+            || self.problems[uav]
+                .iter()
+                .any(|pr| pr.params.carrier_speed_mps < pr.params.uav_speed_mps)
     }
 
     /// Stage 2 for one carrier: its assigned UAVs' turns.
@@ -487,8 +502,9 @@ impl ValidFleet {
             if assigned.carrier_of[i].is_some() {
                 continue;
             }
-            // `next` planned every pair of a UAV it left out until one was feasible.
-            let reason = if row.iter().any(|r| matches!(r, Some(Ok(_)))) {
+            // `next` planned every pair of a UAV it left out until one was feasible, unless a
+            // slower carrier was there to prove it.
+            let reason = if self.reaches_a_carrier(i, row) {
                 Unassigned::NoSlotLeft
             } else {
                 let reasons = row

@@ -262,3 +262,46 @@ fn bad_fleets_name_the_field_and_the_rule() {
     let e = ValidFleet::new(big).unwrap_err();
     assert_eq!(e.violations[0].field, "uavs");
 }
+
+/// A UAV left out with a slower carrier in the fleet reaches it for certain: it is told "no slot
+/// left" without a plan of its own (only the landing pair is planned here, the two far UAVs'
+/// bounds being far above the near one's cost).
+#[test]
+fn a_slower_carrier_proves_no_slot_left_without_a_plan() {
+    let uav = |id: &str, x: f64, heading_rad: f64| FleetUav {
+        id: id.into(),
+        state: UavState {
+            position_m: Vector2::new(x, 0.0),
+            heading_rad,
+            speed_mps: 20.0,
+        },
+        min_turn_radius_m: 50.0,
+        control_weight: 1.0,
+        hard_control_bound: false,
+    };
+    let req = FleetRequest {
+        uavs: vec![
+            uav("near", -500.0, 0.0),
+            uav("far", -20_000.0, std::f64::consts::PI),
+            uav("farther", 25_000.0, 0.0),
+        ],
+        carriers: vec![FleetCarrier {
+            id: "c".into(),
+            state: CarrierState {
+                position_m: Vector2::new(0.0, 0.0),
+                velocity_mps: Vector2::new(5.0, 0.0),
+            },
+            landing_slots: 1,
+            min_separation_s: 0.0,
+        }],
+        objective: Objective::SumOfCosts,
+    };
+    let plan = fleet::plan_fleet(&ValidFleet::new(req).unwrap(), 2);
+    assert_eq!(plan.landings.len(), 1);
+    assert_eq!(plan.landings[0].uav, 0);
+    assert_eq!(
+        plan.unassigned,
+        vec![(1, Unassigned::NoSlotLeft), (2, Unassigned::NoSlotLeft)]
+    );
+    assert_eq!(plan.pairs_planned, 1);
+}

@@ -426,13 +426,12 @@ pub fn endpoint_timed_at(
         let slope = -0.5 * unsaturated.max(1e-12);
         let mut next = u - f / slope;
         if !(next > lo && next < hi) {
-            next = if lo.is_finite() && hi.is_finite() {
-                0.5 * (lo + hi)
-            } else {
-                // No bracket yet on that side: the steepest slope's step, which cannot cross
-                // the root by more than a factor of the slopes.
-                u + 2.0 * f
-            };
+            // A step past the bracket's far end is bisected; a one-sided bracket is only left
+            // by a NaN (the step always moves towards the root), which ends the search.
+            if !(lo.is_finite() && hi.is_finite()) {
+                return None;
+            }
+            next = 0.5 * (lo + hi);
         }
         if (next - u).abs() <= 1e-16 * u.abs().max(1.0) {
             break;

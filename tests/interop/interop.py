@@ -133,7 +133,10 @@ def main():
         a, b = sorted(r.landings, key=lambda l: l.slot)
         assert b.capture_time_s >= a.capture_time_s + 60 - 1e-6, (a.capture_time_s, b.capture_time_s)
         assert b.plan.HasField("held_capture_time_s") and b.plan.delay_cost_rate > 0, b.plan
-        assert r.objective_value >= r.lower_bound > 0 and 0 <= r.gap < 1 and r.pairs_planned == 3
+        assert r.objective_value >= r.lower_bound > 0 and 0 <= r.gap < 1
+        # The landing pairs are planned; the third UAV's only if the assignment needed it (its
+        # carrier, slower than it, proves it could land without a plan).
+        assert 2 <= r.pairs_planned <= 3 and r.pairs_feasible == r.pairs_planned, r
         req.uavs[1].id = "u0"
         try:
             stub.PlanFleet(req, timeout=30)

@@ -148,6 +148,55 @@ pub struct WorldCommand {
     pub carrier_estimate: Option<Estimate>,
 }
 
+/// The command against a carrier turning at `turn_rate` that no chord meets yet (it would
+/// escape on its line, and a scan found no intercept on its circle, or may not run yet): steer
+/// for the centre of its turn, where it comes round within one period and from where every
+/// point of its circle is within `v_d / |turn_rate| / v_u` (the law's own no-intercept answer
+/// is for a straight carrier, and turns away from where the circle will be). Proportional to
+/// the heading error, saturated at the turn-rate bound from half a radian.
+fn toward_turn_centre(
+    mut command: Command,
+    min_turn_radius_m: f64,
+    uav: &UavState,
+    carrier: &CarrierState,
+    turn_rate: f64,
+) -> Command {
+    let v = carrier.velocity_mps;
+    let centre = carrier.position_m + nalgebra::Vector2::new(-v.y, v.x) / turn_rate;
+    let to = centre - uav.position_m;
+    let heading_rad = to.y.atan2(to.x);
+    let error = crate::frames::wrap_angle(heading_rad - uav.heading_rad);
+    let control = (2.0 * error).clamp(-1.0, 1.0);
+    command.control = control;
+    command.turn_rate_radps = control * uav.speed_mps / min_turn_radius_m;
+    command.normal_accel_mps2 = uav.speed_mps * command.turn_rate_radps;
+    command.commanded_heading_rad = heading_rad;
+    command.time_to_go_s = 0.0;
+    let steering = "the carrier turns: steering for the centre of its turn";
+    command.detail = Some(match command.detail {
+        Some(d) => format!("{d}; {steering}"),
+        None => steering.to_string(),
+    });
+    command
+}
+
+/// A chord scan that found no root: when, and how long until the next may run.
+#[derive(Debug, Clone, Copy)]
+struct FailedScan {
+    at_s: f64,
+    wait_s: f64,
+}
+
+/// The wait after a chord scan that found no root before the next, s, doubling with each
+/// failure up to `RESCAN_MAX_S`. A scan is a few hundred of the law's answers (an optimal law's
+/// no-intercept answers are microseconds, its searches near a root milliseconds), too much for
+/// every step; but a root missed early is often there a second later, once the turn rate is
+/// better known (its error falls like `t^-3/2` under position noise): in the Monte Carlo's goal
+/// condition a stream that never scanned again missed 9 of the 194 scenarios that rescanning
+/// captures. The doubling bounds what a stream that can never intercept costs.
+const RESCAN_FIRST_S: f64 = 1.0;
+const RESCAN_MAX_S: f64 = 16.0;
+
 pub struct Session {
     setup: SessionSetup,
     law: Option<(Params, Box<dyn GuidanceLaw>)>,
@@ -163,10 +212,9 @@ pub struct Session {
     last_fresh: Option<(Telemetry, f64)>,
     /// The last command's time to go, and when it acted.
     last_time_to_go: Option<(f64, f64)>,
-    /// A chord scan found no root (`command_turning`): the stream scans no more, since each
-    /// try is a law's full answer (an optimal law's search, a millisecond) and a scan a few
-    /// hundred, which every step would repeat.
-    chord_scan_failed: bool,
+    /// The last chord scan that found no root (`command_turning`), and the wait before the
+    /// next may run (`RESCAN_FIRST_S`, doubling to `RESCAN_MAX_S`).
+    failed_scan: Option<FailedScan>,
     /// The relative frame's course at the last command (`GuidanceLaw::reframe`).
     course_rad: Option<f64>,
 }
@@ -193,7 +241,7 @@ impl Session {
             issued: Vec::new(),
             last_fresh: None,
             last_time_to_go: None,
-            chord_scan_failed: false,
+            failed_scan: None,
             course_rad: None,
         }
     }
@@ -354,11 +402,19 @@ impl Session {
         if let Some((at_s, ttg_s)) = self.last_time_to_go {
             let left = ttg_s - (acts_s - at_s);
             if left > 0.0 {
-                return self.command_at(acts_s, uav, &carrier.chord(turn_rate, left));
+                let c = self.command_at(acts_s, uav, &carrier.chord(turn_rate, left));
+                if c.phase != Phase::NoIntercept {
+                    return c;
+                }
+                // The chord of the time run down has no intercept (the estimate moved): the
+                // time is settled afresh, as at the start, rather than the no-intercept
+                // answer flown (it turns away from a root that is still there).
             }
         }
         let turn_radius_m = self.setup.min_turn_radius_m;
-        let scan = !self.chord_scan_failed;
+        let scan = self
+            .failed_scan
+            .is_none_or(|f| acts_s - f.at_s >= f.wait_s || acts_s < f.at_s);
         let mut fresh = |t: f64| {
             self.law = None;
             self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
@@ -368,11 +424,15 @@ impl Session {
         let mut scanned = false;
         let mut time_for = |t: f64| {
             let c = fresh(t);
-            let ttg = c.time_to_go_s;
+            // A no-intercept answer's time (the collision course's) is no intercept time.
+            let ttg =
+                (c.time_to_go_s > 0.0 && c.phase != Phase::NoIntercept).then_some(c.time_to_go_s);
             last = Some((t, c));
-            (ttg > 0.0).then_some(ttg)
+            ttg
         };
-        let settled = if straight.time_to_go_s > 0.0 {
+        // A no-intercept answer may still carry a time (the collision course's, where the turn
+        // onto it is what fails): only an intercept seeds the secant.
+        let settled = if straight.time_to_go_s > 0.0 && straight.phase != Phase::NoIntercept {
             chord_intercept_time(&mut time_for, straight.time_to_go_s)
         } else if straight.phase == Phase::NoIntercept && scan {
             // A carrier that would escape on its line may still be met on its circle (as a
@@ -397,7 +457,25 @@ impl Session {
             // answer stands, and the next step starts from its time to go.
             _ => fresh(0.0),
         };
-        self.chord_scan_failed |= scanned && settled.is_none();
+        let command = if command.phase == Phase::NoIntercept {
+            toward_turn_centre(
+                command,
+                self.setup.min_turn_radius_m,
+                uav,
+                carrier,
+                turn_rate,
+            )
+        } else {
+            command
+        };
+        if scanned {
+            self.failed_scan = settled.is_none().then(|| FailedScan {
+                at_s: acts_s,
+                wait_s: self
+                    .failed_scan
+                    .map_or(RESCAN_FIRST_S, |f| (2.0 * f.wait_s).min(RESCAN_MAX_S)),
+            });
+        }
         command
     }
 
@@ -631,5 +709,85 @@ mod tests {
         bad.min_turn_radius_m = f64::NAN;
         let e = Session::new(bad).err().unwrap();
         assert_eq!(e.violations.len(), 2);
+    }
+
+    /// Domain case 34 of the Monte Carlo: a carrier faster than the UAV whose straight track
+    /// escapes, met only as it turns (at 0.06 deg/s, 58.7 s on). Told the turn rate (no
+    /// estimation), at 20 Hz.
+    fn circling(rate: f64, t: f64) -> Telemetry {
+        Telemetry {
+            time_s: t,
+            uav: UavState {
+                position_m: Vector2::zeros(),
+                heading_rad: 2.195753141666719,
+                speed_mps: 20.0,
+            },
+            carrier: CarrierState {
+                position_m: Vector2::new(-588.6606062003426, -808.3802884211398),
+                velocity_mps: Vector2::new(24.16653298733938, 0.0),
+            },
+            carrier_velocity_measured: true,
+            actuation_latency_s: None,
+            carrier_turn_rate_radps: Some(rate),
+        }
+    }
+
+    #[test]
+    fn a_chord_scan_that_found_nothing_runs_again_later_and_steers_for_the_turn_centre_meanwhile() {
+        let mut setup = setup(LawKind::OptimalFeedback);
+        (setup.min_turn_radius_m, setup.control_weight) = (16.662308514744606, 0.0);
+        let (mut s, _) = Session::new(setup).unwrap();
+        let mut step = |rate: f64, t: f64| {
+            s.step_telemetry(&circling(rate, t), Arrival::at_measurement(t))
+                .unwrap()
+                .command
+        };
+        // Told 0.0001 rad/s, the scan (in steps of 0.25 / w, 2,500 s) finds no root: the UAV
+        // steers for the centre of the carrier's turn, 241 km to its left.
+        let centre =
+            Vector2::<f64>::new(-588.6606062003426, -808.3802884211398 + 24.16653298733938e4);
+        let c = step(1e-4, 0.0);
+        assert_eq!((c.phase, c.time_to_go_s), (Phase::NoIntercept, 0.0));
+        assert!((c.commanded_heading_rad - centre.y.atan2(centre.x)).abs() < 1e-12);
+        // Heading 2.196 rad, the centre at 1.573: a right turn, saturated.
+        assert_eq!(c.control, -1.0);
+        assert!(c.detail.unwrap().contains("centre of its turn"));
+        // Half a second later, told the true rate: no scan yet (the wait is one second).
+        assert_eq!(step(1.05e-3, 0.5).phase, Phase::NoIntercept);
+        // A second after the failed scan, the next runs and finds the root of the Monte
+        // Carlo's noise-free plan (58.712518510982 s, `monte_carlo::optimum_cost`; both settle
+        // the chord's time to 1e-10 of itself).
+        let c = step(1.0481380152959352e-3, 1.0);
+        assert_eq!(c.phase, Phase::Aligning);
+        assert!((c.time_to_go_s - 58.712518510982).abs() < 1e-6, "{c:?}");
+        assert!(s.failed_scan.is_none());
+    }
+
+    #[test]
+    fn failed_chord_scans_wait_twice_as_long_each_time_up_to_a_bound() {
+        let mut setup = setup(LawKind::OptimalFeedback);
+        (setup.min_turn_radius_m, setup.control_weight) = (16.662308514744606, 0.0);
+        let (mut s, _) = Session::new(setup).unwrap();
+        let mut scans = vec![];
+        for k in 0..800 {
+            let t = k as f64 / 20.0;
+            s.step_telemetry(&circling(1e-4, t), Arrival::at_measurement(t))
+                .unwrap();
+            let f = s.failed_scan.unwrap();
+            if f.at_s == t {
+                scans.push((t, f.wait_s));
+            }
+        }
+        assert_eq!(
+            scans,
+            [
+                (0.0, 1.0),
+                (1.0, 2.0),
+                (3.0, 4.0),
+                (7.0, 8.0),
+                (15.0, 16.0),
+                (31.0, 16.0)
+            ]
+        );
     }
 }

@@ -790,4 +790,45 @@ mod tests {
             ]
         );
     }
+
+    #[test]
+    fn a_no_intercept_answer_s_time_is_not_an_intercept_time() {
+        // Told -0.012 rad/s, the straight carrier's answer is "no intercept" with the collision
+        // course's time (54 s: the turn onto it is what fails). That time had seeded the
+        // chord's secant, which found no root, and the stream flew "no intercept" without a
+        // scan. Now it scans, and settles the earliest root, the one the plan finds.
+        let mut setup = setup(LawKind::OptimalFeedback);
+        (setup.min_turn_radius_m, setup.control_weight) = (16.662308514744606, 0.0);
+        let (mut s, _) = Session::new(setup).unwrap();
+        let msg = circling(-0.012, 0.0);
+        let c = s
+            .step_telemetry(&msg, Arrival::at_measurement(0.0))
+            .unwrap()
+            .command;
+        assert_eq!(c.phase, Phase::Aligning);
+        let plan = crate::planner::plan(&crate::planner::PlanRequest {
+            scenario: crate::problem::Scenario {
+                uav: msg.uav,
+                carrier: msg.carrier,
+                min_turn_radius_m: setup.min_turn_radius_m,
+                control_weight: 0.0,
+                hard_control_bound: true,
+                capture_radius_m: 0.0,
+            },
+            method: crate::planner::Method::Auto,
+            trajectory_samples: 0,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: -0.012,
+            earliest_capture_time_s: None,
+        })
+        .unwrap();
+        let t = plan.time_to_intercept_s;
+        assert!((200.0..300.0).contains(&t), "{t}");
+        // Both bisect the same scan to 1e-10 of the time.
+        assert!(
+            (c.time_to_go_s - t).abs() < 1e-8 * t,
+            "{} vs {t}",
+            c.time_to_go_s
+        );
+    }
 }

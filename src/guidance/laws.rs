@@ -257,6 +257,9 @@ impl GuidanceLaw for OptimalFeedback {
                 self.carried = None;
                 let mut cmd = self.fallback(t_s, s);
                 cmd.phase = Phase::NoIntercept;
+                // The SPT's time is its collision course's, which exists where the turn onto
+                // it is what fails: a command with no intercept has no time to go.
+                cmd.time_to_go_s = 0.0;
                 cmd.detail = Some(n.to_string());
                 cmd
             }
@@ -267,5 +270,39 @@ impl GuidanceLaw for OptimalFeedback {
                 cmd
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_intercept_has_no_time_to_go_even_where_a_collision_course_exists() {
+        // Domain case 34 on a straight carrier: faster than the UAV, which faces away; the
+        // collision course exists (54 s) but the carrier leaves the UAV's reach during the turn
+        // onto it. The SPT fallback's time is that course's; the command's is 0.
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 24.16653298733938,
+            turn_radius_m: 16.662308514744606,
+            control_weight: 0.0,
+            hard_bound: true,
+        };
+        let s = RelativeState {
+            x_m: -588.6606062003426,
+            y_m: -808.3802884211398,
+            heading_rad: 2.195753141666719,
+        };
+        assert!(spt::feedback(&p, &s).time_to_go_s > 50.0);
+        let c = OptimalFeedback::new(p, 1.0).command(0.0, &s);
+        assert_eq!((c.phase, c.time_to_go_s), (Phase::NoIntercept, 0.0));
+        assert!(
+            c.detail
+                .as_deref()
+                .unwrap_or("")
+                .contains("leaves the UAV's reach"),
+            "{c:?}"
+        );
     }
 }

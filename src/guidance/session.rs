@@ -151,7 +151,7 @@ pub struct WorldCommand {
 /// The command against a carrier turning at `turn_rate` that no chord meets yet (it would
 /// escape on its line, and a scan found no intercept on its circle, or may not run yet): steer
 /// for the centre of its turn, where it comes round within one period and from where every
-/// point of its circle is within `v_d / |turn_rate| / v_u` (the law's own no-intercept answer
+/// point of its circle is `v_d / (|turn_rate| v_u)` seconds away (the law's own no-intercept answer
 /// is for a straight carrier, and turns away from where the circle will be). Proportional to
 /// the heading error, saturated at the turn-rate bound from half a radian.
 fn toward_turn_centre(
@@ -391,7 +391,9 @@ impl Session {
     /// extremal as the plan does): both settle on the same root when there are several (a
     /// carrier that turns a radian or more in the time to go). Against a straight carrier that
     /// escapes, the earliest chord's intercept, as a plan finds it
-    /// (`frames::earliest_chord_intercept_time`), until a scan finds no root.
+    /// (`frames::earliest_chord_intercept_time`); a scan that finds none runs again after a
+    /// wait (`RESCAN_FIRST_S`), and meanwhile the UAV steers for the carrier's turn centre
+    /// (`toward_turn_centre`). A run-down time whose chord has no intercept is settled afresh.
     fn command_turning(
         &mut self,
         acts_s: f64,

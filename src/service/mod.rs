@@ -25,7 +25,7 @@ use crate::guidance::session::Session;
 use crate::guidance::timing::Arrival;
 use crate::guidance::LawKind;
 use crate::planner::{self, Method};
-use crate::simulation::scenario::Simulation;
+use crate::simulation::scenario::{Simulation, SimulationSample};
 use metrics::Metrics;
 use pb::intercept_planner_server::InterceptPlanner;
 use pb::{
@@ -206,6 +206,21 @@ fn pool_error(e: PoolError, what: &'static str, budget: bool) -> ServiceError {
 /// a worker for one chunk at a time, so plans never wait behind a whole flight.
 const SIMULATION_CHUNK: usize = 256;
 const SIMULATION_CHUNK_TIME: Duration = Duration::from_millis(5);
+
+/// The flight's next samples: up to `SIMULATION_CHUNK`, for about `max_time`, and at least one
+/// whatever the clock says (a worker preempted past `max_time` would otherwise return none, and
+/// an empty chunk means the flight has ended: the stream would close unmarked).
+fn next_chunk(sim: &mut Simulation, max_time: Duration) -> Vec<SimulationSample> {
+    let t0 = Instant::now();
+    let mut out = Vec::with_capacity(SIMULATION_CHUNK);
+    for s in sim.by_ref() {
+        out.push(s);
+        if out.len() >= SIMULATION_CHUNK || t0.elapsed() >= max_time {
+            break;
+        }
+    }
+    out
+}
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
@@ -434,15 +449,7 @@ impl InterceptService {
                     let sim = sim.clone();
                     move || {
                         let mut sim = sim.lock().expect("a simulation does not panic");
-                        let t0 = Instant::now();
-                        let mut out = Vec::with_capacity(SIMULATION_CHUNK);
-                        while out.len() < SIMULATION_CHUNK && t0.elapsed() < SIMULATION_CHUNK_TIME {
-                            match sim.next() {
-                                Some(s) => out.push(s),
-                                None => break,
-                            }
-                        }
-                        out
+                        next_chunk(&mut sim, SIMULATION_CHUNK_TIME)
                     }
                 };
                 let samples = match pool.run(Lane::Batch, Instant::now() + budget, chunk).await {
@@ -501,6 +508,50 @@ mod tests {
         r.metadata_mut()
             .insert("grpc-timeout", header.parse().unwrap());
         grpc_timeout(&r)
+    }
+
+    #[test]
+    fn a_simulation_chunk_holds_a_sample_even_when_its_time_is_up() {
+        let v = |x, y| Some(pb::Vec2 { x, y });
+        let req = pb::SimulateInterceptRequest {
+            uav: Some(pb::UavState {
+                position_m: v(0.0, 0.0),
+                heading_rad: 1.0,
+                speed_mps: 15.0,
+            }),
+            carrier: Some(pb::CarrierState {
+                position_m: v(400.0, 50.0),
+                velocity_mps: v(6.0, 0.0),
+                turn_rate_radps: None,
+            }),
+            limits: Some(pb::UavLimits {
+                min_turn_radius_m: 40.0,
+            }),
+            control_weight: 2.0,
+            hard_control_bound: true,
+            law: pb::Law::SptClosedLoop as i32,
+            capture_radius_m: 2.0,
+            model: pb::Model::Kinematic as i32,
+            sample_period_s: 1.0,
+            realtime: false,
+            max_duration_s: 0.0,
+            navigation_constant: None,
+        };
+        let mut sim = Simulation::from_valid(&convert::simulation_request(req).unwrap());
+        // A chunk whose time is already up (a preempted worker): one sample each, the flight
+        // whole, and only the last chunk's sample marked as the end.
+        let mut samples = vec![];
+        loop {
+            let chunk = next_chunk(&mut sim, Duration::ZERO);
+            if chunk.is_empty() {
+                break;
+            }
+            assert_eq!(chunk.len(), 1);
+            samples.extend(chunk);
+        }
+        assert!(samples.len() > 10, "{}", samples.len());
+        assert!(samples[..samples.len() - 1].iter().all(|s| s.end.is_none()));
+        assert!(samples.last().unwrap().end.is_some());
     }
 
     #[test]

@@ -92,8 +92,8 @@ impl CarrierState {
 
     /// The straight-line carrier that is where the turning one is `t_s` later: from the same
     /// position at the chord's velocity. An intercept of it at `t_s` meets the turning carrier
-    /// there and then (the turn changes only where the carrier is at the end, and the end's
-    /// transversality condition, which the chord's velocity then stands in for).
+    /// there and then, but its velocity is not the arc's at the end: its optimum is a path that
+    /// meets the turning carrier, not that problem's optimum (`StandIn::Chord`).
     pub fn chord(&self, turn_rate_radps: f64, t_s: f64) -> CarrierState {
         if t_s.is_nan() || t_s <= 0.0 || turn_rate_radps == 0.0 {
             return *self;
@@ -104,6 +104,46 @@ impl CarrierState {
             velocity_mps: (end.position_m - self.position_m) / t_s,
         }
     }
+
+    /// The straight-line carrier that is where the turning one is `t_s` later and moves as it
+    /// moves then: the tangent of its arc at `t_s`, run back to the start (position
+    /// `P(T) - V(T) T`, velocity `V(T)`). Against either carrier the world-frame costates of
+    /// position are constant and the end's transversality condition reads `H = mu . V(T)`: an
+    /// extremal of the tangent that meets it at `t_s` is an extremal of the turning problem
+    /// (`StandIn::EndTangent`).
+    pub fn end_tangent(&self, turn_rate_radps: f64, t_s: f64) -> CarrierState {
+        if t_s.is_nan() || t_s <= 0.0 || turn_rate_radps == 0.0 {
+            return *self;
+        }
+        let end = self.on_arc(turn_rate_radps, t_s);
+        CarrierState {
+            position_m: end.position_m - end.velocity_mps * t_s,
+            velocity_mps: end.velocity_mps,
+        }
+    }
+
+    /// The straight carrier that `stand_in` puts in place of this one turning at
+    /// `turn_rate_radps`, for an intercept `t_s` from now.
+    pub fn stand_in(&self, stand_in: StandIn, turn_rate_radps: f64, t_s: f64) -> CarrierState {
+        match stand_in {
+            StandIn::EndTangent => self.end_tangent(turn_rate_radps, t_s),
+            StandIn::Chord => self.chord(turn_rate_radps, t_s),
+        }
+    }
+}
+
+/// The straight carrier planned against in place of a turning one, for an intercept time `T`
+/// that the plan itself must meet (the root of `time_for(T) - T`). Both meet the turning
+/// carrier where it is at `T`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StandIn {
+    /// Its arc's tangent at `T` (`CarrierState::end_tangent`): the turning problem's own
+    /// necessary conditions, so a root is an extremal of it, and its optimum is one of them.
+    EndTangent,
+    /// The chord from now to `T` (`CarrierState::chord`): its velocity is not the arc's at the
+    /// end, so a root's cost is that of a path that meets the carrier, above the optimum. Kept as
+    /// the fallback where no tangent root settles.
+    Chord,
 }
 
 /// Secant steps of `chord_intercept_time`, and its tolerance on the time (relative): the plan
@@ -154,7 +194,8 @@ pub fn chord_intercept_time(
 /// reaches the circle within `(range + 2 radius + 2 pi turn_radius) / v_u` (a full turn of its own
 /// on the way), and the carrier passes every point of it within one period more. The step is a
 /// quarter radian of the carrier's turn, so that two roots of one turn are not stepped over, and
-/// no more than 400 steps. None for a UAV at rest or a straight carrier.
+/// no more than a quarter of the UAV's time to the carrier's present position, and no more than
+/// 400 steps. None for a UAV at rest or a straight carrier.
 pub fn chord_scan(
     uav_speed_mps: f64,
     carrier_speed_mps: f64,
@@ -170,7 +211,12 @@ pub fn chord_scan(
     let horizon_s = (range_m + 2.0 * circle_m + std::f64::consts::TAU * turn_radius_m)
         / uav_speed_mps
         + std::f64::consts::TAU / w;
-    let step_s = (0.25 / w).clamp(horizon_s / 400.0, horizon_s / 16.0);
+    // A quarter of the UAV's time to where the carrier is now (a turn included): an early
+    // root's window of `T` can be shorter than a quarter radian of a slow turn.
+    let reach_s = (range_m + std::f64::consts::TAU * turn_radius_m) / uav_speed_mps;
+    let step_s = (0.25 / w)
+        .min(0.25 * reach_s)
+        .clamp(horizon_s / 400.0, horizon_s / 16.0);
     (horizon_s.is_finite() && step_s > 0.0).then_some((horizon_s, step_s))
 }
 
@@ -312,6 +358,11 @@ mod tests {
             let chord = c.chord(omega, t);
             let there = chord.position_m + chord.velocity_mps * t;
             assert!((there - arc.position_m).norm() < 1e-9, "{omega} {t}");
+            // So is the end tangent's, moving as the turning one moves then.
+            let tangent = c.end_tangent(omega, t);
+            let there = tangent.position_m + tangent.velocity_mps * t;
+            assert!((there - arc.position_m).norm() < 1e-9, "{omega} {t}");
+            assert!((tangent.velocity_mps - vel(t)).norm() < 1e-12);
         }
     }
 

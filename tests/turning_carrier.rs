@@ -3,10 +3,11 @@
 //! loop in the simulator.
 
 mod common;
+mod transcription;
 
 use common::server::TestServer;
 use intercept_planner::client;
-use intercept_planner::frames::{CarrierState, UavState};
+use intercept_planner::frames::{chord_intercept_time, CarrierState, StandIn, UavState};
 use intercept_planner::guidance::LawKind;
 use intercept_planner::planner::{self, Method, PlanRequest};
 use intercept_planner::problem::Scenario;
@@ -19,6 +20,7 @@ use nalgebra::{Rotation2, Vector2};
 use tokio_stream::StreamExt;
 use tonic::Code;
 use tonic_types::StatusExt;
+use transcription::{refined, FixedTimeProblem};
 
 /// The turning carrier `t_s` on, by trapezoids of its rotating velocity (40,000 of them: error
 /// ~ t^3 omega^2 v / (12 n^2), below 1e-6 m for the cases here), not by `CarrierState::on_arc`.
@@ -79,6 +81,149 @@ const CASES: [(f64, f64, [f64; 2], bool, f64); 5] = [
     (-2.0, 3.0, [5.0, 5.0], true, 0.052),
 ];
 
+/// The stand-in a turning plan was made against, as its warning says.
+fn stand_in_of(plan: &planner::Plan) -> StandIn {
+    if plan.warnings.iter().any(|w| w.contains("arc's tangent")) {
+        StandIn::EndTangent
+    } else {
+        StandIn::Chord
+    }
+}
+
+/// The least cost of being where the turning carrier is `t_s` from now, then (the capture
+/// time held fixed), by the direct transcription (`tests/transcription`: it shares no code with
+/// the planner), started from the control `start` (uniform samples over the flight, stretched
+/// to `t_s`). With its error bar: `J_2N` and `|J_2N - J_N|` under the hard bound, else the
+/// order-4 extrapolation with the same bar (the transcription module's convergence notes).
+fn held_at_arc(
+    sc: &Scenario,
+    turn_rate: f64,
+    t_s: f64,
+    start: &[f64],
+) -> Option<(f64, f64, Vec<f64>)> {
+    let to = carrier_at(&sc.carrier, turn_rate, t_s) - sc.uav.position_m;
+    let fp = FixedTimeProblem {
+        x0_m: to.x,
+        y0_m: to.y,
+        theta0_rad: sc.uav.heading_rad,
+        uav_speed_mps: sc.uav.speed_mps,
+        carrier_speed_mps: 0.0,
+        turn_radius_m: sc.min_turn_radius_m,
+        control_weight: sc.control_weight,
+        hard_bound: sc.hard_control_bound,
+        capture_time_s: t_s,
+    };
+    let (fine, extrapolated, bar) = refined(&fp, start, 100)?;
+    let cost = if sc.hard_control_bound {
+        fine.cost
+    } else {
+        extrapolated
+    };
+    Some((cost, bar, fine.controls))
+}
+
+/// The turning problem's optimum is the least over capture times `T` of `held_at_arc(T)`: a
+/// plan's time must be where that is least, and its cost the least there. Against the
+/// transcription at the plan's time and 0.5% either side: the plan's cost is the held optimum
+/// at its time (within the transcription's error bar and 1e-9 of rounding), and no neighbour is
+/// cheaper (the same allowance) or it is out of reach (beyond a straight flight: a near-straight
+/// optimum is within 0.5% of its shortest time). The chord's own root, settled as plans once were, costs more
+/// wherever the carrier turns much in the time to go: the case the tangent's end condition
+/// exists for, and what makes this a test that can fail.
+#[test]
+fn a_plan_against_a_turning_carrier_is_the_least_cost_over_capture_times() {
+    let mut cases: Vec<(Scenario, f64)> = CASES
+        .iter()
+        .map(|&(bearing, heading, v, hard, w)| (scenario(bearing, heading, v, hard), w))
+        .collect();
+    // Turning faster: a radian or more in the time to go.
+    for (bearing, heading, v, hard, w) in [
+        (0.3, 2.0, [8.0, 3.0], false, 0.03),
+        (2.8, 0.0, [10.0, 0.0], true, 0.05),
+    ] {
+        cases.push((scenario(bearing, heading, v, hard), w));
+    }
+    let mut chord_above = 0.0f64;
+    let mut failures = vec![];
+    for (sc, w) in cases {
+        let req = |carrier: CarrierState, turn_rate: f64| PlanRequest {
+            scenario: Scenario { carrier, ..sc },
+            method: Method::Auto,
+            trajectory_samples: 4001,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: turn_rate,
+            earliest_capture_time_s: None,
+        };
+        let plan = planner::plan(&req(sc.carrier, w)).unwrap();
+        assert_eq!(
+            stand_in_of(&plan),
+            StandIn::EndTangent,
+            "{w}: {:?}",
+            plan.warnings
+        );
+        let (t, j) = (plan.time_to_intercept_s, plan.cost);
+        let start: Vec<f64> = plan.trajectory.iter().map(|s| s.control).collect();
+        let rounding = 1e-9 * j;
+        let Some((at_t, bar, there)) = held_at_arc(&sc, w, t, &start) else {
+            failures.push(format!(
+                "{w}: the transcription did not converge at {t} s (the plan's)"
+            ));
+            continue;
+        };
+        if (j - at_t).abs() > bar + rounding {
+            failures.push(format!(
+                "{w}: plan {j} at {t} s, held optimum there {at_t} (bar {bar})"
+            ));
+        }
+        for dt in [-0.005 * t, 0.005 * t] {
+            match held_at_arc(&sc, w, t + dt, &there) {
+                Some((near, near_bar, _)) if near < at_t - bar - near_bar - rounding => failures
+                    .push(format!(
+                        "{w}: at {} s the held optimum {near} is below the plan's {at_t} at {t} s",
+                        t + dt
+                    )),
+                Some(_) => {}
+                // Where the arc is then lies beyond a straight flight: no path, none cheaper.
+                None if (carrier_at(&sc.carrier, w, t + dt) - sc.uav.position_m).norm()
+                    > sc.uav.speed_mps * (t + dt) => {}
+                None => failures.push(format!(
+                    "{w}: the transcription did not converge at {} s",
+                    t + dt
+                )),
+            }
+        }
+        // The chord's root from the straight carrier's time, and its plan's cost.
+        let straight = planner::plan(&req(sc.carrier, 0.0))
+            .unwrap()
+            .time_to_intercept_s;
+        let mut chord_plan = None;
+        let root = chord_intercept_time(
+            |tc| {
+                let p = planner::plan(&req(sc.carrier.chord(w, tc), 0.0)).ok()?;
+                let next = p.time_to_intercept_s;
+                chord_plan = Some(p);
+                Some(next)
+            },
+            straight,
+        );
+        if let (Some(_), Some(c)) = (root, chord_plan) {
+            if c.cost < j - rounding {
+                failures.push(format!(
+                    "{w}: the chord's root costs {} below the plan's {j}",
+                    c.cost
+                ));
+            }
+            chord_above = chord_above.max((c.cost - j) / j);
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    println!("the chord's roots: at most {chord_above:.3e} above the plan's cost");
+    assert!(
+        chord_above > 1e-3,
+        "the chord's roots are at most {chord_above} above"
+    );
+}
+
 /// A carrier faster than the UAV that a straight one would escape, turning: it comes round its
 /// circle (radius 150 m here, 300 m away), and the plan meets it there at the earliest chord's
 /// intercept, checked against the test's own integration of the arc. Before, the plan answered
@@ -106,12 +251,14 @@ fn a_carrier_that_would_escape_on_a_line_is_met_on_its_circle() {
         let end = plan.trajectory.last().unwrap();
         let miss = (end.uav_position_m - carrier_at(&sc.carrier, w, t)).norm();
         assert!(miss < 1e-6 * 300.0, "{w}: {miss} m at {t} s");
-        // The earliest: no chord of an earlier time on a fine grid has its intercept by then
-        // (the UAV cannot be where the arc is at that time along the chord's optimum).
+        // The earliest: no stand-in of an earlier time (the plan's own kind) on a fine grid has
+        // its intercept by then (the UAV cannot be where the arc is at that time along the
+        // stand-in's optimum).
+        let stand_in = stand_in_of(&plan);
         let mut earlier = 0.05 * t;
         while earlier < 0.999 * t {
             let mut r = req(0.0);
-            r.scenario.carrier = sc.carrier.chord(w, earlier);
+            r.scenario.carrier = sc.carrier.stand_in(stand_in, w, earlier);
             if let Ok(p) = planner::plan(&r) {
                 assert!(
                     p.time_to_intercept_s > earlier,

@@ -7,7 +7,7 @@ use super::{make_law, Command, GuidanceLaw, LawKind, Phase};
 use crate::estimation::{CarrierEstimator, Estimate, Measurement};
 use crate::frames::{
     chord_intercept_time, chord_scan, earliest_chord_intercept_time, CarrierState, RelativeFrame,
-    UavState,
+    StandIn, UavState,
 };
 use crate::problem::{
     check_carrier, check_carrier_turn_rate, check_settings, check_uav, settings_params,
@@ -215,6 +215,8 @@ pub struct Session {
     /// The last chord scan that found no root (`command_turning`), and the wait before the
     /// next may run (`RESCAN_FIRST_S`, doubling to `RESCAN_MAX_S`).
     failed_scan: Option<FailedScan>,
+    /// The straight carrier the last time to go was settled against (`command_turning`).
+    stand_in: StandIn,
     /// The relative frame's course at the last command (`GuidanceLaw::reframe`).
     course_rad: Option<f64>,
 }
@@ -242,6 +244,7 @@ impl Session {
             last_fresh: None,
             last_time_to_go: None,
             failed_scan: None,
+            stand_in: StandIn::EndTangent,
             course_rad: None,
         }
     }
@@ -401,63 +404,94 @@ impl Session {
         carrier: &CarrierState,
         turn_rate: f64,
     ) -> Command {
+        let mut run_down = None;
         if let Some((at_s, ttg_s)) = self.last_time_to_go {
             let left = ttg_s - (acts_s - at_s);
             if left > 0.0 {
-                let c = self.command_at(acts_s, uav, &carrier.chord(turn_rate, left));
+                let aim = carrier.stand_in(self.stand_in, turn_rate, left);
+                let c = self.command_at(acts_s, uav, &aim);
                 if c.phase != Phase::NoIntercept {
                     return c;
                 }
-                // The chord of the time run down has no intercept (the estimate moved): the
-                // time is settled afresh, as at the start, rather than the no-intercept
-                // answer flown (it turns away from a root that is still there).
+                // The stand-in of the time run down has no intercept (the estimate moved): the
+                // time is settled afresh, from that time (the root it left, not another one
+                // far off), rather than the no-intercept answer flown (it turns away from a
+                // root that is still there).
+                run_down = Some(left);
             }
         }
+        // The planning laws aim at the arc's tangent at the intercept, the turning problem's
+        // own end condition, and at the chord where no tangent root settles. PN steers by the
+        // line of sight to the stand-in's present position: only the chord's is the carrier's.
+        let stand_ins: &[StandIn] = match self.setup.law {
+            LawKind::ProportionalNavigation => &[StandIn::Chord],
+            _ => &[StandIn::EndTangent, StandIn::Chord],
+        };
         let turn_radius_m = self.setup.min_turn_radius_m;
         let scan = self
             .failed_scan
             .is_none_or(|f| acts_s - f.at_s >= f.wait_s || acts_s < f.at_s);
-        let mut fresh = |t: f64| {
-            self.law = None;
-            self.command_at(acts_s, uav, &carrier.chord(turn_rate, t))
-        };
-        let straight = fresh(0.0);
-        let mut last = None;
+        self.law = None;
+        let straight = self.command_at(acts_s, uav, carrier);
         let mut scanned = false;
-        let mut time_for = |t: f64| {
-            let c = fresh(t);
-            // A no-intercept answer's time (the collision course's) is no intercept time.
-            let ttg =
-                (c.time_to_go_s > 0.0 && c.phase != Phase::NoIntercept).then_some(c.time_to_go_s);
-            last = Some((t, c));
-            ttg
-        };
-        // A no-intercept answer may still carry a time (the collision course's, where the turn
-        // onto it is what fails): only an intercept seeds the secant.
-        let settled = if straight.time_to_go_s > 0.0 && straight.phase != Phase::NoIntercept {
-            chord_intercept_time(&mut time_for, straight.time_to_go_s)
-        } else if straight.phase == Phase::NoIntercept && scan {
-            // A carrier that would escape on its line may still be met on its circle (as a
-            // plan meets it: the earliest chord's intercept).
-            chord_scan(
-                uav.speed_mps,
-                carrier.speed_mps(),
-                (carrier.position_m - uav.position_m).norm(),
-                turn_radius_m,
-                turn_rate,
-            )
-            .and_then(|(horizon_s, step_s)| {
-                scanned = true;
-                earliest_chord_intercept_time(&mut time_for, horizon_s, step_s)
-            })
-        } else {
-            None
-        };
-        let command = match (settled, last) {
-            (Some(t), Some((at_t, c))) if at_t == t => c,
+        let mut settled = None;
+        for &stand_in in stand_ins {
+            let mut last = None;
+            let mut time_for = |t: f64| {
+                self.law = None;
+                let c = self.command_at(acts_s, uav, &carrier.stand_in(stand_in, turn_rate, t));
+                // A no-intercept answer's time (the collision course's) is no intercept time.
+                let ttg = (c.time_to_go_s > 0.0 && c.phase != Phase::NoIntercept)
+                    .then_some(c.time_to_go_s);
+                last = Some((t, c));
+                ttg
+            };
+            // A no-intercept answer may still carry a time (the collision course's, where the
+            // turn onto it is what fails): only an intercept seeds the secant.
+            let straight_ttg = (straight.time_to_go_s > 0.0
+                && straight.phase != Phase::NoIntercept)
+                .then_some(straight.time_to_go_s);
+            let from_run_down = run_down.and_then(|t0| chord_intercept_time(&mut time_for, t0));
+            let t = if from_run_down.is_some() {
+                from_run_down
+            } else if let Some(t0) = straight_ttg {
+                chord_intercept_time(&mut time_for, t0)
+            } else if straight.phase == Phase::NoIntercept && scan {
+                // A carrier that would escape on its line may still be met on its circle (as a
+                // plan meets it: the earliest root).
+                chord_scan(
+                    uav.speed_mps,
+                    carrier.speed_mps(),
+                    (carrier.position_m - uav.position_m).norm(),
+                    turn_radius_m,
+                    turn_rate,
+                )
+                .and_then(|(horizon_s, step_s)| {
+                    scanned = true;
+                    earliest_chord_intercept_time(&mut time_for, horizon_s, step_s)
+                })
+            } else {
+                None
+            };
+            if let (Some(t), Some((at_t, c))) = (t, last) {
+                if at_t == t {
+                    settled = Some((stand_in, c));
+                    break;
+                }
+            }
+        }
+        let found = settled.is_some();
+        let command = match settled {
+            Some((stand_in, c)) => {
+                self.stand_in = stand_in;
+                c
+            }
             // Unsettled (or no time to go: captured, no intercept): the straight carrier's
             // answer stands, and the next step starts from its time to go.
-            _ => fresh(0.0),
+            None => {
+                self.law = None;
+                self.command_at(acts_s, uav, carrier)
+            }
         };
         let command = if command.phase == Phase::NoIntercept {
             toward_turn_centre(
@@ -471,7 +505,7 @@ impl Session {
             command
         };
         if scanned {
-            self.failed_scan = settled.is_none().then(|| FailedScan {
+            self.failed_scan = (!found).then(|| FailedScan {
                 at_s: acts_s,
                 wait_s: self
                     .failed_scan
@@ -744,24 +778,47 @@ mod tests {
                 .unwrap()
                 .command
         };
-        // Told 0.0001 rad/s, the scan (in steps of 0.25 / w, 2,500 s) finds no root: the UAV
-        // steers for the centre of the carrier's turn, 241 km to its left.
+        // Told 1e-6 rad/s, the scan finds no root: on a circle of 24,000 km the carrier is
+        // met only once it has turned about 2.1 rad (the UAV, slower, cuts across), after
+        // some 2.1e6 s, beyond `MAX_INTERCEPT_TIME_S`. The UAV steers for the centre of the
+        // carrier's turn, 24,000 km to its left.
         let centre =
-            Vector2::<f64>::new(-588.6606062003426, -808.3802884211398 + 24.16653298733938e4);
-        let c = step(1e-4, 0.0);
+            Vector2::<f64>::new(-588.6606062003426, -808.3802884211398 + 24.16653298733938e6);
+        let c = step(1e-6, 0.0);
         assert_eq!((c.phase, c.time_to_go_s), (Phase::NoIntercept, 0.0));
         assert!((c.commanded_heading_rad - centre.y.atan2(centre.x)).abs() < 1e-12);
-        // Heading 2.196 rad, the centre at 1.573: a right turn, saturated.
+        // Heading 2.196 rad, the centre at 1.571: a right turn, saturated.
         assert_eq!(c.control, -1.0);
         assert!(c.detail.unwrap().contains("centre of its turn"));
         // Half a second later, told the true rate: no scan yet (the wait is one second).
         assert_eq!(step(1.05e-3, 0.5).phase, Phase::NoIntercept);
-        // A second after the failed scan, the next runs and finds the root of the Monte
-        // Carlo's noise-free plan (58.712518510982 s, `monte_carlo::optimum_cost`; both settle
-        // the chord's time to 1e-10 of itself).
-        let c = step(1.0481380152959352e-3, 1.0);
+        // A second after the failed scan, the next runs and finds the root a plan finds from
+        // the same state (both settle the stand-in's time to 1e-10 of itself).
+        let rate = 1.0481380152959352e-3;
+        let c = step(rate, 1.0);
         assert_eq!(c.phase, Phase::Aligning);
-        assert!((c.time_to_go_s - 58.712518510982).abs() < 1e-6, "{c:?}");
+        let msg = circling(rate, 1.0);
+        let plan = crate::planner::plan(&crate::planner::PlanRequest {
+            scenario: crate::problem::Scenario {
+                uav: msg.uav,
+                carrier: msg.carrier,
+                min_turn_radius_m: 16.662308514744606,
+                control_weight: 0.0,
+                hard_control_bound: true,
+                capture_radius_m: 0.0,
+            },
+            method: crate::planner::Method::Auto,
+            trajectory_samples: 0,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: rate,
+            earliest_capture_time_s: None,
+        })
+        .unwrap();
+        assert!(
+            (c.time_to_go_s - plan.time_to_intercept_s).abs() < 1e-6,
+            "{c:?} {}",
+            plan.time_to_intercept_s
+        );
         assert!(s.failed_scan.is_none());
     }
 
@@ -773,7 +830,7 @@ mod tests {
         let mut scans = vec![];
         for k in 0..800 {
             let t = k as f64 / 20.0;
-            s.step_telemetry(&circling(1e-4, t), Arrival::at_measurement(t))
+            s.step_telemetry(&circling(1e-6, t), Arrival::at_measurement(t))
                 .unwrap();
             let f = s.failed_scan.unwrap();
             if f.at_s == t {

@@ -197,6 +197,10 @@ struct FailedScan {
 const RESCAN_FIRST_S: f64 = 1.0;
 const RESCAN_MAX_S: f64 = 16.0;
 
+/// The largest change, relative, between a turning carrier's time to go run down and the law's
+/// answer against that time's stand-in that still counts as the same root (`command_turning`).
+const RUN_DOWN_JUMP: f64 = 0.1;
+
 pub struct Session {
     setup: SessionSetup,
     law: Option<(Params, Box<dyn GuidanceLaw>)>,
@@ -410,7 +414,12 @@ impl Session {
             if left > 0.0 {
                 let aim = carrier.stand_in(self.stand_in, turn_rate, left);
                 let c = self.command_at(acts_s, uav, &aim);
-                if c.phase != Phase::NoIntercept {
+                // The answer's time follows the time run down (both move as the estimate
+                // does); one far from it has jumped to another root of the stand-in's (a far
+                // one, where the carrier comes round again), and the root near the time run down
+                // is settled afresh instead.
+                let jumped = (c.time_to_go_s - left).abs() > RUN_DOWN_JUMP * left.max(1.0);
+                if c.phase != Phase::NoIntercept && !jumped {
                     return c;
                 }
                 // The stand-in of the time run down has no intercept (the estimate moved): the
@@ -820,6 +829,57 @@ mod tests {
             plan.time_to_intercept_s
         );
         assert!(s.failed_scan.is_none());
+    }
+
+    #[test]
+    fn a_run_down_answer_that_jumps_to_another_root_is_settled_afresh_near_the_time_run_down() {
+        // Settled at 58.71 s told 1.048e-3 rad/s; told 3e-3 a step later, the law's answer
+        // against the stand-in of the time run down (58.66 s) is 49.76 s, 15% off: a guess and
+        // an answer that no longer agree. The command's time is then a root again, the one
+        // the secant finds from the time run down: the plan's answer against that root's
+        // stand-in is the root itself.
+        let mut setup = setup(LawKind::OptimalFeedback);
+        (setup.min_turn_radius_m, setup.control_weight) = (16.662308514744606, 0.0);
+        let (mut s, _) = Session::new(setup).unwrap();
+        let first = s
+            .step_telemetry(
+                &circling(1.0481380152959352e-3, 0.0),
+                Arrival::at_measurement(0.0),
+            )
+            .unwrap()
+            .command;
+        assert!((first.time_to_go_s - 58.7125185).abs() < 1e-6, "{first:?}");
+        let rate = 3e-3;
+        let msg = circling(rate, 0.05);
+        let plan_against = |t: f64| {
+            crate::planner::plan(&crate::planner::PlanRequest {
+                scenario: crate::problem::Scenario {
+                    uav: msg.uav,
+                    carrier: msg.carrier.end_tangent(rate, t),
+                    min_turn_radius_m: setup.min_turn_radius_m,
+                    control_weight: 0.0,
+                    hard_control_bound: true,
+                    capture_radius_m: 0.0,
+                },
+                method: crate::planner::Method::Auto,
+                trajectory_samples: 0,
+                compare_with_optimal: false,
+                carrier_turn_rate_radps: 0.0,
+                earliest_capture_time_s: None,
+            })
+            .unwrap()
+            .time_to_intercept_s
+        };
+        let left = first.time_to_go_s - 0.05;
+        let answer = plan_against(left);
+        assert!((answer - left).abs() > 0.15 * left, "{answer} {left}");
+        let c = s
+            .step_telemetry(&msg, Arrival::at_measurement(0.05))
+            .unwrap()
+            .command;
+        let t = c.time_to_go_s;
+        assert!((plan_against(t) - t).abs() < 1e-6 * t, "{c:?}");
+        assert!((t - answer).abs() > 0.1, "{t} {answer}");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! domain (`examples::domain_case`) flown by each law with noisy carrier positions, telemetry at
 //! a rate, an actuation latency, a turning carrier and the carrier's estimator in the loop,
 //! against the noise-free optimum of the same scenario (the exact plan; against a turning
-//! carrier, the chord's, `planner::plan_turning`).
+//! carrier, the plan against its arc's tangent at the intercept, `planner::plan_turning`).
 //!
 //! Per flight: every period the carrier's position is measured with Gaussian noise (its velocity
 //! is not measured: the estimator infers it), the UAV's state exactly; the session (told the

@@ -148,7 +148,7 @@ pub struct WorldCommand {
     pub carrier_estimate: Option<Estimate>,
 }
 
-/// The command against a carrier turning at `turn_rate` that no chord meets yet (it would
+/// The command against a carrier turning at `turn_rate` that no stand-in meets yet (it would
 /// escape on its line, and a scan found no intercept on its circle, or may not run yet): steer
 /// for the centre of its turn, where it comes round within one period and from where every
 /// point of its circle is `v_d / (|turn_rate| v_u)` seconds away (the law's own no-intercept answer
@@ -365,7 +365,8 @@ impl Session {
             None => (timing::predict_carrier(&t.carrier, latency_s), None),
         };
         let uav = self.predict_uav(&t.uav, time_s, acts_s);
-        // A turning carrier: the law aims at its chord, which meets the arc at the time to go.
+        // A turning carrier: the law aims at a straight stand-in that meets the arc at the time
+        // to go.
         let turn_rate = carrier_estimate
             .as_ref()
             .map_or(t.carrier_turn_rate_radps.unwrap_or(0.0), |e| {
@@ -389,18 +390,20 @@ impl Session {
         })
     }
 
-    /// The command against a carrier turning at `turn_rate`: the law aimed at the chord that
-    /// meets the arc at the time to go. While a command stands, its time to go run down is the
-    /// guess, and the law's answer against that chord the next (guess and answer settle
-    /// together over the steps, as the time to go and with it the turn ahead shrink). The first
-    /// time to go is settled as a plan settles it (`frames::chord_intercept_time` from the
-    /// straight carrier's time, each try a law built afresh, so an optimal law searches every
-    /// extremal as the plan does): both settle on the same root when there are several (a
-    /// carrier that turns a radian or more in the time to go). Against a straight carrier that
-    /// escapes, the earliest chord's intercept, as a plan finds it
-    /// (`frames::earliest_chord_intercept_time`); a scan that finds none runs again after a
-    /// wait (`RESCAN_FIRST_S`), and meanwhile the UAV steers for the carrier's turn centre
-    /// (`toward_turn_centre`). A run-down time whose chord has no intercept is settled afresh.
+    /// The command against a carrier turning at `turn_rate`: the law aimed at a straight
+    /// carrier that stands in for it over the time to go (`frames::StandIn`: the arc's tangent
+    /// at the intercept, the chord where no tangent root settles, and the chord alone for PN).
+    /// While a command stands, its time to go run down is the guess, and the law's answer
+    /// against that stand-in the next (guess and answer settle together over the steps, as the
+    /// time to go and with it the turn ahead shrink). The first time to go is settled as a plan
+    /// settles it (`frames::chord_intercept_time` from the straight carrier's time, each try a
+    /// law built afresh, so an optimal law searches every extremal as the plan does): both
+    /// settle on the same root when there are several (a carrier that turns a radian or more
+    /// in the time to go). Against a straight carrier that escapes, the earliest root, as a
+    /// plan finds it (`frames::earliest_chord_intercept_time`); a scan that finds none runs
+    /// again after a wait (`RESCAN_FIRST_S`), and meanwhile the UAV steers for the carrier's
+    /// turn centre (`toward_turn_centre`). A run-down time whose stand-in has no intercept, or
+    /// whose answer jumped more than `RUN_DOWN_JUMP` from it, is settled afresh from it.
     fn command_turning(
         &mut self,
         acts_s: f64,
@@ -777,6 +780,27 @@ mod tests {
         }
     }
 
+    /// The plan from `circling`'s UAV against `carrier` turning at `turn_rate` (the setup's
+    /// turn radius, minimum time).
+    fn circling_plan(carrier: CarrierState, turn_rate: f64) -> crate::planner::Plan {
+        crate::planner::plan(&crate::planner::PlanRequest {
+            scenario: crate::problem::Scenario {
+                uav: circling(0.0, 0.0).uav,
+                carrier,
+                min_turn_radius_m: 16.662308514744606,
+                control_weight: 0.0,
+                hard_control_bound: true,
+                capture_radius_m: 0.0,
+            },
+            method: crate::planner::Method::Auto,
+            trajectory_samples: 0,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: turn_rate,
+            earliest_capture_time_s: None,
+        })
+        .unwrap()
+    }
+
     #[test]
     fn a_chord_scan_that_found_nothing_runs_again_later_and_steers_for_the_turn_centre_meanwhile() {
         let mut setup = setup(LawKind::OptimalFeedback);
@@ -807,22 +831,7 @@ mod tests {
         let c = step(rate, 1.0);
         assert_eq!(c.phase, Phase::Aligning);
         let msg = circling(rate, 1.0);
-        let plan = crate::planner::plan(&crate::planner::PlanRequest {
-            scenario: crate::problem::Scenario {
-                uav: msg.uav,
-                carrier: msg.carrier,
-                min_turn_radius_m: 16.662308514744606,
-                control_weight: 0.0,
-                hard_control_bound: true,
-                capture_radius_m: 0.0,
-            },
-            method: crate::planner::Method::Auto,
-            trajectory_samples: 0,
-            compare_with_optimal: false,
-            carrier_turn_rate_radps: rate,
-            earliest_capture_time_s: None,
-        })
-        .unwrap();
+        let plan = circling_plan(msg.carrier, rate);
         assert!(
             (c.time_to_go_s - plan.time_to_intercept_s).abs() < 1e-6,
             "{c:?} {}",
@@ -851,25 +860,8 @@ mod tests {
         assert!((first.time_to_go_s - 58.7125185).abs() < 1e-6, "{first:?}");
         let rate = 3e-3;
         let msg = circling(rate, 0.05);
-        let plan_against = |t: f64| {
-            crate::planner::plan(&crate::planner::PlanRequest {
-                scenario: crate::problem::Scenario {
-                    uav: msg.uav,
-                    carrier: msg.carrier.end_tangent(rate, t),
-                    min_turn_radius_m: setup.min_turn_radius_m,
-                    control_weight: 0.0,
-                    hard_control_bound: true,
-                    capture_radius_m: 0.0,
-                },
-                method: crate::planner::Method::Auto,
-                trajectory_samples: 0,
-                compare_with_optimal: false,
-                carrier_turn_rate_radps: 0.0,
-                earliest_capture_time_s: None,
-            })
-            .unwrap()
-            .time_to_intercept_s
-        };
+        let plan_against =
+            |t: f64| circling_plan(msg.carrier.end_tangent(rate, t), 0.0).time_to_intercept_s;
         let left = first.time_to_go_s - 0.05;
         let answer = plan_against(left);
         assert!((answer - left).abs() > 0.15 * left, "{answer} {left}");
@@ -925,22 +917,7 @@ mod tests {
             .unwrap()
             .command;
         assert_eq!(c.phase, Phase::Aligning);
-        let plan = crate::planner::plan(&crate::planner::PlanRequest {
-            scenario: crate::problem::Scenario {
-                uav: msg.uav,
-                carrier: msg.carrier,
-                min_turn_radius_m: setup.min_turn_radius_m,
-                control_weight: 0.0,
-                hard_control_bound: true,
-                capture_radius_m: 0.0,
-            },
-            method: crate::planner::Method::Auto,
-            trajectory_samples: 0,
-            compare_with_optimal: false,
-            carrier_turn_rate_radps: -0.012,
-            earliest_capture_time_s: None,
-        })
-        .unwrap();
+        let plan = circling_plan(msg.carrier, -0.012);
         let t = plan.time_to_intercept_s;
         assert!((200.0..300.0).contains(&t), "{t}");
         // Both bisect the same scan to 1e-10 of the time.

@@ -512,32 +512,8 @@ mod tests {
 
     #[test]
     fn a_simulation_chunk_holds_a_sample_even_when_its_time_is_up() {
-        let v = |x, y| Some(pb::Vec2 { x, y });
-        let req = pb::SimulateInterceptRequest {
-            uav: Some(pb::UavState {
-                position_m: v(0.0, 0.0),
-                heading_rad: 1.0,
-                speed_mps: 15.0,
-            }),
-            carrier: Some(pb::CarrierState {
-                position_m: v(400.0, 50.0),
-                velocity_mps: v(6.0, 0.0),
-                turn_rate_radps: None,
-            }),
-            limits: Some(pb::UavLimits {
-                min_turn_radius_m: 40.0,
-            }),
-            control_weight: 2.0,
-            hard_control_bound: true,
-            law: pb::Law::SptClosedLoop as i32,
-            capture_radius_m: 2.0,
-            model: pb::Model::Kinematic as i32,
-            sample_period_s: 1.0,
-            realtime: false,
-            max_duration_s: 0.0,
-            navigation_constant: None,
-        };
-        let mut sim = Simulation::from_valid(&convert::simulation_request(req).unwrap());
+        use crate::simulation::scenario::{tests::req, Model};
+        let mut sim = Simulation::new(&req(Model::Kinematic, LawKind::SptClosedLoop)).unwrap();
         // A chunk whose time is already up (a preempted worker): one sample each, the flight
         // whole, and only the last chunk's sample marked as the end.
         let mut samples = vec![];

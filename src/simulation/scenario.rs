@@ -381,10 +381,11 @@ impl Simulation {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn req(model: Model, law: LawKind) -> SimulationRequest {
+    /// A flight that captures: the UAV 400 m from a slower carrier, 0.1 s samples.
+    pub(crate) fn req(model: Model, law: LawKind) -> SimulationRequest {
         SimulationRequest {
             uav: UavState {
                 position_m: Vector2::zeros(),

@@ -457,3 +457,114 @@ async fn the_server_plans_and_guides_against_a_turning_carrier() {
         "{second:?}"
     );
 }
+
+/// The turning carrier `t_s` on by Simpson's rule over 20,000 intervals of its rotating velocity
+/// (error ~ t h^4 omega^4 v / 180: below 1e-8 m for an hour at 10 deg/s), for flights longer
+/// than `carrier_at` resolves.
+fn carrier_at_simpson(c: &CarrierState, turn_rate: f64, t_s: f64) -> Vector2<f64> {
+    let n = 20_000;
+    let h = t_s / n as f64;
+    let vel = |tau: f64| Rotation2::new(turn_rate * tau) * c.velocity_mps;
+    let sum = (0..=n).fold(Vector2::zeros(), |acc, k| {
+        let weight = if k == 0 || k == n {
+            1.0
+        } else if k % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        acc + weight * vel(k as f64 * h)
+    });
+    c.position_m + sum * (h / 3.0)
+}
+
+/// Over the property domain (`examples::domain_case` in the world frame, the Monte Carlo's
+/// scenarios) with a turn rate drawn up to 3 deg/s either way, and up to 10 deg/s in every fifth
+/// case: every plan ends where the arc is at its time (to 1e-6 of the range and 1e-6 m: the
+/// flight check's 1e-9 and the root's 1e-10 of the time, with room), and costs no more than the
+/// chord's own root where that settles. Every tenth case with `beta > 0` is also held to the
+/// transcription at its time (the cost, within the error bar and 1e-9). Failures to plan are
+/// listed, and must stay rare (2%: the stand-in's optimum can switch extremal family across the
+/// root, case 190 of the Monte Carlo, README).
+#[test]
+fn turning_plans_over_the_domain_meet_the_arc_and_cost_no_more_than_the_chord() {
+    use intercept_planner::examples::SplitMix64;
+    use intercept_planner::simulation::monte_carlo::world_scenario;
+    let n: u64 = std::env::var("INTERCEPT_DOMAIN_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000)
+        / 10;
+    let (mut planned, mut failed, mut held, mut failures) = (0, vec![], 0, vec![]);
+    for seed in 0..n {
+        let sc = Scenario {
+            capture_radius_m: 0.0,
+            ..world_scenario(seed)
+        };
+        let mut r = SplitMix64::new(seed ^ 0x7C4);
+        let max_deg_s = if seed % 5 == 0 { 10.0 } else { 3.0 };
+        let w = r.within(-max_deg_s, max_deg_s).to_radians();
+        let req = |carrier: CarrierState, turn_rate: f64, samples: u32| PlanRequest {
+            scenario: Scenario { carrier, ..sc },
+            method: Method::Auto,
+            trajectory_samples: samples,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: turn_rate,
+            earliest_capture_time_s: None,
+        };
+        let check = seed % 10 == 0 && sc.control_weight > 0.0;
+        let plan = match planner::plan(&req(sc.carrier, w, if check { 4001 } else { 2 })) {
+            Ok(p) => p,
+            Err(planner::PlanError::NoIntercept(_)) => continue,
+            Err(e) => {
+                failed.push(format!("{seed} ({w} rad/s): {e}"));
+                continue;
+            }
+        };
+        planned += 1;
+        let t = plan.time_to_intercept_s;
+        let range = (sc.carrier.position_m - sc.uav.position_m).norm();
+        let end = plan.trajectory.last().unwrap();
+        let miss = (end.uav_position_m - carrier_at_simpson(&sc.carrier, w, t)).norm();
+        if miss > 1e-6 * range.max(1.0) {
+            failures.push(format!(
+                "{seed}: the plan ends {miss} m from the arc at {t} s"
+            ));
+        }
+        let j = plan.cost;
+        let rounding = 1e-9 * j;
+        if let Ok(straight) = planner::plan(&req(sc.carrier, 0.0, 0)) {
+            let mut chord = None;
+            let root = chord_intercept_time(
+                |tc| {
+                    let p = planner::plan(&req(sc.carrier.chord(w, tc), 0.0, 0)).ok()?;
+                    let next = p.time_to_intercept_s;
+                    chord = Some(p.cost);
+                    Some(next)
+                },
+                straight.time_to_intercept_s,
+            );
+            if let (Some(_), Some(c)) = (root, chord) {
+                if c < j - rounding {
+                    failures.push(format!("{seed}: the chord's root costs {c}, the plan {j}"));
+                }
+            }
+        }
+        if check && stand_in_of(&plan) == StandIn::EndTangent {
+            let start: Vec<f64> = plan.trajectory.iter().map(|s| s.control).collect();
+            if let Some((at_t, bar, _)) = held_at_arc(&sc, w, t, &start) {
+                held += 1;
+                if (j - at_t).abs() > bar + rounding {
+                    failures.push(format!(
+                        "{seed}: plan {j} at {t} s, held optimum there {at_t} (bar {bar})"
+                    ));
+                }
+            }
+        }
+    }
+    println!(
+        "turning plans over the domain: {planned} planned, {held} held to the transcription; failed: {failed:?}"
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(failed.len() * 50 <= planned, "{failed:?}");
+}

@@ -90,6 +90,34 @@ fn stand_in_of(plan: &planner::Plan) -> StandIn {
     }
 }
 
+/// The cost of the plan against the chord at its own root (the chord's secant from the straight
+/// carrier's time `straight_s`, as plans settled it before the tangent); none where it does not
+/// settle.
+fn chord_root_cost(sc: &Scenario, turn_rate: f64, straight_s: f64) -> Option<f64> {
+    let mut cost = None;
+    chord_intercept_time(
+        |t| {
+            let p = planner::plan(&PlanRequest {
+                scenario: Scenario {
+                    carrier: sc.carrier.chord(turn_rate, t),
+                    ..*sc
+                },
+                method: Method::Auto,
+                trajectory_samples: 0,
+                compare_with_optimal: false,
+                carrier_turn_rate_radps: 0.0,
+                earliest_capture_time_s: None,
+            })
+            .ok()?;
+            cost = Some(p.cost);
+            Some(p.time_to_intercept_s)
+        },
+        straight_s,
+    )?;
+    // The secant's last call is at the root it returns.
+    cost
+}
+
 /// The least cost of being where the turning carrier is `t_s` from now, then (the capture
 /// time held fixed), by the direct transcription (`tests/transcription`: it shares no code with
 /// the planner), started from the control `start` (uniform samples over the flight, stretched
@@ -196,24 +224,13 @@ fn a_plan_against_a_turning_carrier_is_the_least_cost_over_capture_times() {
         let straight = planner::plan(&req(sc.carrier, 0.0))
             .unwrap()
             .time_to_intercept_s;
-        let mut chord_plan = None;
-        let root = chord_intercept_time(
-            |tc| {
-                let p = planner::plan(&req(sc.carrier.chord(w, tc), 0.0)).ok()?;
-                let next = p.time_to_intercept_s;
-                chord_plan = Some(p);
-                Some(next)
-            },
-            straight,
-        );
-        if let (Some(_), Some(c)) = (root, chord_plan) {
-            if c.cost < j - rounding {
+        if let Some(c) = chord_root_cost(&sc, w, straight) {
+            if c < j - rounding {
                 failures.push(format!(
-                    "{w}: the chord's root costs {} below the plan's {j}",
-                    c.cost
+                    "{w}: the chord's root costs {c} below the plan's {j}"
                 ));
             }
-            chord_above = chord_above.max((c.cost - j) / j);
+            chord_above = chord_above.max((c - j) / j);
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -534,17 +551,7 @@ fn turning_plans_over_the_domain_meet_the_arc_and_cost_no_more_than_the_chord() 
         let j = plan.cost;
         let rounding = 1e-9 * j;
         if let Ok(straight) = planner::plan(&req(sc.carrier, 0.0, 0)) {
-            let mut chord = None;
-            let root = chord_intercept_time(
-                |tc| {
-                    let p = planner::plan(&req(sc.carrier.chord(w, tc), 0.0, 0)).ok()?;
-                    let next = p.time_to_intercept_s;
-                    chord = Some(p.cost);
-                    Some(next)
-                },
-                straight.time_to_intercept_s,
-            );
-            if let (Some(_), Some(c)) = (root, chord) {
+            if let Some(c) = chord_root_cost(&sc, w, straight.time_to_intercept_s) {
                 if c < j - rounding {
                     failures.push(format!("{seed}: the chord's root costs {c}, the plan {j}"));
                 }

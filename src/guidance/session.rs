@@ -445,6 +445,10 @@ impl Session {
             .is_none_or(|f| acts_s - f.at_s >= f.wait_s || acts_s < f.at_s);
         self.law = None;
         let straight = self.command_at(acts_s, uav, carrier);
+        // A no-intercept answer may still carry a time (the collision course's, where the turn
+        // onto it is what fails): only an intercept seeds the secant.
+        let straight_ttg = (straight.time_to_go_s > 0.0 && straight.phase != Phase::NoIntercept)
+            .then_some(straight.time_to_go_s);
         let mut scanned = false;
         let mut settled = None;
         for &stand_in in stand_ins {
@@ -458,11 +462,6 @@ impl Session {
                 last = Some((t, c));
                 ttg
             };
-            // A no-intercept answer may still carry a time (the collision course's, where the
-            // turn onto it is what fails): only an intercept seeds the secant.
-            let straight_ttg = (straight.time_to_go_s > 0.0
-                && straight.phase != Phase::NoIntercept)
-                .then_some(straight.time_to_go_s);
             let from_run_down = run_down.and_then(|t0| chord_intercept_time(&mut time_for, t0));
             let t = if from_run_down.is_some() {
                 from_run_down

@@ -97,25 +97,22 @@ impl GuidanceLaw for SptClosedLoop {
 /// and sense are constant along it), and search again only when it has ceased to exist. Where the
 /// exact solver cannot answer the closed-loop SPT command is sent, and said so.
 ///
-/// The terminal phase: within `R_c / v_u` (one turn time constant) of the end, a state a hair off
-/// the extremal (the command is held between updates) can make the exact optimum from there a
-/// whole loop, because the carrier is too close to correct the last centimetres cheaply. There,
-/// when a follow fails, the law does not search: on the extremal's last leg it sends the
-/// closed-loop SPT command, which is that leg's own law in the limit of a small final error,
-/// re-aimed each step at the collision course from the present state (so it corrects what a
-/// noisy or moving carrier estimate changes), and on an earlier leg the extremal's own control.
-///
-/// A failed follow elsewhere: by Bellman's principle the carried extremal is still optimal from
-/// a state a hair off it, so a follow that fails one guidance period after it succeeded is
-/// numerical, not a sign that the extremal has ceased to exist. That happens where its constants
-/// are ill-conditioned: at an S-turn's interior turning point, and at the end of a long tail,
-/// where the heading error `D0` falls to the rounding of `theta_c` (or to zero) and the turn
-/// sense is no longer resolved. There a new search is harmful (it may pick another extremal that
-/// costs more, or a loop), so for up to `HOLD_MAX_S` (at most one turn time constant) after the
-/// last successful solve the law holds the extremal's own control (on course on the last leg,
-/// the SPT command, as above) and keeps trying to follow. A failure that persists longer (an
-/// extremal that has really ceased: a speed change, a carrier estimate that moved) sends it to
-/// the full search.
+/// A failed follow: by Bellman's principle the carried extremal is still optimal from a state a
+/// hair off it, so a follow that fails one guidance period after it succeeded is numerical, not
+/// a sign that the extremal has ceased to exist. That happens where its constants are
+/// ill-conditioned: at an S-turn's interior turning point, and at the end of a long tail, where
+/// the heading error `D0` falls to the rounding of `theta_c` (or to zero) and the turn sense is
+/// no longer resolved. There a new search at once is harmful (it may pick another extremal that
+/// costs more, or, within a turn time constant `R_c / v_u` of the end, a whole loop, because the
+/// carrier is too close to correct the last centimetres cheaply), so for up to `HOLD_MAX_S` (at
+/// most one turn time constant) after the last successful solve the law holds: on the
+/// extremal's last leg and on course, the closed-loop SPT command (that leg's own law in the
+/// limit of a small final error, re-aimed each step at the collision course from the present
+/// state), otherwise the extremal's own control; and it keeps trying to follow. A failure that
+/// persists longer (an extremal that has really ceased: a speed change, a carrier estimate that
+/// moved) sends it to the full search, near the end too: holding the SPT command there for the
+/// rest of a long turn time constant is flying a law too slow for the time left (domain case
+/// 153 of the Monte Carlo, a 526 m turn radius: 15 s of it at the end missed by 4.4 m).
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
@@ -146,25 +143,23 @@ impl OptimalFeedback {
         .command(t_s, s)
     }
 
-    /// The answer while a follow fails, if the carried extremal's time has not run out and
-    /// either its end is within one turn time constant or its last successful solve within
-    /// `HOLD_MAX_S` (see the type's documentation): on its last leg, the closed-loop SPT
-    /// command (the extremal's own law in the limit `a -> 0`, re-aimed at the collision course
-    /// from `s`) when the heading is on course or the solve is no longer recent; otherwise the
-    /// carried extremal's own control at `s`.
+    /// The answer while a follow fails, if the carried extremal's time has not run out and its
+    /// last successful solve is within `HOLD_MAX_S` and one turn time constant (see the type's
+    /// documentation): on its last leg and on course, the closed-loop SPT command (the
+    /// extremal's own law in the limit `a -> 0`, re-aimed at the collision course from `s`);
+    /// otherwise the carried extremal's own control at `s`.
     fn hold(&self, t_s: f64, s: &RelativeState) -> Option<Command> {
         let c = self.carried.as_ref()?;
         let p = &self.params;
         let elapsed = t_s - c.solved_at_s;
         let left = c.time_to_go_s - elapsed;
         let time_constant = p.turn_radius_m / p.uav_speed_mps;
-        let recent = elapsed <= time_constant.min(HOLD_MAX_S);
-        if !(elapsed >= 0.0 && left > 0.0 && (left <= time_constant || recent)) {
+        if !(elapsed >= 0.0 && left > 0.0 && elapsed <= time_constant.min(HOLD_MAX_S)) {
             return None;
         }
         let (k, _) = c.law.leg_at(elapsed);
         let d = wrap_angle(s.heading_rad - c.law.collision_heading_rad);
-        if k + 1 == c.law.legs.len() && (d.abs() <= ON_COURSE_HEADING_ERROR_RAD || !recent) {
+        if k + 1 == c.law.legs.len() && d.abs() <= ON_COURSE_HEADING_ERROR_RAD {
             return Some(self.fallback(t_s, s));
         }
         let z = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, 0.0);

@@ -406,4 +406,24 @@ mod tests {
         let ratio = a.cost_ratio().unwrap();
         assert!((0.999..1.05).contains(&ratio), "{a:?}");
     }
+
+    #[test]
+    fn optimal_feedback_searches_again_when_its_follow_fails_near_the_end() {
+        // Domain case 153 under the goal's conditions (seed 1): a 526 m turn radius (a turn time
+        // constant of 26 s) and a carrier turning at 0.65 deg/s. The follow fails for the last
+        // 15 s of the approach; holding the closed-loop SPT command through them (it was held
+        // for the whole time constant) passed the carrier 4.4 m off. Searching again after
+        // `HOLD_MAX_S` lands at 1.022 times the noise-free optimum; 5% is the bound (the goal's
+        // median is 1.026 over the 199 flights).
+        let condition = draw_condition(&Conditions::GOAL, 153, 1);
+        let f = fly(
+            153,
+            LawKind::OptimalFeedback,
+            condition,
+            Model::Kinematic,
+            1,
+        );
+        assert!(f.captured, "{f:?}");
+        assert!(f.cost_ratio().unwrap() < 1.05, "{f:?}");
+    }
 }

@@ -164,6 +164,17 @@ async fn timing_settings_are_checked_by_field() {
             "setup.carrier_estimation.position_sigma_m",
             "must be > 0",
         ),
+        (
+            pb::GuidanceSetup {
+                carrier_estimation: Some(pb::CarrierEstimation {
+                    max_velocity_sigma_mps: Some(-1.0),
+                    ..Default::default()
+                }),
+                ..base
+            },
+            "setup.carrier_estimation.max_velocity_sigma_mps",
+            "must be > 0 m/s (got -1)",
+        ),
     ] {
         let e = c
             .stream_guidance(tokio_stream::iter([GuidanceRequest {

@@ -347,10 +347,12 @@ impl Session {
                 }
                 let e = f.predicted(acts_s);
                 let sigma = e.covariance[(2, 2)].max(e.covariance[(3, 3)]).sqrt();
-                if sigma > ts.max_velocity_sigma_mps {
+                let max_sigma = ts
+                    .max_velocity_sigma_mps
+                    .unwrap_or_else(|| timing::default_max_velocity_sigma_mps(self.setup.law));
+                if sigma > max_sigma {
                     let detail = format!(
-                        "carrier track not established: velocity sigma {sigma:.3} m/s above max_velocity_sigma_mps ({} m/s): hold",
-                        ts.max_velocity_sigma_mps
+                        "carrier track not established: velocity sigma {sigma:.3} m/s above max_velocity_sigma_mps ({max_sigma} m/s): hold"
                     );
                     let mut hold = self.hold(time_s, &t.uav, &t.carrier, age_s, detail);
                     hold.carrier_estimate = Some(e);

@@ -8,6 +8,7 @@
 
 use crate::estimation::EstimatorSettings;
 use crate::frames::{CarrierState, UavState};
+use crate::guidance::LawKind;
 use crate::problem::Violations;
 use nalgebra::Vector2;
 
@@ -48,13 +49,30 @@ pub struct TelemetrySettings {
     /// The carrier's state from a filter over its measurements (`estimation`); none: as measured.
     pub carrier_estimation: Option<EstimatorSettings>,
     /// With estimation, commands hold while the estimate's velocity standard deviation (either
-    /// axis) is above this, m/s: a track not yet established is not steered at.
-    pub max_velocity_sigma_mps: f64,
+    /// axis) is above this, m/s: a track not yet established is not steered at. None: the law's
+    /// default (`default_max_velocity_sigma_mps`).
+    pub max_velocity_sigma_mps: Option<f64>,
 }
 
-/// `TelemetrySettings::max_velocity_sigma_mps`'s default, m/s: at 1 m noise and 20 Hz the
-/// filter is below it after about a second.
-pub const DEFAULT_MAX_VELOCITY_SIGMA_MPS: f64 = 1.0;
+/// The open loop's hold until the carrier's track is established, m/s: at 1 m noise and 20 Hz
+/// the filter is below it after about a second.
+pub const OPEN_LOOP_MAX_VELOCITY_SIGMA_MPS: f64 = 1.0;
+
+/// `TelemetrySettings::max_velocity_sigma_mps`'s default for `law`, m/s. The open loop flies
+/// the plan of the first state it steers from blind, so it waits for an established track
+/// (`OPEN_LOOP_MAX_VELOCITY_SIGMA_MPS`). The closed-loop laws plan afresh from every estimate:
+/// a command from a rough track is undone by the next ones a period later, while holding costs
+/// all the time it holds, so they do not hold (in the Monte Carlo at the goal's condition the
+/// hold of about a second had cost optimal feedback 1.8% of the median flown cost: 1.026 with
+/// it, 1.008 without, on two seeds, and no capture).
+pub fn default_max_velocity_sigma_mps(law: LawKind) -> f64 {
+    match law {
+        LawKind::SptOpenLoop => OPEN_LOOP_MAX_VELOCITY_SIGMA_MPS,
+        LawKind::SptClosedLoop | LawKind::OptimalFeedback | LawKind::ProportionalNavigation => {
+            f64::INFINITY
+        }
+    }
+}
 
 impl Default for TelemetrySettings {
     fn default() -> Self {
@@ -64,7 +82,7 @@ impl Default for TelemetrySettings {
             silence_timeout_s: DEFAULT_SILENCE_TIMEOUT_S,
             clock: TelemetryClock::Stream,
             carrier_estimation: None,
-            max_velocity_sigma_mps: DEFAULT_MAX_VELOCITY_SIGMA_MPS,
+            max_velocity_sigma_mps: None,
         }
     }
 }
@@ -102,8 +120,10 @@ impl TelemetrySettings {
                 format!("must be > 0 s (got {s})"),
             );
         }
-        let m = self.max_velocity_sigma_mps;
-        if !(m > 0.0 && m.is_finite()) {
+        if let Some(m) = self
+            .max_velocity_sigma_mps
+            .filter(|&m| !(m > 0.0 && m.is_finite()))
+        {
             v.add(
                 format!("{prefix}carrier_estimation.max_velocity_sigma_mps"),
                 format!("must be > 0 m/s (got {m})"),
@@ -311,5 +331,20 @@ mod tests {
         }
         .check(&mut v, "setup.");
         assert!(v.into_result(()).is_err());
+        // Unset is the law's default; a stated limit must be a positive number.
+        for (limit, ok) in [
+            (None, true),
+            (Some(2.0), true),
+            (Some(0.0), false),
+            (Some(f64::NAN), false),
+        ] {
+            let mut v = Violations::default();
+            TelemetrySettings {
+                max_velocity_sigma_mps: limit,
+                ..Default::default()
+            }
+            .check(&mut v, "setup.");
+            assert_eq!(v.into_result(()).is_ok(), ok, "{limit:?}");
+        }
     }
 }

@@ -359,8 +359,7 @@ pub fn session_setup(
     let max_velocity_sigma_mps = s
         .carrier_estimation
         .as_ref()
-        .and_then(|e| e.max_velocity_sigma_mps)
-        .unwrap_or(crate::guidance::timing::DEFAULT_MAX_VELOCITY_SIGMA_MPS);
+        .and_then(|e| e.max_velocity_sigma_mps);
     let carrier_estimation = s.carrier_estimation.map(|e| {
         let d = EstimatorSettings::default();
         EstimatorSettings {

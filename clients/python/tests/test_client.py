@@ -146,8 +146,8 @@ class PlainServer(unittest.TestCase):
         # held; a fresh one acts 0.2 s after its measurement and stands until 1 s after it.
         setup = guidance_setup(min_turn_radius_m=40, control_weight=1, law=pb.LAW_SPT_CLOSED_LOOP, hard_bound=True,
                                capture_radius_m=1, actuation_latency_s=0.2, max_telemetry_age_s=1.0, unix_clock=True,
-                               # A track of one message is not established: the limit is raised so
-                               # that the fresh message is steered at, not held.
+                               # A track of one message is not established: a closed-loop law
+                               # steers at it by default; a stated limit (raised here) is taken.
                                carrier_estimation=pb.CarrierEstimation(position_sigma_m=2.0,
                                                                        max_velocity_sigma_mps=100.0))
         now = time.time()

@@ -340,3 +340,75 @@ fn the_estimated_carrier_steers_when_velocity_is_not_measured() {
         r.command.time_to_go_s
     );
 }
+
+#[test]
+fn only_the_open_loop_holds_for_a_track_not_established_unless_the_setup_says_so() {
+    // Positions only, 1 m noise at 20 Hz: the filter's velocity sigma is 30 m/s (its prior) at
+    // the first message and falls below 1 m/s after about a second. By default the open loop
+    // holds until then; the closed-loop laws steer from the first message; a stated limit holds
+    // any law.
+    let estimating = |limit: Option<f64>| TelemetrySettings {
+        carrier_estimation: Some(EstimatorSettings {
+            position_sigma_m: 1.0,
+            ..Default::default()
+        }),
+        max_velocity_sigma_mps: limit,
+        ..Default::default()
+    };
+    let uav = UavState {
+        position_m: Vector2::zeros(),
+        heading_rad: 0.3,
+        speed_mps: 20.0,
+    };
+    // The phases of the first 2 s, and the detail of the first hold.
+    let phases = |law: LawKind, limit: Option<f64>| {
+        let mut s = session(law, estimating(limit));
+        let mut draws = crate::examples::Draws(0x5EED);
+        let mut detail = None;
+        let held: Vec<bool> = (0..40)
+            .map(|k| {
+                let t = 0.05 * k as f64;
+                let carrier = CarrierState {
+                    position_m: Vector2::new(900.0 + 8.0 * t, 300.0 + 3.0 * t)
+                        + Vector2::new(draws.normal(), draws.normal()),
+                    velocity_mps: Vector2::zeros(),
+                };
+                let msg = Telemetry {
+                    carrier_velocity_measured: false,
+                    ..telemetry(t, uav, carrier)
+                };
+                let c = s.step_telemetry(&msg, Arrival::at_measurement(t)).unwrap();
+                let hold = c.command.phase == Phase::Hold;
+                if hold && detail.is_none() {
+                    detail = c.command.detail;
+                }
+                hold
+            })
+            .collect();
+        (held, detail)
+    };
+    let (open, detail) = phases(LawKind::SptOpenLoop, None);
+    let established = open
+        .iter()
+        .position(|&h| !h)
+        .expect("the track is established");
+    assert!(open[..established].iter().all(|&h| h), "{open:?}");
+    assert!(open[established..].iter().all(|&h| !h), "{open:?}");
+    // About a second at 1 m and 20 Hz.
+    assert!((10..=30).contains(&established), "{established}");
+    let detail = detail.expect("a hold says why");
+    assert!(
+        detail.contains("track not established") && detail.contains("(1 m/s)"),
+        "{detail}"
+    );
+    for law in [
+        LawKind::SptClosedLoop,
+        LawKind::OptimalFeedback,
+        LawKind::ProportionalNavigation,
+    ] {
+        let (closed, _) = phases(law, None);
+        assert!(closed.iter().all(|&h| !h), "{law:?}: {closed:?}");
+        let (stated, _) = phases(law, Some(1.0));
+        assert_eq!(stated, open, "{law:?} with a stated limit of 1 m/s");
+    }
+}

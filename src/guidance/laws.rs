@@ -122,8 +122,12 @@ pub struct OptimalFeedback {
 struct Carried {
     warm: WarmStart,
     law: Law,
+    /// When `law` was solved (its legs' clock) and its time to go then.
     solved_at_s: f64,
     time_to_go_s: f64,
+    /// The last successful solve, the straight collision course at the tail's end included
+    /// (it keeps `law`): the hold's clock.
+    succeeded_at_s: f64,
 }
 
 impl OptimalFeedback {
@@ -153,8 +157,9 @@ impl OptimalFeedback {
         let p = &self.params;
         let elapsed = t_s - c.solved_at_s;
         let left = c.time_to_go_s - elapsed;
+        let failing = t_s - c.succeeded_at_s;
         let time_constant = p.turn_radius_m / p.uav_speed_mps;
-        if !(elapsed >= 0.0 && left > 0.0 && elapsed <= time_constant.min(HOLD_MAX_S)) {
+        if !(elapsed >= 0.0 && left > 0.0 && failing <= time_constant.min(HOLD_MAX_S)) {
             return None;
         }
         let (k, _) = c.law.leg_at(elapsed);
@@ -175,11 +180,13 @@ impl OptimalFeedback {
     }
 }
 
-/// How long a failed follow may fly the carried extremal's own control, s: a numerical failure
-/// one guidance period after a success passes within a few periods; beyond that the state has
-/// left the extremal (a carrier estimate that moved, a noisy turn rate), and flying it on is
-/// flying open loop (the Monte Carlo's noisy flights with turn radii of hundreds of metres,
-/// whose turn time constants are tens of seconds, missed the carrier by metres that way).
+/// How long after the last success a failed follow may be held (the carried extremal's own
+/// control, or on its last leg and on course the SPT command; at most one turn time constant),
+/// s: a numerical failure one guidance period after a success passes within a few periods;
+/// beyond that the state has left the extremal (a carrier estimate that moved, a noisy turn
+/// rate), and holding on is flying open loop, or a law too slow for the time left (the Monte
+/// Carlo's noisy flights with turn radii of hundreds of metres, whose turn time constants are
+/// tens of seconds, missed the carrier by metres that way).
 const HOLD_MAX_S: f64 = 1.0;
 
 impl GuidanceLaw for OptimalFeedback {
@@ -198,7 +205,8 @@ impl GuidanceLaw for OptimalFeedback {
     }
 
     /// With no extremal carried (the first step, or after no intercept or a failed solve). A
-    /// follow that fails and ends in a search is not foreseen: it is rare.
+    /// follow that fails and ends in a search (after `HOLD_MAX_S` of failed follows) is not
+    /// foreseen.
     fn next_step_searches(&self) -> bool {
         self.carried.is_none()
     }
@@ -235,9 +243,12 @@ impl GuidanceLaw for OptimalFeedback {
                         law: sol.law(&p, s),
                         solved_at_s: t_s,
                         time_to_go_s: sol.time_s,
+                        succeeded_at_s: t_s,
                     });
                 } else if p.control_weight == 0.0 {
                     self.carried = None;
+                } else if let Some(c) = &mut self.carried {
+                    c.succeeded_at_s = t_s;
                 }
                 Command::new(
                     &p,

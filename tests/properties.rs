@@ -277,13 +277,9 @@ fn plans_are_invariant_under_rigid_motions_and_the_mirror() {
     assert_none_failed(&failures, n);
 }
 
-/// The optimal-feedback law flown at 100 Hz (command held between updates) from every feasible
-/// case: it captures (within 1e-3 of the initial range) at a flown cost within 0.5% of the plan's
-/// optimum, and never below it by more than the capture radius allows.
-/// 200 cases in CI (a tenth of `INTERCEPT_DOMAIN_CASES`); flights over 400 s (speeds nearly
-/// equal) are left to the longer runs.
 /// The domain case of `seed` and its exact optimum, when there is one that takes under 400 s
-/// (longer flights, speeds nearly equal, are flown in the longer runs only).
+/// (longer flights, speeds nearly equal, are not flown by the flight tests, at any number of
+/// cases).
 fn flyable_optimum(seed: u64) -> Option<(Params, RelativeState, ExactSolution)> {
     let (p, s) = domain_case(seed);
     let sol = optimal::solve(&p, &s).ok()?;
@@ -301,6 +297,10 @@ fn fly_at_100_hz(
     run(p, s, law, radius_m, 0.01, t_max_s, false)
 }
 
+/// The optimal-feedback law flown at 100 Hz (command held between updates) from every feasible
+/// case whose optimum takes under 400 s: it captures (within 1e-3 of the initial range) at a
+/// flown cost within 0.5% of the plan's optimum, and never below it by more than the capture
+/// radius allows. 200 cases in CI (a tenth of `INTERCEPT_DOMAIN_CASES`).
 #[test]
 fn optimal_feedback_at_100_hz_captures_at_the_planned_cost() {
     let n = cases(2000) / 10;

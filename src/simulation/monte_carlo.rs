@@ -413,8 +413,9 @@ mod tests {
         // constant of 26 s) and a carrier turning at 0.65 deg/s. The follow fails for the last
         // 15 s of the approach; holding the closed-loop SPT command through them (it was held
         // for the whole time constant) passed the carrier 4.4 m off. Searching again after
-        // `HOLD_MAX_S` lands at 1.022 times the noise-free optimum; 5% is the bound (the goal's
-        // median is 1.026 over the 199 flights).
+        // `HOLD_MAX_S` lands at 1.042 times the noise-free optimum. The bound is 1.10 (the
+        // goal's p90 is 1.08): a capture after passing, a root a circle later, costs more than
+        // twice the optimum.
         let condition = draw_condition(&Conditions::GOAL, 153, 1);
         let f = fly(
             153,
@@ -424,6 +425,6 @@ mod tests {
             1,
         );
         assert!(f.captured, "{f:?}");
-        assert!(f.cost_ratio().unwrap() < 1.05, "{f:?}");
+        assert!(f.cost_ratio().unwrap() < 1.10, "{f:?}");
     }
 }

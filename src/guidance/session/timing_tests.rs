@@ -401,6 +401,10 @@ fn only_the_open_loop_holds_for_a_track_not_established_unless_the_setup_says_so
         detail.contains("track not established") && detail.contains("(1 m/s)"),
         "{detail}"
     );
+    // A stated limit is taken as stated: one above the prior's 30 m/s lifts the open loop's
+    // hold, and 3 m/s holds a closed-loop law for a shorter time than 1 m/s does, but holds it.
+    let (lifted, _) = phases(LawKind::SptOpenLoop, Some(1e6));
+    assert!(lifted.iter().all(|&h| !h), "{lifted:?}");
     for law in [
         LawKind::SptClosedLoop,
         LawKind::OptimalFeedback,
@@ -410,5 +414,12 @@ fn only_the_open_loop_holds_for_a_track_not_established_unless_the_setup_says_so
         assert!(closed.iter().all(|&h| !h), "{law:?}: {closed:?}");
         let (stated, _) = phases(law, Some(1.0));
         assert_eq!(stated, open, "{law:?} with a stated limit of 1 m/s");
+        let (looser, _) = phases(law, Some(3.0));
+        let held = looser.iter().take_while(|&&h| h).count();
+        assert!(looser[held..].iter().all(|&h| !h), "{law:?}: {looser:?}");
+        assert!(
+            (1..established).contains(&held),
+            "{law:?}: {held} of {established}"
+        );
     }
 }

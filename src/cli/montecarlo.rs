@@ -122,7 +122,8 @@ impl Args {
         println!("|---|---|---|---|");
         for s in &summary {
             println!(
-                "| {} | {}/{} ({:.1}%) | {:.4} | {:.4} |",
+                // Two decimals: 197 of 199 (98.995%) is not the 99% it would round to.
+                "| {} | {}/{} ({:.2}%) | {:.4} | {:.4} |",
                 law_name(s.law),
                 s.captured,
                 s.feasible,
@@ -133,7 +134,7 @@ impl Args {
         }
         if let Some(c) = cheaper {
             println!(
-                "optimal feedback cheaper than proportional navigation in {:.1}% of the scenarios where both captured",
+                "optimal feedback cheaper than proportional navigation in {:.2}% of the scenarios where both captured",
                 100.0 * c
             );
         }

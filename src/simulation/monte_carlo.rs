@@ -75,10 +75,17 @@ pub enum FilterTuning {
     Defaults,
 }
 
-/// The matched filter's process noise floors: a velocity that wanders 0.03 m/s and a turn rate
-/// 3e-4 rad/s in a second, below what 1 m noise at 20 Hz resolves in that time.
-pub const MATCHED_ACCEL_PSD: f64 = 1e-3;
-pub const MATCHED_TURN_RATE_PSD: f64 = 1e-7;
+/// The matched filter's process noise floors. The simulated carrier has none; a floor keeps the
+/// covariance from collapsing and the filter open to its own linearisation, and beyond that is
+/// a loss: it is the belief that the motion wanders, so the filter forgets old positions and its
+/// turn rate wanders with the noise. Each is sized so that the drift it stands for over 100 s
+/// (about a flight's time to go) is about a metre at 20 m/s: `sqrt(q_a tau^3 / 3)` for the
+/// acceleration, `v sqrt(q_w tau^5 / 20)` for the turn rate. The floors before (1e-3 and 1e-7,
+/// sized to what 1 m of noise resolves in one second) stood for 18 m and 140 m over 100 s: the
+/// estimated turn rate wandered 2-3% about its truth, and a flight saturated at its bound for
+/// minutes lost its root (domain case 0, `a_flight_saturated_for_minutes_lands`).
+pub const MATCHED_ACCEL_PSD: f64 = 3e-6;
+pub const MATCHED_TURN_RATE_PSD: f64 = 5e-12;
 
 impl FilterTuning {
     pub fn settings(self) -> EstimatorSettings {
@@ -408,12 +415,28 @@ mod tests {
     }
 
     #[test]
+    fn a_flight_saturated_for_minutes_lands() {
+        // Domain case 0 under the goal's conditions (seed 1): a 1,423 m turn radius and the
+        // carrier circling inside it at 1.33 deg/s; the optimum (J 370.5, 341 s) turns at the
+        // hard bound for most of the flight, so no authority is left to correct a carrier
+        // predicted off its arc. With the matched filter's floors before (1e-3, 1e-7) the
+        // estimated turn rate wandered 2-3% about its truth, the root was gone after 180 s and
+        // the flight missed to its end (the next capture, a circle later, would cost about 1.7
+        // times the optimum). It now lands at 1.0007; flown on the true carrier velocity and
+        // rate it lands at 1.0004. The bound is the goal's median, 1.02.
+        let condition = draw_condition(&Conditions::GOAL, 0, 1);
+        let f = fly(0, LawKind::OptimalFeedback, condition, Model::Kinematic, 1);
+        assert!(f.captured, "{f:?}");
+        assert!(f.cost_ratio().unwrap() < 1.02, "{f:?}");
+    }
+
+    #[test]
     fn optimal_feedback_searches_again_when_its_follow_fails_near_the_end() {
         // Domain case 153 under the goal's conditions (seed 1): a 526 m turn radius (a turn time
         // constant of 26 s) and a carrier turning at 0.65 deg/s. The follow fails for the last
         // 15 s of the approach; holding the closed-loop SPT command through them (it was held
         // for the whole time constant) passed the carrier 4.4 m off. Searching again after
-        // `HOLD_MAX_S` lands at 1.042 times the noise-free optimum. The bound is 1.10 (the
+        // `HOLD_MAX_S` lands at 1.038 times the noise-free optimum. The bound is 1.10 (the
         // goal's p90 is 1.08): a capture after passing, a root a circle later, costs more than
         // twice the optimum.
         let condition = draw_condition(&Conditions::GOAL, 153, 1);

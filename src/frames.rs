@@ -150,6 +150,8 @@ pub enum StandIn {
 /// and the feedback laws settle the same root to the same tolerance.
 pub const CHORD_ITERATIONS: usize = 30;
 pub const CHORD_TOLERANCE: f64 = 1e-10;
+/// How far past its horizon a scan for the earliest root may go (`earliest_chord_intercept_time`).
+pub const SCAN_HORIZON_FACTOR: f64 = 4.0;
 
 /// The intercept time against a turning carrier: the root of `time_for(T) - T`, `time_for(T)`
 /// the intercept time against the carrier's chord of `T` (`CarrierState::chord`), by the secant
@@ -224,46 +226,55 @@ pub fn chord_scan(
 /// carrier has no intercept (a turning carrier that a straight one would escape can still be met
 /// on its circle): `T` scanned in steps of `step_s` until the chord's intercept comes no later
 /// than `T` (a chord without an intercept, `None`, counts as too early: the UAV cannot be where
-/// the arc is by then), then bisected to `CHORD_TOLERANCE`. The last call of `time_for` is at the
-/// root returned. None when the scan finds no such `T`, or the bisection does not settle (a root
-/// where the chord's intercept jumps).
+/// the arc is by then), then bisected to `CHORD_TOLERANCE`. A bracket that closes on a jump (the
+/// stand-in's optimum changes extremal, or its intercept begins to exist) holds no root, and the
+/// scan goes on past it. The scan runs past `horizon_s` to the latest intercept a stand-in has
+/// needed (a root `T = time_for(T)` can lie that late; a plan that pays for a gentler turn with
+/// time needs longer than the reach `horizon_s` stands for), up to `SCAN_HORIZON_FACTOR`
+/// horizons. The last call of `time_for` is at the root returned. None when no bracket holds a
+/// root.
 pub fn earliest_chord_intercept_time(
     mut time_for: impl FnMut(f64) -> Option<f64>,
     horizon_s: f64,
     step_s: f64,
 ) -> Option<f64> {
     let early = |g: Option<f64>| g.is_none_or(|g| g > 0.0);
-    let mut lo = 0.0;
-    let mut hi = None;
+    let settled =
+        |g: Option<f64>, t: f64| g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * t.max(1.0));
+    // The last scanned point, when it was early (at `T = 0` the UAV is not at the carrier).
+    let mut early_at = Some(0.0);
+    let mut latest_s = horizon_s;
     let mut t = step_s;
-    while t <= horizon_s {
-        let g = time_for(t).map(|x| x - t);
-        if g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * t.max(1.0)) {
+    while t <= latest_s.min(SCAN_HORIZON_FACTOR * horizon_s) {
+        let x = time_for(t);
+        if let Some(x) = x {
+            latest_s = latest_s.max(x);
+        }
+        let g = x.map(|x| x - t);
+        if settled(g, t) {
             return Some(t);
         }
         if early(g) {
-            lo = t;
-        } else {
-            hi = Some(t);
-            break;
+            early_at = Some(t);
+        } else if let Some(lo) = early_at.take() {
+            let (mut lo, mut hi) = (lo, t);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                let g = time_for(mid).map(|x| x - mid);
+                if settled(g, mid) {
+                    return Some(mid);
+                }
+                if early(g) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+                if hi - lo <= f64::EPSILON * hi {
+                    break;
+                }
+            }
         }
         t += step_s;
-    }
-    let mut hi = hi?;
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        let g = time_for(mid).map(|x| x - mid);
-        if g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * mid.max(1.0)) {
-            return Some(mid);
-        }
-        if early(g) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-        if hi - lo <= f64::EPSILON * hi {
-            break;
-        }
     }
     None
 }

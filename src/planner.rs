@@ -3,10 +3,7 @@
 
 use crate::dynamics::kinematic::FlightEnd;
 use crate::feasibility::{assess, Feasibility, NoIntercept, MAX_INTERCEPT_TIME_S};
-use crate::frames::{
-    chord_intercept_time, chord_scan, earliest_chord_intercept_time, wrap_angle, RelativeState,
-    StandIn,
-};
+use crate::frames::{wrap_angle, RelativeState};
 use crate::optimal::{
     self, Certificate, ExactFailure, ExactMethod, ExactSolution, PathShape, Residuals,
 };
@@ -16,6 +13,8 @@ use crate::problem::{
 };
 use crate::spt::{self, Form, SptPrediction, TurnDirection};
 use nalgebra::Vector2;
+
+mod turning;
 
 /// Which method plans (also the command line's `--method`, in kebab case).
 #[derive(
@@ -324,106 +323,21 @@ pub fn plan(req: &PlanRequest) -> Result<Plan, PlanError> {
 pub fn plan_valid(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
     match valid.request.carrier_turn_rate_radps {
         0.0 => plan_straight(valid),
-        w => plan_turning(valid, w),
+        w => turning::plan(valid, w),
     }
 }
 
-/// A carrier turning at `turn_rate` (rad/s): the plan against a straight carrier that stands in
-/// for it over the plan's own intercept time `T` (`frames::StandIn`), `T` the root of
-/// `plan(stand_in(T)).time - T` (`frames::chord_intercept_time`) from the straight carrier's
-/// time; when the straight carrier escapes, the earliest root
-/// (`frames::earliest_chord_intercept_time`, a scan over one period of the carrier's circle and
-/// more): a turning carrier comes round. Both stand-ins are settled and the cheaper plan kept:
-/// the arc's tangent at `T`, whose roots are the turning problem's extremals (its capture point,
-/// time and cost are exact, to the root's tolerance), and the chord, whose root is a path that
-/// meets the carrier at a cost above the optimum (the fallback where no tangent root settles,
-/// and a check on the tangent's root: a cheaper chord means that root is not the optimum). The
-/// plan's warnings say which it is. The carrier's samples are on its arc.
-fn plan_turning(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, PlanError> {
-    let carrier0 = valid.request.scenario.carrier;
-    let at = |stand_in: StandIn, t_s: f64| -> Result<Plan, PlanError> {
-        let mut req = valid.request;
-        req.carrier_turn_rate_radps = 0.0;
-        req.scenario.carrier = carrier0.stand_in(stand_in, turn_rate, t_s);
-        // A stand-in is no faster than the carrier; its start is within the range plus twice
-        // the carrier's travel: the domain validated, or a field violation of the stand-in's.
-        plan_straight(&ValidPlanRequest::new(req).map_err(PlanError::Invalid)?)
-    };
-    // Against a straight carrier that escapes, the turning one may still be met on its
-    // circle: the stand-ins are then scanned for the earliest intercept, and one without an
-    // intercept only says "too early".
-    let straight = match at(StandIn::EndTangent, 0.0) {
-        Ok(plan) => Ok(plan.time_to_intercept_s),
-        Err(PlanError::NoIntercept(n)) => Err(n),
-        Err(e) => return Err(e),
-    };
-    let settle = |stand_in: StandIn| -> Result<Plan, PlanError> {
-        let mut last: Option<(f64, Plan)> = None;
-        let mut error = None;
-        let mut time_for = |t: f64| match at(stand_in, t) {
-            Ok(plan) => {
-                let next = plan.time_to_intercept_s;
-                last = Some((t, plan));
-                Some(next)
-            }
-            Err(PlanError::NoIntercept(_)) if straight.is_err() => None,
-            Err(e) => {
-                error = Some(e);
-                None
-            }
-        };
-        let settled = match &straight {
-            Ok(t0) => chord_intercept_time(&mut time_for, *t0),
-            Err(n) => {
-                let p = &valid.problem.params;
-                let scan = chord_scan(
-                    p.uav_speed_mps,
-                    p.carrier_speed_mps,
-                    valid.problem.initial.range_m(),
-                    p.turn_radius_m,
-                    turn_rate,
-                )
-                .ok_or(PlanError::NoIntercept(*n))?;
-                let t = earliest_chord_intercept_time(&mut time_for, scan.0, scan.1);
-                if t.is_none() && error.is_none() {
-                    return Err(PlanError::NoIntercept(*n));
-                }
-                t
-            }
-        };
-        let last_time_s = last.as_ref().map_or(0.0, |(t, _)| *t);
-        match (settled, last, error) {
-            (_, _, Some(e)) => Err(e),
-            (Some(t), Some((at_t, plan)), None) if at_t == t => Ok(plan),
-            _ => Err(PlanError::TurningCarrier { last_time_s }),
-        }
-    };
-    let (tangent, chord) = (settle(StandIn::EndTangent), settle(StandIn::Chord));
-    let (mut plan, how) = match (tangent, chord) {
-        (Ok(t), Ok(c)) if c.cost < t.cost => {
-            let how = format!(
-                "planned against the chord that meets its arc at the intercept, cheaper than the tangent's root ({:.6} at {:.3} s, an extremal that is not the optimum): the capture point and time are the arc's, the cost above the optimum",
-                t.cost, t.time_to_intercept_s
-            );
-            (c, how)
-        }
-        (Ok(t), _) => (t, "planned against its arc's tangent at the intercept (the turning problem's own end condition): the capture point, time and cost are the arc's, an extremal of the turning problem".to_string()),
-        (Err(_), Ok(c)) => (c, "planned against the chord that meets its arc at the intercept (no tangent root settled): the capture point and time are the arc's, the cost above the optimum".to_string()),
-        (Err(e), Err(_)) => return Err(e),
-    };
-    let next = plan.time_to_intercept_s;
-    for s in &mut plan.trajectory {
-        s.carrier_position_m = carrier0.on_arc(turn_rate, s.time_s).position_m;
-        s.range_m = (s.carrier_position_m - s.uav_position_m).norm();
-    }
-    plan.warnings.push(format!(
-        "carrier turning at {turn_rate} rad/s ({:.1} deg in the {next:.3} s to go): {how}",
-        (turn_rate * next).to_degrees()
-    ));
-    Ok(plan)
-}
-
+/// A plan against a straight carrier, the exact solve by `optimal::solve`.
 fn plan_straight(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
+    plan_straight_with(valid, &mut |p, s| optimal::solve(p, s))
+}
+
+/// `plan_straight`, with the free problem's exact solve given (a turning carrier's stand-in
+/// follows an extremal carried from the stand-in before, `turning`).
+fn plan_straight_with(
+    valid: &ValidPlanRequest,
+    exact_solve: &mut dyn FnMut(&Params, &RelativeState) -> Result<ExactSolution, ExactFailure>,
+) -> Result<Plan, PlanError> {
     let (req, problem) = (&valid.request, &valid.problem);
     let p: Params = problem.params;
     let s0 = problem.initial;
@@ -490,7 +404,7 @@ fn plan_straight(valid: &ValidPlanRequest) -> Result<Plan, PlanError> {
     let exact = if method == Method::Optimal || req.compare_with_optimal {
         Some(match req.earliest_capture_time_s {
             Some(t) => optimal::timed::solve_no_earlier(&p, &s0, t),
-            None => optimal::solve(&p, &s0),
+            None => exact_solve(&p, &s0),
         })
     } else {
         None

@@ -501,8 +501,8 @@ fn carrier_at_simpson(c: &CarrierState, turn_rate: f64, t_s: f64) -> Vector2<f64
 /// flight check's 1e-9 and the root's 1e-10 of the time, with room), and costs no more than the
 /// chord's own root where that settles. Every tenth case with `beta > 0` is also held to the
 /// transcription at its time (the cost, within the error bar and 1e-9). Failures to plan are
-/// listed, and must stay rare (2%: the stand-in's optimum can switch extremal family across the
-/// root, case 190 of the Monte Carlo, README).
+/// listed, and must stay rare (1%: none in CI's 200 since the extremals across a jump of the
+/// stand-in's optimum are followed, `a_root_across_a_jump_of_the_stand_in_s_optimum_is_found_on_its_extremal`).
 #[test]
 fn turning_plans_over_the_domain_meet_the_arc_and_cost_no_more_than_the_chord() {
     use intercept_planner::examples::SplitMix64;
@@ -573,5 +573,75 @@ fn turning_plans_over_the_domain_meet_the_arc_and_cost_no_more_than_the_chord() 
         "turning plans over the domain: {planned} planned, {held} held to the transcription; failed: {failed:?}"
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    assert!(failed.len() * 50 <= planned, "{failed:?}");
+    assert!(failed.len() * 100 <= planned, "{failed:?}");
+}
+
+/// Where the stand-in's optimum jumps between extremals across the root (two of nearly equal
+/// cost trade places as `T` moves, so `g(T) = time - T` of the optimum has no zero), the plan
+/// follows the extremals on both sides of the jump in `T` to their own roots (`planner`'s
+/// `turning`). Before, these answered "did not settle": Monte Carlo case 190 under the goal's
+/// condition (seed 1, the carrier turning at -2.7 deg/s; `g` of the optimum +30 s at 98 s and
+/// -57 s at 114 s) and case 80 under the full one (seed 1, 6.0 deg/s). Each plan ends on the arc
+/// (the test's own integration of it) and costs what the transcription finds with the capture
+/// time held at the plan's (within its error bar); and no capture time on a grid over
+/// `[0.3 T, 2 T]` is cheaper by the transcription started from the plan's control or from a
+/// straight flight (each a local optimum, an upper bound on the held optimum there: a cheaper
+/// one would prove the plan not the optimum). Case 80's grid has its least cost at the plan's
+/// time; for 190 (a 501 m turn radius under the hard bound) the transcription finds no path to
+/// the arc before the plan's time.
+#[test]
+fn a_root_across_a_jump_of_the_stand_in_s_optimum_is_found_on_its_extremal() {
+    use intercept_planner::simulation::monte_carlo::{draw_condition, world_scenario, Conditions};
+    for (case, conditions) in [(190, Conditions::GOAL), (80, Conditions::FULL)] {
+        let w = draw_condition(&conditions, case, 1).turn_rate_radps;
+        let sc = Scenario {
+            capture_radius_m: 0.0,
+            ..world_scenario(case)
+        };
+        let plan = planner::plan(&PlanRequest {
+            scenario: sc,
+            method: Method::Auto,
+            trajectory_samples: 4001,
+            compare_with_optimal: false,
+            carrier_turn_rate_radps: w,
+            earliest_capture_time_s: None,
+        })
+        .unwrap_or_else(|e| panic!("case {case}: {e}"));
+        let (t, j) = (plan.time_to_intercept_s, plan.cost);
+        let range = (sc.carrier.position_m - sc.uav.position_m).norm();
+        let end = plan.trajectory.last().unwrap();
+        let miss = (end.uav_position_m - carrier_at_simpson(&sc.carrier, w, t)).norm();
+        assert!(miss <= 1e-6 * range, "case {case}: {miss} m from the arc");
+        let start: Vec<f64> = plan.trajectory.iter().map(|s| s.control).collect();
+        let (at_t, bar, _) = held_at_arc(&sc, w, t, &start).expect("converges at the plan's time");
+        let rounding = 1e-9 * j;
+        println!(
+            "case {case}: plan {j} at {t} s ({:?}); held there {at_t} (bar {bar})",
+            plan.warnings.last()
+        );
+        assert!(
+            (j - at_t).abs() <= bar + rounding,
+            "case {case}: plan {j}, held {at_t}"
+        );
+        let straight = vec![0.0; start.len()];
+        for k in 0..=17 {
+            let tk = t * (0.3 + 0.1 * k as f64);
+            let held = [&start, &straight]
+                .into_iter()
+                .filter_map(|s| held_at_arc(&sc, w, tk, s))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let reach = (carrier_at(&sc.carrier, w, tk) - sc.uav.position_m).norm()
+                / (sc.uav.speed_mps * tk);
+            println!(
+                "  T {tk:.3}: {:?} (range over straight flight {reach:.3})",
+                held.as_ref().map(|h| h.0)
+            );
+            if let Some((held, held_bar, _)) = held {
+                assert!(
+                    held >= j - bar - held_bar - rounding,
+                    "case {case}: at {tk} s the held optimum {held} is below the plan's {j} at {t} s"
+                );
+            }
+        }
+    }
 }

@@ -341,6 +341,52 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_earliest_root_scan_passes_a_jump_and_its_horizon() {
+        // `time_for` jumps from 30 s later than `T` to 20 s earlier at T = 50 (the stand-in's
+        // optimum changing extremal): no root there. The next branch, `T / 2 + 37.5`, is met at
+        // T = 75, past the horizon of 60 s but not past the intercepts seen (79 s at T = 49):
+        // the scan goes on to it and bisects it to the tolerance.
+        let jumpy = |t: f64| {
+            if t < 50.0 {
+                t + 30.0
+            } else if t < 70.0 {
+                t - 20.0
+            } else {
+                0.5 * t + 37.5
+            }
+        };
+        let mut calls = vec![];
+        let root = earliest_chord_intercept_time(
+            |t| {
+                calls.push(t);
+                Some(jumpy(t))
+            },
+            60.0,
+            7.0,
+        )
+        .expect("the root at 75 s");
+        // Settled where |g| <= 1e-10 T; g's slope is -1/2 there, so T is within 2e-10 T.
+        assert!(
+            (root - 75.0).abs() <= 2.0 * CHORD_TOLERANCE * 75.0,
+            "{root}"
+        );
+        assert_eq!(calls.last(), Some(&root), "the last call is at the root");
+        // Always 10 s later than `T` (steps of 7 s): the scan follows the intercepts seen to its
+        // cap of `SCAN_HORIZON_FACTOR` horizons, and finds none.
+        let mut latest = 0.0f64;
+        let none = earliest_chord_intercept_time(
+            |t| {
+                latest = latest.max(t);
+                Some(t + 10.0)
+            },
+            60.0,
+            7.0,
+        );
+        assert_eq!(none, None);
+        assert!(latest <= SCAN_HORIZON_FACTOR * 60.0 && latest > SCAN_HORIZON_FACTOR * 60.0 - 7.0);
+    }
+
+    #[test]
     fn the_arc_is_the_integral_of_a_turning_velocity() {
         // Trapezoids of the rotating velocity, 20,000 of them over up to 2 turns: error
         // ~ t^3 omega^2 v / (12 n^2), below 1e-7 m here; the closed form must match to 1e-6 m.

@@ -152,6 +152,10 @@ pub const CHORD_ITERATIONS: usize = 30;
 pub const CHORD_TOLERANCE: f64 = 1e-10;
 /// How far past its horizon a scan for the earliest root may go (`earliest_chord_intercept_time`).
 pub const SCAN_HORIZON_FACTOR: f64 = 4.0;
+/// A bisected bracket whose ends are both this close to a root (relative to the time) is a root
+/// the time's rounding keeps from settling, not a jump: a plan's time is a converged solve's, good
+/// to about 1e-9 of itself, and a jump between extremals is seconds.
+pub const ROUNDING_TOLERANCE: f64 = 1e-6;
 
 /// The intercept time against a turning carrier: the root of `time_for(T) - T`, `time_for(T)`
 /// the intercept time against the carrier's chord of `T` (`CarrierState::chord`), by the secant
@@ -222,13 +226,15 @@ pub fn chord_scan(
     (horizon_s.is_finite() && step_s > 0.0).then_some((horizon_s, step_s))
 }
 
-/// The earliest root of `time_for(T) - T` on `(0, horizon_s]`, for a carrier whose straight
-/// carrier has no intercept (a turning carrier that a straight one would escape can still be met
-/// on its circle): `T` scanned in steps of `step_s` until the chord's intercept comes no later
-/// than `T` (a chord without an intercept, `None`, counts as too early: the UAV cannot be where
-/// the arc is by then), then bisected to `CHORD_TOLERANCE`. A bracket that closes on a jump (the
-/// stand-in's optimum changes extremal, or its intercept begins to exist) holds no root, and the
-/// scan goes on past it. The scan runs past `horizon_s` to the latest intercept a stand-in has
+/// The earliest root of `time_for(T) - T`, for a carrier whose straight carrier has no intercept
+/// (a turning carrier that a straight one would escape can still be met on its circle): `T`
+/// scanned in steps of `step_s`, and each change of side between two scanned points (the chord's
+/// intercept later than `T`, "early", or no later; a chord without an intercept, `None`, counts
+/// as early: the UAV cannot be where the arc is by then) bisected to `CHORD_TOLERANCE`. A bracket
+/// that closes on a jump (the stand-in's optimum changes extremal, or its intercept begins to
+/// exist) holds no root, and the scan goes on past it; one whose ends are both within
+/// `ROUNDING_TOLERANCE` of a root is one that the time's own rounding keeps from settling, and
+/// its nearer end is taken. The scan runs past `horizon_s` to the latest intercept a stand-in has
 /// needed (a root `T = time_for(T)` can lie that late; a plan that pays for a gentler turn with
 /// time needs longer than the reach `horizon_s` stands for), up to `SCAN_HORIZON_FACTOR`
 /// horizons. The last call of `time_for` is at the root returned. None when no bracket holds a
@@ -239,41 +245,52 @@ pub fn earliest_chord_intercept_time(
     step_s: f64,
 ) -> Option<f64> {
     let early = |g: Option<f64>| g.is_none_or(|g| g > 0.0);
-    let settled =
-        |g: Option<f64>, t: f64| g.is_some_and(|g| g.abs() <= CHORD_TOLERANCE * t.max(1.0));
-    // The last scanned point, when it was early (at `T = 0` the UAV is not at the carrier).
-    let mut early_at = Some(0.0);
+    let within = |g: Option<f64>, t: f64, tol: f64| g.is_some_and(|g| g.abs() <= tol * t.max(1.0));
     let mut latest_s = horizon_s;
-    let mut t = step_s;
-    while t <= latest_s.min(SCAN_HORIZON_FACTOR * horizon_s) {
+    let mut g_at = |t: f64, latest_s: &mut f64| {
         let x = time_for(t);
         if let Some(x) = x {
-            latest_s = latest_s.max(x);
+            *latest_s = latest_s.max(x);
         }
-        let g = x.map(|x| x - t);
-        if settled(g, t) {
+        x.map(|x| x - t)
+    };
+    // The last scanned point and its `g` (at `T = 0` the UAV is not at the carrier: early).
+    let mut prev: (f64, Option<f64>) = (0.0, None);
+    let mut t = step_s;
+    while t <= latest_s.min(SCAN_HORIZON_FACTOR * horizon_s) {
+        let g = g_at(t, &mut latest_s);
+        if within(g, t, CHORD_TOLERANCE) {
             return Some(t);
         }
-        if early(g) {
-            early_at = Some(t);
-        } else if let Some(lo) = early_at.take() {
-            let (mut lo, mut hi) = (lo, t);
+        if early(g) != early(prev.1) {
+            let ((mut a, mut ga), (mut b, mut gb)) = (prev, (t, g));
             for _ in 0..200 {
-                let mid = 0.5 * (lo + hi);
-                let g = time_for(mid).map(|x| x - mid);
-                if settled(g, mid) {
+                let mid = 0.5 * (a + b);
+                let gm = g_at(mid, &mut latest_s);
+                if within(gm, mid, CHORD_TOLERANCE) {
                     return Some(mid);
                 }
-                if early(g) {
-                    lo = mid;
+                if early(gm) == early(ga) {
+                    (a, ga) = (mid, gm);
                 } else {
-                    hi = mid;
+                    (b, gb) = (mid, gm);
                 }
-                if hi - lo <= f64::EPSILON * hi {
+                if (b - a).abs() <= f64::EPSILON * b.max(a) {
                     break;
                 }
             }
+            if within(ga, a, ROUNDING_TOLERANCE) && within(gb, b, ROUNDING_TOLERANCE) {
+                let nearer = if ga.map(f64::abs) <= gb.map(f64::abs) {
+                    a
+                } else {
+                    b
+                };
+                if g_at(nearer, &mut latest_s).is_some() {
+                    return Some(nearer);
+                }
+            }
         }
+        prev = (t, g);
         t += step_s;
     }
     None
@@ -384,6 +401,28 @@ mod tests {
         );
         assert_eq!(none, None);
         assert!(latest <= SCAN_HORIZON_FACTOR * 60.0 && latest > SCAN_HORIZON_FACTOR * 60.0 - 7.0);
+    }
+
+    #[test]
+    fn the_earliest_root_scan_finds_a_root_of_either_side_and_one_rounding_hides() {
+        // After the jump at 50 s, `g = T - 60` rises through zero: bracketed from late to early.
+        let rising = |t: f64| Some(if t < 50.0 { t + 30.0 } else { 2.0 * t - 60.0 });
+        let root = earliest_chord_intercept_time(rising, 100.0, 7.0).expect("the root at 60 s");
+        assert!(
+            (root - 60.0).abs() <= 2.0 * CHORD_TOLERANCE * 60.0,
+            "{root}"
+        );
+        // A time with 1e-7 s of noise cannot settle to 1e-10 of 20 s: the bracket's ends are
+        // within `ROUNDING_TOLERANCE` of the root at 20 s, which is taken, not the one at 80 s.
+        let noisy = |t: f64| {
+            Some(if t < 40.0 {
+                20.0 + 1e-7 * (1e7 * t).sin()
+            } else {
+                0.5 * t + 40.0
+            })
+        };
+        let root = earliest_chord_intercept_time(noisy, 100.0, 7.0).expect("a root");
+        assert!((root - 20.0).abs() <= 1e-5, "{root}");
     }
 
     #[test]

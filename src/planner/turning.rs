@@ -13,7 +13,7 @@ use super::{plan_straight_with, Plan, PlanError, ValidPlanRequest};
 use crate::dynamics::integrators::past_deadline;
 use crate::frames::{
     chord_intercept_time, chord_scan, earliest_chord_intercept_time, wrap_angle, StandIn,
-    CHORD_TOLERANCE,
+    CHORD_TOLERANCE, ROUNDING_TOLERANCE, SCAN_HORIZON_FACTOR,
 };
 use crate::optimal::{self, WarmStart};
 
@@ -66,8 +66,9 @@ impl Eval {
 /// tangent's root: a cheaper chord means that root is not the optimum). `T` is the root from the
 /// straight carrier's time (`frames::chord_intercept_time`); when the straight carrier escapes,
 /// the earliest root (`frames::earliest_chord_intercept_time`, a scan over one period of the
-/// carrier's circle and more): a turning carrier comes round. The plan's warnings say which it
-/// is. The carrier's samples are on its arc.
+/// carrier's circle and more): a turning carrier comes round. A stand-in whose solve fails
+/// counts as too early there (a root beside it can be missed) and does not undo a root settled
+/// elsewhere. The plan's warnings say which it is. The carrier's samples are on its arc.
 pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, PlanError> {
     let carrier0 = valid.request.scenario.carrier;
     // The stand-in's plan at `T`; with `follow`, its exact solve follows that extremal (turned
@@ -113,9 +114,21 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
         Err(PlanError::NoIntercept(n)) => Err(n),
         Err(e) => return Err(e),
     };
+    // The plan at a settled root, sampled: the same solve as the probe there (a full search, or
+    // the follow of the root's own extremal), and its time checked to be that root's.
+    let at_root = |stand_in: StandIn, t_s: f64, follow: Option<&Carried>| {
+        let (plan, _) = at(stand_in, t_s, follow, true)?;
+        if (plan.time_to_intercept_s - t_s).abs() <= ROUNDING_TOLERANCE * t_s.max(1.0) {
+            Ok(plan)
+        } else {
+            Err(PlanError::TurningCarrier { last_time_s: t_s })
+        }
+    };
     let settle = |stand_in: StandIn| -> Result<(Plan, bool), PlanError> {
         let mut evals: Vec<Eval> = vec![];
         let mut error = None;
+        // Where a scan stops at the latest time its cap allows (no cap for the secant).
+        let mut scan_cap_s = f64::INFINITY;
         let mut time_for = |t: f64| match at(stand_in, t, None, false) {
             Ok((plan, carried)) => {
                 evals.push(Eval::of(t, &plan, carried));
@@ -143,6 +156,7 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
                 if t.is_none() && error.is_none() && evals.is_empty() {
                     return Err(PlanError::NoIntercept(*n));
                 }
+                scan_cap_s = SCAN_HORIZON_FACTOR * scan.0;
                 t
             }
         };
@@ -151,19 +165,32 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
         let last = evals.last().copied();
         let failure = match (settled, last, error) {
             (Some(t), Some(e), _) if e.t_s == t => {
-                return Ok((at(stand_in, t, None, true)?.0, false))
+                return at_root(stand_in, t, None).map(|p| (p, false))
             }
             (_, _, Some(e @ (PlanError::Invalid(_) | PlanError::Deadline))) => return Err(e),
             (_, _, Some(e)) => e,
+            // "No intercept" only when every stand-in the scan saw is met after its time, and the
+            // scan went as far as the latest of them (not stopped by its cap).
             _ => match &straight {
-                Err(n) if evals.iter().all(|e| e.g_s() > 0.0) => PlanError::NoIntercept(*n),
+                Err(n)
+                    if evals
+                        .iter()
+                        .all(|e| e.g_s() > 0.0 && e.time_s <= scan_cap_s) =>
+                {
+                    PlanError::NoIntercept(*n)
+                }
                 _ => PlanError::TurningCarrier {
                     last_time_s: last.map_or(0.0, |e| e.t_s),
                 },
             },
         };
         match rescue(&evals, |from| root_on_branch(&at, stand_in, from))? {
-            Some(root) => Ok((at(stand_in, root.t_s, root.carried.as_ref(), true)?.0, true)),
+            Some(root) => at_root(stand_in, root.t_s, root.carried.as_ref()).map(|mut p| {
+                p.method_reason.push_str(
+                    "; against the turning carrier, the root of an extremal followed in the intercept time, not the stand-in's optimum there",
+                );
+                (p, true)
+            }),
             None => Err(failure),
         }
     };
@@ -188,6 +215,9 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
         }
         (Ok((t, tf)), _) => (t, format!("planned against its arc's tangent at the intercept (the turning problem's own end condition){}: the capture point, time and cost are the arc's, an extremal of the turning problem", followed(tf))),
         (Err(_), Ok((c, cf))) => (c, format!("planned against the chord that meets its arc at the intercept (no tangent root settled){}: the capture point and time are the arc's, the cost above the optimum", followed(cf))),
+        (Err(PlanError::Deadline), _) | (_, Err(PlanError::Deadline)) => {
+            return Err(PlanError::Deadline)
+        }
         (Err(e), Err(_)) => return Err(e),
     };
     let next = plan.time_to_intercept_s;
@@ -252,19 +282,20 @@ fn root_on_branch(
         let Some(carried) = cur.carried else {
             return Ok(None);
         };
-        let t_s = cur.t_s + step_s;
-        if t_s.is_nan() || t_s <= 0.0 || halvings > FOLD_HALVINGS {
+        if halvings >= FOLD_HALVINGS {
             return Ok(None);
         }
-        let next = match at(stand_in, t_s, Some(&carried), false) {
-            Ok((plan, Some(c))) => {
+        let t_s = cur.t_s + step_s;
+        // A step past zero is a step the follow cannot take: halved towards it.
+        let next = match (t_s > 0.0).then(|| at(stand_in, t_s, Some(&carried), false)) {
+            Some(Ok((plan, Some(c)))) => {
                 let e = Eval::of(t_s, &plan, Some(c));
                 if settled(&e) {
                     return Ok(Some(e));
                 }
                 e
             }
-            Err(PlanError::Deadline) => return Err(PlanError::Deadline),
+            Some(Err(PlanError::Deadline)) => return Err(PlanError::Deadline),
             _ => {
                 step_s *= 0.5;
                 halvings += 1;
@@ -282,10 +313,11 @@ fn root_on_branch(
         step_s = match &other {
             // False position between the bracket's ends, from the current one.
             Some(o) => -cur.g_s() * (o.t_s - cur.t_s) / (o.g_s() - cur.g_s()),
-            // A secant step from the two last points, towards its root and at most doubling.
+            // A secant step from the two last points, either way (where `g` grows away from
+            // zero the root lies behind the start), at most doubling.
             None => {
                 let secant = -cur.g_s() * (cur.t_s - prev.t_s) / (cur.g_s() - prev.g_s());
-                if secant.is_finite() && secant.signum() == step_s.signum() {
+                if secant.is_finite() && secant != 0.0 {
                     secant.clamp(-2.0 * step_s.abs(), 2.0 * step_s.abs())
                 } else {
                     2.0 * step_s

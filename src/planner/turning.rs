@@ -114,9 +114,13 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
         Err(PlanError::NoIntercept(n)) => Err(n),
         Err(e) => return Err(e),
     };
-    // The plan at a settled root, sampled: the same solve as the probe there (a full search, or
-    // the follow of the root's own extremal), and its time checked to be that root's.
-    let at_root = |stand_in: StandIn, t_s: f64, follow: Option<&Carried>| {
+    // The plan at a settled root: the probe's there where no samples are asked for, else the
+    // same solve again, sampled (a full search, or the follow of the root's own extremal), its
+    // time checked to be that root's.
+    let at_root = |stand_in: StandIn, t_s: f64, follow: Option<&Carried>, probe: Plan| {
+        if valid.request.trajectory_samples == 0 {
+            return Ok(probe);
+        }
         let (plan, _) = at(stand_in, t_s, follow, true)?;
         if (plan.time_to_intercept_s - t_s).abs() <= ROUNDING_TOLERANCE * t_s.max(1.0) {
             Ok(plan)
@@ -126,13 +130,16 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
     };
     let settle = |stand_in: StandIn| -> Result<(Plan, bool), PlanError> {
         let mut evals: Vec<Eval> = vec![];
+        let mut last_plan = None;
         let mut error = None;
         // Where a scan stops at the latest time its cap allows (no cap for the secant).
         let mut scan_cap_s = f64::INFINITY;
         let mut time_for = |t: f64| match at(stand_in, t, None, false) {
             Ok((plan, carried)) => {
                 evals.push(Eval::of(t, &plan, carried));
-                Some(plan.time_to_intercept_s)
+                let time_s = plan.time_to_intercept_s;
+                last_plan = Some(plan);
+                Some(time_s)
             }
             Err(PlanError::NoIntercept(_)) if straight.is_err() => None,
             Err(e) => {
@@ -163,12 +170,12 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
         // A root settles when the last call was at it (a probe's failure elsewhere does not
         // touch the plan there, which is checked like every plan).
         let last = evals.last().copied();
-        let failure = match (settled, last, error) {
-            (Some(t), Some(e), _) if e.t_s == t => {
-                return at_root(stand_in, t, None).map(|p| (p, false))
+        let failure = match (settled, last, last_plan, error) {
+            (Some(t), Some(e), Some(plan), _) if e.t_s == t => {
+                return at_root(stand_in, t, None, plan).map(|p| (p, false))
             }
-            (_, _, Some(e @ (PlanError::Invalid(_) | PlanError::Deadline))) => return Err(e),
-            (_, _, Some(e)) => e,
+            (_, _, _, Some(e @ (PlanError::Invalid(_) | PlanError::Deadline))) => return Err(e),
+            (_, _, _, Some(e)) => e,
             // "No intercept" only when every stand-in the scan saw is met after its time, and the
             // scan went as far as the latest of them (not stopped by its cap).
             _ => match &straight {
@@ -185,7 +192,7 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
             },
         };
         match rescue(&evals, |from| root_on_branch(&at, stand_in, from))? {
-            Some(root) => at_root(stand_in, root.t_s, root.carried.as_ref()).map(|mut p| {
+            Some((root, plan)) => at_root(stand_in, root.t_s, root.carried.as_ref(), plan).map(|mut p| {
                 p.method_reason.push_str(
                     "; against the turning carrier, the root of an extremal followed in the intercept time, not the stand-in's optimum there",
                 );
@@ -234,11 +241,11 @@ pub(super) fn plan(valid: &ValidPlanRequest, turn_rate: f64) -> Result<Plan, Pla
 
 /// The roots of `g` on the extremals at the first `RESCUED_SIGN_CHANGES` sign changes of `g`
 /// among `evals` (in order of `T`), each followed from its side (`root_on_branch`): the cheapest
-/// root, or none.
+/// root with its plan, or none.
 fn rescue(
     evals: &[Eval],
-    mut root_from: impl FnMut(&Eval) -> Result<Option<Eval>, PlanError>,
-) -> Result<Option<Eval>, PlanError> {
+    mut root_from: impl FnMut(&Eval) -> Result<Option<(Eval, Plan)>, PlanError>,
+) -> Result<Option<(Eval, Plan)>, PlanError> {
     let mut by_time: Vec<&Eval> = evals.iter().filter(|e| e.carried.is_some()).collect();
     by_time.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     by_time.dedup_by(|a, b| a.t_s == b.t_s);
@@ -247,10 +254,10 @@ fn rescue(
         .filter(|w| w[0].g_s().signum() != w[1].g_s().signum())
         .take(RESCUED_SIGN_CHANGES)
         .flat_map(|w| [*w[0], *w[1]]);
-    let mut best: Option<Eval> = None;
+    let mut best: Option<(Eval, Plan)> = None;
     for start in starts {
         if let Some(root) = root_from(&start)? {
-            if best.is_none_or(|b| root.cost < b.cost) {
+            if best.as_ref().is_none_or(|b| root.0.cost < b.0.cost) {
                 best = Some(root);
             }
         }
@@ -262,16 +269,17 @@ fn rescue(
 /// extremal of the one before, `optimal::follow_only`): secant steps until `g` changes sign, then
 /// false position (Illinois) inside the bracket. A step the follow cannot take is halved, up to
 /// `FOLD_HALVINGS` times in a row; `FOLLOW_EVALUATIONS` stand-ins at most are solved. The root
-/// with its extremal, or none. Only a deadline is an error.
+/// with its extremal and its (unsampled) plan, or none. Only a deadline is an error.
 fn root_on_branch(
     at: &impl Fn(StandIn, f64, Option<&Carried>, bool) -> Result<(Plan, Option<Carried>), PlanError>,
     stand_in: StandIn,
     start: &Eval,
-) -> Result<Option<Eval>, PlanError> {
+) -> Result<Option<(Eval, Plan)>, PlanError> {
     let settled = |e: &Eval| e.g_s().abs() <= CHORD_TOLERANCE * e.t_s.max(1.0);
-    let (mut prev, mut cur);
-    cur = *start;
-    // The last point of the other sign, and whether its weight was halved (Illinois).
+    let mut prev;
+    let mut cur = *start;
+    // The bracket's other end once `g` has changed sign (its `g` halved each time it is kept:
+    // Illinois).
     let mut other: Option<Eval> = None;
     let mut step_s = start.g_s();
     let mut halvings = 0;
@@ -291,7 +299,7 @@ fn root_on_branch(
             Some(Ok((plan, Some(c)))) => {
                 let e = Eval::of(t_s, &plan, Some(c));
                 if settled(&e) {
-                    return Ok(Some(e));
+                    return Ok(Some((e, plan)));
                 }
                 e
             }

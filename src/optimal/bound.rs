@@ -11,7 +11,11 @@
 //! and known from its unknowns `(D0, a)` alone, so this bound needs no endpoint evaluation; and since
 //! `t >= t_lb` and `t <= J`, a search that has found a cost `J1` needs to look only where the
 //! bound, taken over `t` in `[t_lb, J1]`, is below `J1`. The soft bound's relaxation covers the
-//! hard bound's paths too (they are a subset).
+//! hard bound's paths too (they are a subset). And a path meets the point `d(t)` only if its
+//! heading off `d(t)` crosses a multiple of `pi` (`integral sin e = 0`) and comes within
+//! `pi / 2` of it (`integral cos e > 0`): an extremal whose legs cover no such heading for any
+//! capture time of a piece has no bound there (infinite), which rules out the near-side
+//! turns that stop short of the line of sight, where the variation alone is small.
 
 use super::family::{Branch, Shape};
 use crate::frames::{wrap_angle, RelativeState};
@@ -151,10 +155,21 @@ impl CostBound {
     /// The bound on one piece of the window.
     fn on_piece(&self, pc: &Piece, turns: &[f64], slack_rad: f64) -> f64 {
         let mut u = wrap_angle(self.heading_rad - pc.phi_mid_rad);
+        let (mut lo, mut hi) = (u, u);
         let mut tv = 0.0;
         for &dt in turns {
             tv += (phi(u + dt) - phi(u)).abs();
             u += dt;
+            lo = lo.min(u);
+            hi = hi.max(u);
+        }
+        // The path meets the capture point only if its heading off `d(t)` crosses the line
+        // (`integral sin e = 0`: `e` reaches a multiple of pi) and closes on it (`cos e > 0`
+        // somewhere); its legs cover `[lo, hi]` continuously, give or take the shift of phi
+        // over the piece and the slack of each leg's ends.
+        let margin = pc.phi_half_rad + slack_rad;
+        if !meets_its_capture_point(lo - margin, hi + margin) {
+            return f64::INFINITY;
         }
         // |Phi'| <= sqrt 2. A shift of phi moves every point of the path alike, each leg's
         // variation by at most sqrt 2 times it; the slack moves the n points after the start,
@@ -192,6 +207,22 @@ impl CostBound {
             .iter()
             .all(|pc| self.on_piece(pc, &turns[..n], slack_rad) > level)
     }
+}
+
+/// Whether a heading path covering `[lo, hi]` (the heading off the direction to the capture
+/// point) can meet that point: the range holds a multiple of `pi` (the lateral displacement
+/// cancels only if `sin e` takes both signs, or is zero throughout) and a point of
+/// `[-pi/2, pi/2]` modulo `2 pi` (the path closes on it).
+fn meets_its_capture_point(lo: f64, hi: f64) -> bool {
+    if hi - lo >= PI || lo.is_nan() || hi.is_nan() {
+        // A range of pi or more holds both (NaN: no exclusion either).
+        return true;
+    }
+    let crosses = (hi / PI).floor() >= (lo / PI).ceil();
+    // The nearest multiple of 2 pi at or above lo - pi/2: the range reaches its closing band.
+    let n = ((lo - FRAC_PI_2) / TAU).ceil();
+    let closes = n * TAU - FRAC_PI_2 <= hi;
+    crosses && closes
 }
 
 /// The least total variation of `F(e)` (`F` odd and increasing: `Phi`, or `Psi` below) along
@@ -491,6 +522,43 @@ mod tests {
             );
             assert!(best - m < 0.07, "u {u}: formula {m}, best path {best}");
         }
+    }
+
+    /// The rule that a heading range must cross a multiple of pi and reach the closing band,
+    /// against the range sampled every 1e-3 rad with its ends: it never rules out a range whose
+    /// samples meet both conditions, and rules out every range whose samples miss one by more
+    /// than the sampling step.
+    #[test]
+    fn a_heading_range_meets_its_point_only_crossing_and_closing() {
+        let ends: Vec<f64> = (-80..=80).map(|i| i as f64 * 0.1 + 0.013).collect();
+        for &lo in &ends {
+            for &hi in ends.iter().filter(|&&h| h >= lo && h - lo < 4.0) {
+                let n = ((hi - lo) / 1e-3).ceil() as usize;
+                let samples: Vec<f64> = (0..=n)
+                    .map(|i| lo + (hi - lo) * i as f64 / n.max(1) as f64)
+                    .collect();
+                let sides = |tol: f64| {
+                    samples.iter().any(|e| e.sin() >= -tol)
+                        && samples.iter().any(|e| e.sin() <= tol)
+                };
+                let closes = |tol: f64| samples.iter().any(|e| e.cos() >= -tol);
+                let rule = meets_its_capture_point(lo, hi);
+                if sides(0.0) && closes(0.0) {
+                    assert!(rule, "[{lo}, {hi}] meets its point, ruled out");
+                }
+                if rule {
+                    assert!(sides(1e-3) && closes(1e-3), "[{lo}, {hi}] kept, misses");
+                }
+            }
+        }
+        assert!(meets_its_capture_point(-0.1, 0.1));
+        assert!(!meets_its_capture_point(0.1, 0.5));
+        assert!(
+            !meets_its_capture_point(3.0, 3.2),
+            "crosses pi, never closes"
+        );
+        assert!(meets_its_capture_point(1.0, 4.5));
+        assert!(meets_its_capture_point(f64::NAN, 1.0));
     }
 
     /// The bound over an interval of `u` is the least of the point bounds in it (sampled).

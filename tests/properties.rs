@@ -21,7 +21,7 @@ use intercept_planner::planner::{plan, Method, PlanRequest};
 use intercept_planner::problem::{Params, Scenario};
 use intercept_planner::simulation::closed_loop::{run, RunEnd};
 use nalgebra::{Rotation2, Vector2};
-use reference::{reference_optimum, RefProblem};
+use reference::{reference_extremals, reference_optimum, RefProblem};
 
 fn cases(default: u64) -> u64 {
     std::env::var("INTERCEPT_DOMAIN_CASES")
@@ -402,19 +402,41 @@ fn held_captures_meet_their_time_and_fly_to_the_carrier_over_the_domain() {
             r.within(0.01, 1.5)
         };
         let t = free.time_s * (1.0 + u);
+        // The independent reference's free extremals that capture after T: each is a path the
+        // answer may not cost more than (it captures no earlier than T), found without the
+        // planner's search or its pruning.
+        let later = reference_extremals(&reference_problem(&p, &s))
+            .into_iter()
+            .filter(|e| e.time_s >= t)
+            .map(|e| (e.cost, e.time_s))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
         let sol = match solve_no_earlier(&p, &s, t) {
             Ok(sol) => sol,
             // Checked here: no path v_u t long reaches the carrier at T, nor later (at 2T, 4T).
             Err(ExactFailure::NoIntercept(_))
-                if [1.0, 2.0, 4.0].iter().all(|k| {
-                    let tk = k * t;
-                    p.uav_speed_mps * tk < (s.x_m + p.carrier_speed_mps * tk).hypot(s.y_m)
-                }) =>
+                if later.is_none()
+                    && [1.0, 2.0, 4.0].iter().all(|k| {
+                        let tk = k * t;
+                        p.uav_speed_mps * tk < (s.x_m + p.carrier_speed_mps * tk).hypot(s.y_m)
+                    }) =>
             {
                 return Ok(());
             }
-            Err(e) => return Err(format!("T {t} (free {}): {e}", free.time_s)),
+            Err(e) => {
+                return Err(format!(
+                    "T {t} (free {}): {e}; the reference's cheapest later capture {later:?}",
+                    free.time_s
+                ))
+            }
         };
+        if let Some((cost, time_s)) = later {
+            if sol.cost > cost * (1.0 + COST_REL_TOL) {
+                return Err(format!(
+                    "T {t}: J {} at {}, but the reference's free extremal captures at {time_s} for {cost}",
+                    sol.cost, sol.time_s
+                ));
+            }
+        }
         if sol.time_s < t * (1.0 - 1e-9) {
             return Err(format!("captures at {} before {t}", sol.time_s));
         }

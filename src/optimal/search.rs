@@ -262,21 +262,33 @@ pub(super) fn same_extremal(a: &Converged, b: &Converged) -> bool {
 
 /// Every extremal found from `s`, cheapest first, duplicates removed.
 pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec<Converged> {
+    if let Some(w) = warm {
+        if let Some(c) = follow(p, s, w) {
+            return vec![c];
+        }
+    }
+    extremals_after(p, s, 0.0, f64::INFINITY)
+}
+
+/// The extremals from `s` that capture no earlier than `earliest_s` and may cost less than
+/// `ceiling`, cheapest first: the search prunes only against what it finds there (a held
+/// capture time asks for the free extremals that capture later than it, which may cost far more
+/// than the free optimum; pruning them against that optimum lost them).
+pub fn extremals_after(
+    p: &Params,
+    s: &RelativeState,
+    earliest_s: f64,
+    ceiling: f64,
+) -> Vec<Converged> {
     let mut found: Vec<Converged> = vec![];
     let push = |c: Converged, found: &mut Vec<Converged>| {
         if !found.iter().any(|f| same_extremal(f, &c)) {
             found.push(c);
         }
     };
-    if let Some(w) = warm {
-        if let Some(c) = follow(p, s, w) {
-            push(c, &mut found);
-            return found;
-        }
-    }
     // The cheapest cost found so far, and the bound built on the first one (a later, lower
     // incumbent only narrows the window of capture times, so the bound stays valid).
-    let incumbent = std::cell::Cell::new(f64::INFINITY);
+    let incumbent = std::cell::Cell::new(ceiling);
     let bound = std::cell::OnceCell::<CostBound>::new();
     let run = |seeds: Vec<(Branch, Unknowns)>, found: &mut Vec<Converged>| {
         for (b, u) in seeds {
@@ -289,8 +301,10 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
                     .is_some_and(|bd: &CostBound| bd.excludes(b, 0, d0, a, 0.0, incumbent.get()))
             };
             if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
-                incumbent.set(incumbent.get().min(c.endpoint.cost));
-                push(c, found);
+                if c.endpoint.time_s >= earliest_s {
+                    incumbent.set(incumbent.get().min(c.endpoint.cost));
+                    push(c, found);
+                }
             }
         }
     };
@@ -302,7 +316,7 @@ pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec
     run(fixed, &mut found);
     let window = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
         .ok()
-        .and_then(|cc| CostBound::new(p, s, cc.time_s, incumbent.get()));
+        .and_then(|cc| CostBound::new(p, s, cc.time_s.max(earliest_s), incumbent.get()));
     if let Some(w) = window {
         let _ = bound.set(w);
     }

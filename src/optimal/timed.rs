@@ -14,7 +14,7 @@
 
 use super::bound::{least_cost, CostBound, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
-use super::search::{same_extremal, starts_on};
+use super::search::{self, same_extremal, starts_on};
 use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
 use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::NoIntercept;
@@ -115,6 +115,13 @@ pub fn solve_no_earlier(
                 }
             }
         }
+    }
+    // Free extremals that capture after T and cost less than every held one: the free search
+    // above pruned whatever cost more than the free optimum, and where no path meets the
+    // carrier at T itself (a zigzag cannot stretch that far under the hard bound) a later
+    // capture, a loop for example, is the answer.
+    for c in search::extremals_after(p, s, target, incumbent * (1.0 + 1e-9)) {
+        push(c, &mut found);
     }
     found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
     let mut found = found.into_iter();

@@ -378,6 +378,25 @@ fn proportional_navigation_is_never_cheaper_than_the_optimum() {
     assert_none_failed(&failures, n);
 }
 
+/// A faster carrier under the hard bound is out of reach from `t` on: beyond the later root of
+/// `|d(t)| = v_u t` by length, and up to it by `bound::may_capture_between`.
+fn out_of_reach_after(p: &Params, s: &RelativeState, t: f64) -> bool {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    if !(p.hard_bound && vd > vu) {
+        return false;
+    }
+    let (a, b, c) = (
+        vd * vd - vu * vu,
+        2.0 * s.x_m * vd,
+        s.x_m * s.x_m + s.y_m * s.y_m,
+    );
+    let disc = b * b - 4.0 * a * c;
+    disc < 0.0 || {
+        let latest = (-b + disc.sqrt()) / (2.0 * a);
+        !optimal::bound::may_capture_between(p, s, t, latest * 1.01, 1024)
+    }
+}
+
 /// The earliest capture time over the domain (`optimal::timed`): each case with `beta > 0` and
 /// a free optimum, held to `T = t* (1 + u)`, `u` in `[0.01, 1.5]` (a quarter within 5%). The
 /// answer must capture at `T` (held) or later (a free extremal), fly to the carrier on this
@@ -412,13 +431,17 @@ fn held_captures_meet_their_time_and_fly_to_the_carrier_over_the_domain() {
             .min_by(|a, b| a.0.total_cmp(&b.0));
         let sol = match solve_no_earlier(&p, &s, t) {
             Ok(sol) => sol,
-            // Checked here: no path v_u t long reaches the carrier at T, nor later (at 2T, 4T).
+            // Checked here: the reference finds no free extremal after T, and no path v_u t long
+            // reaches the carrier at T, nor later (at 2T, 4T); or, for a faster carrier under
+            // the hard bound, the turn-aware proof holds up to where the length alone rules
+            // capture out (`bound::may_capture_between`, whose soundness its unit test checks
+            // against flown paths).
             Err(ExactFailure::NoIntercept(_))
                 if later.is_none()
-                    && [1.0, 2.0, 4.0].iter().all(|k| {
+                    && ([1.0, 2.0, 4.0].iter().all(|k| {
                         let tk = k * t;
                         p.uav_speed_mps * tk < (s.x_m + p.carrier_speed_mps * tk).hypot(s.y_m)
-                    }) =>
+                    }) || out_of_reach_after(&p, &s, t)) =>
             {
                 return Ok(());
             }

@@ -444,6 +444,40 @@ pub fn earliest_capture_s(p: &Params, s: &RelativeState, t_cc: f64, pieces: usiz
     start.t_s.max(t_cc)
 }
 
+/// Whether a path under the hard bound may meet the carrier at some time in `[t0, t1]`: `false`
+/// only where every piece of that window is proven to admit no capture (the test of
+/// `earliest_capture_s`: a piece's least `|d| / v_u + (R_c / v_u) V` beyond its end), the
+/// window split at most `pieces` times. `true` without the hard bound (a path of any curvature
+/// reaches wherever its length does).
+pub fn may_capture_between(p: &Params, s: &RelativeState, t0: f64, t1: f64, pieces: usize) -> bool {
+    if !(p.hard_bound && t0.is_finite() && t1.is_finite() && t0 >= 0.0) {
+        return true;
+    }
+    if t1 < t0 {
+        return false;
+    }
+    let w = Window::new(p, s);
+    let turn_s = p.turn_radius_m / p.uav_speed_mps;
+    let mut open = vec![(w.at(t0), w.at(t1))];
+    let mut splits = 0;
+    while let Some((a, b)) = open.pop() {
+        let (least, u_lo, u_hi) = w.between(&a, &b);
+        // The bound is attained by a full-rate turn then a straight line: a margin over its
+        // rounding before a piece counts as ruled out.
+        if least + turn_s * least_psi_variation(u_lo, u_hi) > b.t_s * (1.0 + 1e-9) {
+            continue;
+        }
+        if splits == pieces {
+            return true;
+        }
+        splits += 1;
+        let mid = w.at(0.5 * (a.t_s + b.t_s));
+        open.push((mid, b));
+        open.push((a, mid));
+    }
+    false
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -686,6 +720,76 @@ mod tests {
         );
     }
 
+    /// No window holding the time at which a flown path meets its carrier is ruled out: paths of
+    /// random arcs at random rates within the hard bound (each arc exact: a circle or a line),
+    /// and the carrier put where the path ends at that time, at random speed along x.
+    #[test]
+    fn a_window_holding_a_flown_capture_is_never_ruled_out() {
+        let mut rng = crate::examples::SplitMix64::new(0xCA97);
+        let mut faster = 0;
+        for _ in 0..4000 {
+            let vu = 20.0;
+            let radius = 10f64.powf(rng.within(0.0, 3.5));
+            let vd = vu * rng.within(0.0, 1.6);
+            let heading = rng.within(-PI, PI);
+            // Up to five arcs, a quarter of them at the full rate, one in ten straight.
+            let (mut x, mut y, mut th, mut t) = (0.0, 0.0, heading, 0.0);
+            for _ in 0..1 + (rng.uniform() * 5.0) as usize {
+                let u = rng.uniform();
+                let c = if u < 0.25 {
+                    rng.uniform().round() * 2.0 - 1.0
+                } else if u < 0.35 {
+                    0.0
+                } else {
+                    rng.within(-1.0, 1.0)
+                };
+                let dt = rng.within(0.0, 4.0) * radius / vu;
+                let rate = c * vu / radius;
+                if rate.abs() < 1e-12 {
+                    x += vu * dt * th.cos();
+                    y += vu * dt * th.sin();
+                } else {
+                    let th1 = th + rate * dt;
+                    x += vu / rate * (th1.sin() - th.sin());
+                    y -= vu / rate * (th1.cos() - th.cos());
+                    th = th1;
+                }
+                t += dt;
+            }
+            if t <= 0.0 {
+                continue;
+            }
+            let p = Params {
+                uav_speed_mps: vu,
+                carrier_speed_mps: vd,
+                turn_radius_m: radius,
+                control_weight: 1.0,
+                hard_bound: true,
+            };
+            // The carrier (relative to the UAV's start) is where the UAV is at t.
+            let s = RelativeState {
+                x_m: x - vd * t,
+                y_m: y,
+                heading_rad: heading,
+            };
+            faster += (vd > vu) as usize;
+            for (lo, hi) in [
+                (1.0 - 1e-9, 1.0 + 1e-9),
+                (0.5, 1.0),
+                (1.0, 3.0),
+                (0.0, 10.0),
+            ] {
+                assert!(
+                    may_capture_between(&p, &s, lo * t, hi * t, 256),
+                    "{p:?} {s:?}: capture at {t} ruled out in [{}, {}]",
+                    lo * t,
+                    hi * t
+                );
+            }
+        }
+        assert!(faster > 500, "{faster}");
+    }
+
     /// Facing straight away from a carrier at rest far off, the minimum time turns through `pi`
     /// (`pi R_c / v_u`) and flies back; the bound adds `(R_c / v_u) (pi / 2 + 1)` to the range
     /// time (the least variation of `Psi` from `pi`: round to `pi / 2`).
@@ -695,6 +799,9 @@ mod tests {
         let t = earliest_capture_s(&p, &s, 50.0, LEAST_COST_PIECES);
         let want = 50.0 + 2.5 * (FRAC_PI_2 + 1.0);
         assert!((t - want).abs() < 1e-9 * want, "{t} vs {want}");
+        // The same proof rules out every capture before it, and not one after.
+        assert!(!may_capture_between(&p, &s, 0.0, 0.999 * want, 256));
+        assert!(may_capture_between(&p, &s, 0.0, 1.001 * want, 256));
         let sol = crate::optimal::solve(&p, &s).unwrap();
         assert!(
             t < sol.time_s && sol.time_s < 50.0 + 2.5 * PI + 1.0,

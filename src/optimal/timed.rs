@@ -12,7 +12,7 @@
 //!
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
-use super::bound::{least_cost, CostBound, LEAST_COST_PIECES};
+use super::bound::{least_cost, may_capture_between, CostBound, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{self, same_extremal, starts_on};
 use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
@@ -126,6 +126,12 @@ pub fn solve_no_earlier(
     found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
     let mut found = found.into_iter();
     let Some(best) = found.next() else {
+        // Nothing found: a proof that no path meets the carrier from T on makes it an answer.
+        if !may_capture_after(p, s, target) {
+            return Err(ExactFailure::NoIntercept(NoIntercept::OutOfReachAfter {
+                time_s: target,
+            }));
+        }
         return Err(ExactFailure::NotConverged {
             best_miss_m: f64::MAX,
         });
@@ -211,6 +217,36 @@ const FOLLOW_MIN_STEP: f64 = 1e-3;
 fn reachable_from(p: &Params, s: &RelativeState, t: f64) -> bool {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     vd < vu || vu * t >= (s.x_m + vd * t).hypot(s.y_m)
+}
+
+/// Splits of the window of capture times the proof of `may_capture_after` may make.
+const OUT_OF_REACH_PIECES: usize = 256;
+
+/// Whether some path may meet the carrier at `T` or later (`false` is a proof). A faster
+/// carrier is out of reach by length after the later root of `|d(t)| = v_u t` (`|d(t)|` is
+/// convex, so `|d(t)| - v_u t` stays positive past it); up to it, the hard bound's turn is
+/// counted (`bound::may_capture_between`).
+fn may_capture_after(p: &Params, s: &RelativeState, t: f64) -> bool {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    if vd <= vu {
+        return true;
+    }
+    // (vd^2 - vu^2) t^2 + 2 x vd t + x^2 + y^2 = 0; its later root.
+    let (a, b, c) = (
+        vd * vd - vu * vu,
+        2.0 * s.x_m * vd,
+        s.x_m.hypot(s.y_m).powi(2),
+    );
+    let disc = b * b - 4.0 * a * c;
+    if disc.is_nan() {
+        return true;
+    }
+    if disc < 0.0 {
+        // Never within reach by length.
+        return false;
+    }
+    let latest = (-b + disc.sqrt()) / (2.0 * a);
+    may_capture_between(p, s, t, latest * (1.0 + 1e-9), OUT_OF_REACH_PIECES)
 }
 
 /// How far the net turn moves per unit of `a` (`family::net_turn_rad`): across a grid cell it

@@ -166,7 +166,9 @@ impl CostBound {
         // The path meets the capture point only if its heading off `d(t)` crosses the line
         // (`integral sin e = 0`: `e` reaches a multiple of pi) and closes on it (`cos e > 0`
         // somewhere); its legs cover `[lo, hi]` continuously, give or take the shift of phi
-        // over the piece and the slack of each leg's ends.
+        // over the piece and the slack of each leg's ends. Legs past `MAX_LEGS` (never with
+        // `timed::MAX_OSCILLATIONS` = 2) would not widen the range: the first full swing
+        // already covers all of the motion's `[a, 2 pi - a]`.
         let margin = pc.phi_half_rad + slack_rad;
         if !meets_its_capture_point(lo - margin, hi + margin) {
             return f64::INFINITY;

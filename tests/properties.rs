@@ -207,6 +207,94 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
     assert_none_failed(&failures, n);
 }
 
+/// The corner the uniform domain rarely draws: a UAV already near its collision course (what
+/// guidance and fleet sequencing produce most), headings `1e-10` to `0.1` rad off it either
+/// side, against the reference. Newton one step from such a seed lands on a turn that stops
+/// short of the line of sight; a bound that ruled such iterates out lost optima here (up to 24x)
+/// while the uniform domain saw none in 20,000.
+#[test]
+fn exact_plans_near_the_collision_course_match_the_reference() {
+    use intercept_planner::feasibility::collision_course;
+    const OFFSETS: [f64; 8] = [1e-10, -1e-6, 1e-3, -0.1, 0.1, -1e-3, 1e-6, -1e-10];
+    let n = cases(2000) / 5;
+    let failures = over_domain(n, |seed| {
+        let (p, mut s) = domain_case(seed);
+        let Ok(cc) = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m) else {
+            return Ok(());
+        };
+        s.heading_rad = cc.heading_rad + OFFSETS[seed as usize % OFFSETS.len()];
+        let theirs = reference_optimum(&reference_problem(&p, &s));
+        match (optimal::solve(&p, &s), theirs) {
+            (Err(ExactFailure::NoIntercept(_)), None) => Ok(()),
+            (Err(e), r) => Err(format!("{e} (reference {:?})", r.map(|r| r.cost))),
+            (Ok(sol), None) => own_flight(&p, &s, &sol),
+            (Ok(sol), Some(r)) => {
+                let rel = (sol.cost - r.cost) / r.cost;
+                if rel > COST_REL_TOL {
+                    return Err(format!(
+                        "J = {} vs reference {} {p:?} {s:?}",
+                        sol.cost, r.cost
+                    ));
+                }
+                own_flight(&p, &s, &sol)
+            }
+        }
+    });
+    assert_none_failed(&failures, n);
+}
+
+/// A free plan near the collision course (a review's case, domain seed 1686's geometry with the
+/// heading 0.1 rad off the course): the reference's optimum, J = 106.34, where the crossing rule
+/// on Newton's iterates had answered 2569.36 (its own lower bound was 33.15).
+#[test]
+fn a_plan_near_the_collision_course_keeps_its_optimum() {
+    let p = Params {
+        uav_speed_mps: 20.0,
+        carrier_speed_mps: 12.133602366111287,
+        turn_radius_m: 1478.434326916431,
+        control_weight: 14.379788760732934,
+        hard_bound: true,
+    };
+    let s = RelativeState {
+        x_m: -974.1666306751316,
+        y_m: 225.83041353870294,
+        heading_rad: 2.876358160347188,
+    };
+    let sol = optimal::solve(&p, &s).unwrap();
+    let r = reference_optimum(&reference_problem(&p, &s)).unwrap();
+    assert!(
+        (sol.cost - r.cost).abs() <= COST_REL_TOL * r.cost,
+        "J {} vs reference {}",
+        sol.cost,
+        r.cost
+    );
+    own_flight(&p, &s, &sol).unwrap();
+}
+
+/// A held capture near the collision course (a review's case, domain seed 735's geometry with
+/// the heading 0.1 rad off the course, held to 1.01 of the free time): the held optimum is
+/// J = 262.56; the bound's crossing rule on Newton's iterates had answered 1126.07.
+#[test]
+fn a_held_capture_near_the_collision_course_keeps_its_optimum() {
+    use intercept_planner::optimal::timed::solve_no_earlier;
+    let p = Params {
+        uav_speed_mps: 20.0,
+        carrier_speed_mps: 19.31818717905831,
+        turn_radius_m: 103.92923975671313,
+        control_weight: 0.5291428995510687,
+        hard_bound: true,
+    };
+    let s = RelativeState {
+        x_m: 80.74885428296709,
+        y_m: 996.7344794537752,
+        heading_rad: 0.292945378171758,
+    };
+    let free = optimal::solve(&p, &s).unwrap();
+    let sol = solve_no_earlier(&p, &s, 1.01 * free.time_s).unwrap();
+    assert!(sol.cost < 262.57, "J {}", sol.cost);
+    own_flight(&p, &s, &sol).unwrap();
+}
+
 fn scenario(
     p: &Params,
     s: &RelativeState,

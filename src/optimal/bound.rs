@@ -15,7 +15,9 @@
 //! heading off `d(t)` crosses a multiple of `pi` (`integral sin e = 0`) and comes within
 //! `pi / 2` of it (`integral cos e > 0`): an extremal whose legs cover no such heading for any
 //! capture time of a piece has no bound there (infinite), which rules out the near-side
-//! turns that stop short of the line of sight, where the variation alone is small.
+//! turns that stop short of the line of sight, where the variation alone is small. That rule is
+//! for roots and grid cells only (`Around`): a Newton iterate meets no carrier, and the rule on
+//! iterates lost optima.
 
 use super::family::{Branch, Shape};
 use crate::frames::{wrap_angle, RelativeState};
@@ -47,6 +49,20 @@ pub struct CostBound {
     two_sqrt_k: f64,
     heading_rad: f64,
     pub incumbent: f64,
+}
+
+/// What a bound is asked about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Around {
+    /// The extremal at the unknowns itself (a root: it meets its carrier).
+    Root,
+    /// Any extremal within a grid cell of the unknowns: each leg's ends within `slack_rad` of
+    /// the point's.
+    Cell { slack_rad: f64 },
+    /// A Newton iterate on its way to a root elsewhere. It meets no carrier, so only the
+    /// variation counts: the crossing rule, a step function of the unknowns, stopped runs one
+    /// step from a good seed (optima lost near the collision course, up to 24x).
+    Iterate,
 }
 
 /// Pieces of the window: `phi` sweeps less than `pi` on it (a line seen from a point), so
@@ -153,7 +169,11 @@ impl CostBound {
     }
 
     /// The bound on one piece of the window.
-    fn on_piece(&self, pc: &Piece, turns: &[f64], slack_rad: f64) -> f64 {
+    fn on_piece(&self, pc: &Piece, turns: &[f64], around: Around) -> f64 {
+        let slack_rad = match around {
+            Around::Cell { slack_rad } => slack_rad,
+            Around::Root | Around::Iterate => 0.0,
+        };
         let mut u = wrap_angle(self.heading_rad - pc.phi_mid_rad);
         let (mut lo, mut hi) = (u, u);
         let mut tv = 0.0;
@@ -169,8 +189,13 @@ impl CostBound {
         // over the piece and the slack of each leg's ends. Legs past `MAX_LEGS` (never with
         // `timed::MAX_OSCILLATIONS` = 2) would not widen the range: the first full swing
         // already covers all of the motion's `[a, 2 pi - a]`.
-        let margin = pc.phi_half_rad + slack_rad;
-        if !meets_its_capture_point(lo - margin, hi + margin) {
+        // 1e-9 rad over the rounding of a root's own headings (a path along the line of sight
+        // covers a range of a few ulps that need not hold 0 exactly).
+        let margin = pc.phi_half_rad + slack_rad + 1e-9;
+        if around != Around::Iterate
+            && !u.is_nan()
+            && !meets_its_capture_point(lo - margin, hi + margin)
+        {
             return f64::INFINITY;
         }
         // |Phi'| <= sqrt 2. A shift of phi moves every point of the path alike, each leg's
@@ -184,11 +209,11 @@ impl CostBound {
     /// A lower bound on the cost of any extremal of `branch` at `(D0, a)` that meets the
     /// carrier by `incumbent`, less `slack_rad` of heading movement of each leg's ends (for a
     /// grid cell around the point).
-    pub fn lower(&self, branch: Branch, oscillations: u32, d0: f64, a: f64, slack_rad: f64) -> f64 {
+    pub fn lower(&self, branch: Branch, oscillations: u32, d0: f64, a: f64, around: Around) -> f64 {
         let (turns, n) = self.legs(branch, oscillations, d0, a);
         self.pieces
             .iter()
-            .map(|pc| self.on_piece(pc, &turns[..n], slack_rad))
+            .map(|pc| self.on_piece(pc, &turns[..n], around))
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -201,13 +226,13 @@ impl CostBound {
         oscillations: u32,
         d0: f64,
         a: f64,
-        slack_rad: f64,
+        around: Around,
         level: f64,
     ) -> bool {
         let (turns, n) = self.legs(branch, oscillations, d0, a);
         self.pieces
             .iter()
-            .all(|pc| self.on_piece(pc, &turns[..n], slack_rad) > level)
+            .all(|pc| self.on_piece(pc, &turns[..n], around) > level)
     }
 }
 
@@ -508,7 +533,7 @@ mod tests {
                     continue;
                 };
                 let d0 = family::initial_error_rad(&s, c.branch, c.unknowns.collision_heading_rad);
-                let lower = b.lower(c.branch, 0, d0, c.unknowns.final_error_rad(), 0.0);
+                let lower = b.lower(c.branch, 0, d0, c.unknowns.final_error_rad(), Around::Root);
                 assert!(
                     lower <= j * (1.0 + 1e-9),
                     "seed {seed} {:?}: {lower} > {j}",

@@ -1,7 +1,7 @@
 //! The completeness search: Newton from the fixed point's seeds and from a grid of seeds on all
 //! four branches; every extremal found, cheapest first.
 
-use super::bound::CostBound;
+use super::bound::{Around, CostBound};
 use super::family::{self, Branch, Converged, Sense, Shape, Unknowns};
 use super::fixed_point;
 use super::follow::follow;
@@ -236,7 +236,10 @@ fn grid_starts(
         };
         let beaten = |i: f64, j: f64| {
             bound.is_some_and(|b| {
-                b.excludes(branch, 0, d0_at(i), a_at(i, j), slack(i, j), b.incumbent)
+                let cell = Around::Cell {
+                    slack_rad: slack(i, j),
+                };
+                b.excludes(branch, 0, d0_at(i), a_at(i, j), cell, b.incumbent)
             })
         };
         out.extend(
@@ -296,9 +299,9 @@ pub fn extremals_after(
                 break;
             }
             let hopeless = |d0: f64, a: f64| {
-                bound
-                    .get()
-                    .is_some_and(|bd: &CostBound| bd.excludes(b, 0, d0, a, 0.0, incumbent.get()))
+                bound.get().is_some_and(|bd: &CostBound| {
+                    bd.excludes(b, 0, d0, a, Around::Iterate, incumbent.get())
+                })
             };
             if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
                 if c.endpoint.time_s >= earliest_s {

@@ -12,7 +12,7 @@
 //!
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
-use super::bound::{least_cost, may_capture_between, CostBound, LEAST_COST_PIECES};
+use super::bound::{least_cost, may_capture_between, Around, CostBound, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{self, same_extremal, starts_on};
 use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
@@ -85,14 +85,15 @@ pub fn solve_no_earlier(
             // A cell (`dd0`, `da` its reach; zero at a point) is too dear: by its least net turn,
             // or by the range and the heading's variation at T (`CostBound`; its turning points
             // move by at most `dd0 + da` across the cell).
-            let beaten = |d0: f64, a: f64, dd0: f64, da: f64, incumbent: f64| {
+            // `around`: a cell's, or a Newton iterate's (`bound::Around`).
+            let beaten = |d0: f64, a: f64, dd0: f64, da: f64, around: Around, incumbent: f64| {
                 let turn = family::net_turn_rad(branch.shape, oscillations, d0, a);
                 let least = (turn - dd0 - a_weight(branch.shape, oscillations) * da).max(0.0);
                 let level = incumbent * (1.0 + 1e-9);
                 target + k * least * least / target > level
                     || at_target
                         .as_ref()
-                        .is_some_and(|b| b.excludes(branch, oscillations, d0, a, dd0 + da, level))
+                        .is_some_and(|b| b.excludes(branch, oscillations, d0, a, around, level))
             };
             let miss_at = |theta_c: f64, zeta: f64| {
                 let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
@@ -101,13 +102,19 @@ pub fn solve_no_earlier(
             };
             // Grid points whose cell no held path can make cheaper than the incumbent are not
             // evaluated (under the hard bound each is a root in M).
-            let excluded = |d0: f64, a: f64, dd0: f64, da: f64| beaten(d0, a, dd0, da, incumbent);
+            let excluded = |d0: f64, a: f64, dd0: f64, da: f64| {
+                let cell = Around::Cell {
+                    slack_rad: dd0 + da,
+                };
+                beaten(d0, a, dd0, da, cell, incumbent)
+            };
             let starts = starts_on(s, branch, miss_at, excluded);
             for seed in starts {
                 if past_deadline() {
                     return Err(ExactFailure::DeadlineExceeded);
                 }
-                let hopeless = |d0: f64, a: f64| beaten(d0, a, 0.0, 0.0, incumbent);
+                let hopeless =
+                    |d0: f64, a: f64| beaten(d0, a, 0.0, 0.0, Around::Iterate, incumbent);
                 let c = family::newton_with(s, branch, seed, family::Start::Seed, at, hopeless);
                 if let Some(c) = c {
                     incumbent = incumbent.min(c.endpoint.cost);
@@ -122,6 +129,9 @@ pub fn solve_no_earlier(
     // capture, a loop for example, is the answer.
     for c in search::extremals_after(p, s, target, incumbent * (1.0 + 1e-9)) {
         push(c, &mut found);
+    }
+    if past_deadline() {
+        return Err(ExactFailure::DeadlineExceeded);
     }
     found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
     let mut found = found.into_iter();
@@ -324,7 +334,13 @@ mod tests {
             let b = CostBound::at_time(&p, &s, t).unwrap();
             let d0 = family::initial_error_rad(&s, c.branch, c.unknowns.collision_heading_rad);
             let osc = c.endpoint.oscillations;
-            let lower = b.lower(c.branch, osc, d0, c.unknowns.final_error_rad(), 0.0);
+            let lower = b.lower(
+                c.branch,
+                osc,
+                d0,
+                c.unknowns.final_error_rad(),
+                Around::Root,
+            );
             assert!(
                 lower <= sol.cost * (1.0 + 1e-9),
                 "{p:?} {s:?} T {t}: {lower} > {}",

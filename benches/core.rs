@@ -60,7 +60,7 @@ fn benches(c: &mut Criterion) {
     // The same answer without its flight check, and the check alone: what the check costs.
     {
         c.bench_function("exact/paper delta 0.08, search only (no check)", |b| {
-            b.iter(|| optimal::extremals(black_box(&p), black_box(&s), None))
+            b.iter(|| optimal::extremals(black_box(&p), black_box(&s), None).extremals)
         });
         let sol = optimal::solve(&p, &s).unwrap();
         let law = sol.law(&p, &s);

@@ -86,7 +86,13 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
                     let pairs: assignment::PairCosts = (0..n)
                         .map(|i| {
                             (0..m)
-                                .map(|j| valid.plan_pair(i, j).ok().map(|s| (s.cost, s.time_s)))
+                                .map(|j| {
+                                    valid
+                                        .plan_pair(i, j)
+                                        .solution
+                                        .ok()
+                                        .map(|s| (s.cost, s.time_s))
+                                })
                                 .collect()
                         })
                         .collect();

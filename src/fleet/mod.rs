@@ -24,7 +24,7 @@ pub mod sequencing;
 use crate::feasibility::collision_course;
 use crate::frames::{CarrierState, UavState};
 use crate::optimal::bound::{earliest_capture_s, least_cost, LEAST_COST_PIECES};
-use crate::optimal::{self, ExactFailure, ExactSolution};
+use crate::optimal::{self, ExactFailure, ExactSolution, FreePlan};
 use crate::problem::{
     check_carrier, check_settings, check_uav, InvalidInput, Problem, Scenario, Violations,
 };
@@ -102,9 +102,10 @@ pub struct PairBound {
 /// path captures.
 pub type Bounds = Vec<Vec<Result<PairBound, ExactFailure>>>;
 
-/// What is known of each pair (`plans[uav][carrier]`): its free exact plan, or `None` while
-/// its lower bounds (`ValidFleet::bounds_of`) stand in for it.
-pub type Plans = Vec<Vec<Option<Result<ExactSolution, ExactFailure>>>>;
+/// What is known of each pair (`plans[uav][carrier]`): its free exact plan with the search
+/// behind it (a held re-plan starts from both), or `None` while its lower bounds
+/// (`ValidFleet::bounds_of`) stand in for it.
+pub type Plans = Vec<Vec<Option<FreePlan>>>;
 
 /// Why a UAV does not land.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -347,16 +348,21 @@ impl ValidFleet {
             .iter()
             .map(|row| {
                 row.iter()
-                    .map(|b| b.as_ref().err().map(|e| Err(e.clone())))
+                    .map(|b| {
+                        b.as_ref().err().map(|e| FreePlan {
+                            solution: Err(e.clone()),
+                            search: Default::default(),
+                        })
+                    })
                     .collect()
             })
             .collect()
     }
 
-    /// The free exact optimum of one pair.
-    pub fn plan_pair(&self, uav: usize, carrier: usize) -> Result<ExactSolution, ExactFailure> {
+    /// The free exact optimum of one pair, with its search.
+    pub fn plan_pair(&self, uav: usize, carrier: usize) -> FreePlan {
         let pr = &self.problems[uav][carrier];
-        optimal::solve(&pr.params, &pr.initial)
+        optimal::solve_free(&pr.params, &pr.initial)
     }
 
     /// Stage 1, one round: the assignment over what `plans` knows (a bound for a pair not
@@ -375,11 +381,13 @@ impl ValidFleet {
             .map(|(row, bounds)| {
                 row.iter()
                     .zip(bounds)
-                    .map(|(plan, bound)| match (plan, bound) {
-                        (Some(Ok(s)), _) => Some((s.cost, s.time_s)),
-                        (Some(Err(_)), _) | (None, Err(_)) => None,
-                        (None, Ok(b)) => Some((b.cost, b.time_s)),
-                    })
+                    .map(
+                        |(plan, bound)| match (plan.as_ref().map(|p| &p.solution), bound) {
+                            (Some(Ok(s)), _) => Some((s.cost, s.time_s)),
+                            (Some(Err(_)), _) | (None, Err(_)) => None,
+                            (None, Ok(b)) => Some((b.cost, b.time_s)),
+                        },
+                    )
                     .collect()
             })
             .collect();
@@ -419,12 +427,8 @@ impl ValidFleet {
     /// it, which never escapes (the UAV can turn onto any course within one full turn and then
     /// gains `v_u - v_d` every second; time to spare is lost in a loop, as `optimal::timed`
     /// argues). A UAV left out needs no plan to be told "no slot left" then.
-    fn reaches_a_carrier(
-        &self,
-        uav: usize,
-        plans: &[Option<Result<ExactSolution, ExactFailure>>],
-    ) -> bool {
-        plans.iter().any(|p| matches!(p, Some(Ok(_))))
+    fn reaches_a_carrier(&self, uav: usize, plans: &[Option<FreePlan>]) -> bool {
+        plans.iter().any(feasible)
             || self.problems[uav]
                 .iter()
                 .any(|pr| pr.params.carrier_speed_mps < pr.params.uav_speed_mps)
@@ -443,8 +447,9 @@ impl ValidFleet {
             .enumerate()
             .filter(|(_, j)| **j == Some(carrier))
             .filter_map(|(i, _)| {
-                let free = plans[i][carrier].as_ref()?.as_ref().ok()?;
-                Some((i, &self.problems[i][carrier], free))
+                let free = plans[i][carrier].as_ref()?;
+                let solution = free.solution.as_ref().ok()?;
+                Some((i, &self.problems[i][carrier], solution, &free.search))
             })
             .collect();
         sequencing::sequence(&members, self.request.carriers[carrier].min_separation_s)
@@ -463,7 +468,7 @@ impl ValidFleet {
         for (j, carrier_turns) in turns.into_iter().enumerate() {
             let mut slot = 0;
             for Turn { uav, outcome } in carrier_turns {
-                let free = match &plans[uav][j] {
+                let free = match plans[uav][j].as_ref().map(|p| &p.solution) {
                     Some(Ok(free)) => free,
                     _ => unreachable!("an assigned pair is planned and feasible"),
                 };
@@ -511,7 +516,7 @@ impl ValidFleet {
                     .iter()
                     .zip(&self.request.carriers)
                     .map(|(r, c)| {
-                        let why = match r {
+                        let why = match r.as_ref().map(|p| &p.solution) {
                             Some(Err(e)) => reason_of(e),
                             _ => "not planned".into(),
                         };
@@ -540,14 +545,21 @@ impl ValidFleet {
             lower_bound: assigned.lower_bound,
             gap,
             pairs_planned: plans.iter().flatten().filter(|r| r.is_some()).count(),
-            pairs_feasible: plans
-                .iter()
-                .flatten()
-                .filter(|r| matches!(r, Some(Ok(_))))
-                .count(),
+            pairs_feasible: plans.iter().flatten().filter(|r| feasible(r)).count(),
             times,
         }
     }
+}
+
+/// A pair planned and feasible.
+fn feasible(plan: &Option<FreePlan>) -> bool {
+    matches!(
+        plan,
+        Some(FreePlan {
+            solution: Ok(_),
+            ..
+        })
+    )
 }
 
 fn reason_of(e: &ExactFailure) -> String {

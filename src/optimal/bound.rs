@@ -527,7 +527,7 @@ mod tests {
             if p.control_weight == 0.0 {
                 continue;
             }
-            for c in extremals(&p, &s, None) {
+            for c in extremals(&p, &s, None).extremals {
                 let j = c.endpoint.cost;
                 let Some(b) = CostBound::new(&p, &s, cc.time_s, j * (1.0 + 1e-12)) else {
                     continue;

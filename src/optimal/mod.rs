@@ -33,7 +33,7 @@ pub use check::Residuals;
 use family::Converged;
 use follow::follow;
 use minimum_time::MinimumTimePath;
-pub use search::extremals;
+pub use search::{extremals, FreeSearch};
 pub(crate) use solution::not_converged;
 pub use solution::{
     Certificate, ExactFailure, ExactMethod, ExactSolution, Path, PathShape, WarmStart,
@@ -86,18 +86,23 @@ fn from_extremal(
 
 /// The exact optimum from a relative state (range > 0).
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, None, true, &mut vec![])
+    solve_with(p, s, None, true, &mut FreeSearch::default())
 }
 
-/// `solve`, with every extremal the search found (cheapest first; none where the answer came
-/// from a closed form): a held capture time continues them (`timed`).
-fn solve_keeping(
-    p: &Params,
-    s: &RelativeState,
-) -> (Result<ExactSolution, ExactFailure>, Vec<Converged>) {
-    let mut found = vec![];
-    let sol = solve_with(p, s, None, true, &mut found);
-    (sol, found)
+/// A free plan with the search behind it: what a held capture time starts from
+/// (`timed::solve_held`), which then need not search the free problem again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FreePlan {
+    pub solution: Result<ExactSolution, ExactFailure>,
+    /// Empty where the answer came from a closed form.
+    pub search: FreeSearch,
+}
+
+/// `solve`, with its search's record (`FreeSearch`).
+pub fn solve_free(p: &Params, s: &RelativeState) -> FreePlan {
+    let mut search = FreeSearch::default();
+    let solution = solve_with(p, s, None, true, &mut search);
+    FreePlan { solution, search }
 }
 
 /// Follows a warm start (the optimal-feedback law): Newton from the carried extremal on its own
@@ -108,7 +113,7 @@ pub fn resolve(
     s: &RelativeState,
     warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, Some(warm), true, &mut vec![])
+    solve_with(p, s, Some(warm), true, &mut FreeSearch::default())
 }
 
 /// As `resolve` without the search: `NotConverged` when the carried extremal has ceased to
@@ -118,7 +123,7 @@ pub fn follow_only(
     s: &RelativeState,
     warm: &WarmStart,
 ) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, Some(warm), false, &mut vec![])
+    solve_with(p, s, Some(warm), false, &mut FreeSearch::default())
 }
 
 fn solve_with(
@@ -126,7 +131,7 @@ fn solve_with(
     s: &RelativeState,
     warm: Option<&WarmStart>,
     search: bool,
-    found_out: &mut Vec<Converged>,
+    record: &mut FreeSearch,
 ) -> Result<ExactSolution, ExactFailure> {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let outer: CollisionCourse =
@@ -171,8 +176,8 @@ fn solve_with(
         let c = min_time.expect("computed for beta = 0");
         return pick_minimum_time(p, s, c, lower_time_s);
     }
-    let found = match warm {
-        Some(w) if !search => follow(p, s, w).into_iter().collect(),
+    *record = match warm {
+        Some(w) if !search => FreeSearch::of(follow(p, s, w).into_iter().collect()),
         _ => extremals(p, s, warm),
     };
     if past_deadline() {
@@ -180,13 +185,13 @@ fn solve_with(
     }
     // The cheapest extremal, checked; should it fail its check the answer is "not converged",
     // never a dearer extremal presented as the optimum.
-    *found_out = found;
-    let Some(&best) = found_out.first() else {
+    let found = &record.extremals;
+    let Some(&best) = found.first() else {
         return Err(ExactFailure::NotConverged {
             best_miss_m: f64::MAX,
         });
     };
-    let others: Vec<f64> = found_out[1..].iter().map(|c| c.endpoint.cost).collect();
+    let others: Vec<f64> = found[1..].iter().map(|c| c.endpoint.cost).collect();
     // A following solve (the optimal-feedback law, whose commands carry no certificate) skips
     // the whole problem's bounds: about 2-4 us of a warm step.
     let lower_cost = match warm {

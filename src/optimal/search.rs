@@ -197,15 +197,9 @@ pub(super) fn starts_on(
         .collect()
 }
 
-/// Newton's starts on every branch, from the grid (`branch_starts`). The four branches share
-/// each grid point's evaluation (`family::grid_endpoints`). A start is dropped where `bound`
-/// proves that no extremal within a cell of it beats the cheapest one found already.
-fn grid_starts(
-    p: &Params,
-    s: &RelativeState,
-    bound: Option<&CostBound>,
-    out: &mut Vec<(Branch, Unknowns)>,
-) {
+/// Newton's starts on every branch, from the grid (`branch_starts`), as fractional grid points.
+/// The four branches share each grid point's evaluation (`family::grid_endpoints`).
+fn grid_starts(p: &Params, s: &RelativeState) -> Vec<Start> {
     let r0 = s.range_m();
     let nz = SEED_LOG_ERRORS.len();
     let mut ends = [[[None::<Vector2<f64>>; SEED_LOG_ERRORS.len()]; SEED_HEADINGS]; 4];
@@ -216,43 +210,75 @@ fn grid_starts(
             ends[b][i][j] = e.map(|e| e.miss_m / r0);
         }
     }
-    for (branch, ends) in Branch::ALL.into_iter().zip(&ends) {
-        let a_at = |i: f64, j: f64| {
-            family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j))
-                .final_error_rad()
-        };
-        let d0_at = |i: f64| family::initial_error_rad(s, branch, grid_heading(s, i));
-        // Within a cell of (i, j): how far the path's turns can move (the ends of its legs
-        // move by the change of D0 plus that of a).
-        let slack = |i: f64, j: f64| {
-            let (a, d0) = (a_at(i, j), d0_at(i));
-            [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)]
-                .into_iter()
-                .map(|(di, dj)| {
-                    let jj = (j + dj).clamp(0.0, (nz - 1) as f64);
-                    (d0_at(i + di) - d0).abs() + (a_at(i + di, jj) - a).abs()
-                })
-                .fold(0.0, f64::max)
-        };
-        let beaten = |i: f64, j: f64| {
-            bound.is_some_and(|b| {
-                let cell = Around::Cell {
-                    slack_rad: slack(i, j),
-                };
-                b.excludes(branch, 0, d0_at(i), a_at(i, j), cell, b.incumbent)
-            })
-        };
-        out.extend(
+    Branch::ALL
+        .into_iter()
+        .zip(&ends)
+        .flat_map(|(branch, ends)| {
             branch_starts(ends)
                 .into_iter()
-                .filter(|&(i, j)| !beaten(i, j))
-                .map(|(i, j)| {
-                    (
-                        branch,
-                        family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j)),
-                    )
-                }),
-        );
+                .map(move |(i, j)| Start::Grid(branch, i, j))
+        })
+        .collect()
+}
+
+/// Whether `bound` proves that no extremal within a grid cell of `(i, j)` on `branch` beats
+/// `incumbent`: within a cell the path's turns move by at most the change of `D0` plus that
+/// of `a` to a neighbour.
+fn cell_beaten(
+    s: &RelativeState,
+    bound: &CostBound,
+    branch: Branch,
+    (i, j): (f64, f64),
+    incumbent: f64,
+) -> bool {
+    let nz = SEED_LOG_ERRORS.len();
+    let a_at = |i: f64, j: f64| {
+        family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j))
+            .final_error_rad()
+    };
+    let d0_at = |i: f64| family::initial_error_rad(s, branch, grid_heading(s, i));
+    let (a, d0) = (a_at(i, j), d0_at(i));
+    let slack = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)]
+        .into_iter()
+        .map(|(di, dj)| {
+            let jj = (j + dj).clamp(0.0, (nz - 1) as f64);
+            (d0_at(i + di) - d0).abs() + (a_at(i + di, jj) - a).abs()
+        })
+        .fold(0.0, f64::max);
+    let cell = Around::Cell { slack_rad: slack };
+    bound.excludes(branch, 0, d0, a, cell, incumbent)
+}
+
+/// A start of the free search: a fixed point's seed, run as it is, or a grid point (fractional
+/// indices), dropped where the cost bound excludes its cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Start {
+    Seed(Branch, Unknowns),
+    Grid(Branch, f64, f64),
+}
+
+/// What a free search found, cheapest first, and the starts it gave up on as dearer than its
+/// own incumbent (dropped by the cost bound, or a Newton run stopped by it). A search for the
+/// extremals that capture after `T` below a higher ceiling (a held capture time's,
+/// `extremals_after`) runs only those again: every other start's Newton run is the same
+/// deterministic run, which ended at one of `extremals` or nowhere.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FreeSearch {
+    pub extremals: Vec<Converged>,
+    given_up: Vec<Start>,
+    /// Whether the search ran (not a closed form's answer, nor a followed warm start).
+    searched: bool,
+}
+
+impl FreeSearch {
+    /// A record of extremals found without a search (a followed warm start): nothing was
+    /// given up, nor searched.
+    pub(super) fn of(extremals: Vec<Converged>) -> FreeSearch {
+        FreeSearch {
+            extremals,
+            given_up: vec![],
+            searched: false,
+        }
     }
 }
 
@@ -263,69 +289,116 @@ pub(super) fn same_extremal(a: &Converged, b: &Converged) -> bool {
         && (a.endpoint.cost - b.endpoint.cost).abs() <= 1e-9 * a.endpoint.cost
 }
 
-/// Every extremal found from `s`, cheapest first, duplicates removed.
-pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> Vec<Converged> {
+/// Every extremal found from `s`, cheapest first, duplicates removed (the search's record
+/// with them).
+pub fn extremals(p: &Params, s: &RelativeState, warm: Option<&WarmStart>) -> FreeSearch {
     if let Some(w) = warm {
         if let Some(c) = follow(p, s, w) {
-            return vec![c];
+            return FreeSearch::of(vec![c]);
         }
     }
-    extremals_after(p, s, 0.0, f64::INFINITY)
+    search(p, s, 0.0, f64::INFINITY, None)
 }
 
 /// The extremals from `s` that capture no earlier than `earliest_s` and may cost less than
 /// `ceiling`, cheapest first: the search prunes only against what it finds there (a held
 /// capture time asks for the free extremals that capture later than it, which may cost far more
-/// than the free optimum; pruning them against that optimum lost them).
+/// than the free optimum; pruning them against that optimum lost them). With `free`, the free
+/// search of the same problem, only the starts it gave up on run again: its own extremals are
+/// the caller's to take (those that capture after `earliest_s`). A `free` that did not search
+/// (a closed form's answer) is no record: the search runs in full.
 pub fn extremals_after(
     p: &Params,
     s: &RelativeState,
     earliest_s: f64,
     ceiling: f64,
+    free: Option<&FreeSearch>,
 ) -> Vec<Converged> {
-    let mut found: Vec<Converged> = vec![];
-    let push = |c: Converged, found: &mut Vec<Converged>| {
-        if !found.iter().any(|f| same_extremal(f, &c)) {
-            found.push(c);
-        }
+    search(p, s, earliest_s, ceiling, free).extremals
+}
+
+fn search(
+    p: &Params,
+    s: &RelativeState,
+    earliest_s: f64,
+    ceiling: f64,
+    free: Option<&FreeSearch>,
+) -> FreeSearch {
+    let mut record = FreeSearch {
+        searched: true,
+        ..FreeSearch::default()
     };
     // The cheapest cost found so far, and the bound built on the first one (a later, lower
     // incumbent only narrows the window of capture times, so the bound stays valid).
     let incumbent = std::cell::Cell::new(ceiling);
     let bound = std::cell::OnceCell::<CostBound>::new();
-    let run = |seeds: Vec<(Branch, Unknowns)>, found: &mut Vec<Converged>| {
-        for (b, u) in seeds {
+    let run = |starts: &[Start], record: &mut FreeSearch| {
+        for &start in starts {
             if past_deadline() {
                 break;
             }
-            let hopeless = |d0: f64, a: f64| {
-                bound.get().is_some_and(|bd: &CostBound| {
-                    bd.excludes(b, 0, d0, a, Around::Iterate, incumbent.get())
-                })
-            };
-            if let Some(c) = family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
-                if c.endpoint.time_s >= earliest_s {
-                    incumbent.set(incumbent.get().min(c.endpoint.cost));
-                    push(c, found);
+            let (b, u) = match start {
+                Start::Seed(b, u) => (b, u),
+                Start::Grid(b, i, j) => {
+                    if let Some(bd) = bound.get() {
+                        if cell_beaten(s, bd, b, (i, j), incumbent.get()) {
+                            record.given_up.push(start);
+                            continue;
+                        }
+                    }
+                    let u = family::unknowns_from_relative(s, b, grid_heading(s, i), grid_zeta(j));
+                    (b, u)
                 }
+            };
+            let gave_up = std::cell::Cell::new(false);
+            let hopeless = |d0: f64, a: f64| {
+                let h = bound.get().is_some_and(|bd: &CostBound| {
+                    bd.excludes(b, 0, d0, a, Around::Iterate, incumbent.get())
+                });
+                gave_up.set(h);
+                h
+            };
+            match family::newton_until(p, s, b, u, family::Start::Seed, hopeless) {
+                Some(c) if c.endpoint.time_s >= earliest_s => {
+                    incumbent.set(incumbent.get().min(c.endpoint.cost));
+                    if !record.extremals.iter().any(|f| same_extremal(f, &c)) {
+                        record.extremals.push(c);
+                    }
+                }
+                Some(_) => {}
+                None if gave_up.get() => record.given_up.push(start),
+                None => {}
             }
         }
     };
-    // The fixed point's extremals first: the cheapest of them bounds the grid's starts.
-    let fixed: Vec<_> = [0.0, -TAU, TAU]
-        .into_iter()
-        .filter_map(|offset| seed_from_fixed_point(p, s, offset))
-        .collect();
-    run(fixed, &mut found);
-    let window = collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
-        .ok()
-        .and_then(|cc| CostBound::new(p, s, cc.time_s.max(earliest_s), incumbent.get()));
-    if let Some(w) = window {
-        let _ = bound.set(w);
+    let window = |incumbent: f64| {
+        collision_course(p.uav_speed_mps, p.carrier_speed_mps, s.x_m, s.y_m)
+            .ok()
+            .and_then(|cc| CostBound::new(p, s, cc.time_s.max(earliest_s), incumbent))
+    };
+    match free.filter(|f| f.searched) {
+        Some(free) => {
+            if let Some(w) = window(ceiling) {
+                let _ = bound.set(w);
+            }
+            run(&free.given_up, &mut record);
+        }
+        None => {
+            // The fixed point's extremals first: the cheapest of them bounds the grid's starts.
+            let fixed: Vec<_> = [0.0, -TAU, TAU]
+                .into_iter()
+                .filter_map(|offset| seed_from_fixed_point(p, s, offset))
+                .map(|(b, u)| Start::Seed(b, u))
+                .collect();
+            run(&fixed, &mut record);
+            if let Some(w) = window(incumbent.get()) {
+                let _ = bound.set(w);
+            }
+            run(&grid_starts(p, s), &mut record);
+        }
     }
-    let mut seeds = vec![];
-    grid_starts(p, s, bound.get(), &mut seeds);
-    run(seeds, &mut found);
-    found.sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
-    found
+    record
+        .extremals
+        .sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
+    record
 }

@@ -15,7 +15,9 @@
 use super::bound::{least_cost, may_capture_between, Around, CostBound, LEAST_COST_PIECES};
 use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
 use super::search::{self, same_extremal, starts_on};
-use super::{checked, from_extremal, solve_keeping, ExactFailure, ExactSolution};
+use super::{
+    checked, from_extremal, solve_free, ExactFailure, ExactSolution, FreePlan, FreeSearch,
+};
 use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::NoIntercept;
 use crate::frames::RelativeState;
@@ -34,11 +36,24 @@ pub fn solve_no_earlier(
     s: &RelativeState,
     earliest_capture_s: f64,
 ) -> Result<ExactSolution, ExactFailure> {
-    let (free, free_extremals) = solve_keeping(p, s);
-    let free = free?;
+    let FreePlan { solution, search } = solve_free(p, s);
+    solve_held(p, s, &solution?, &search, earliest_capture_s)
+}
+
+/// `solve_no_earlier` from the free plan of the same problem and its search
+/// (`optimal::solve_free`), which a caller that planned it already (the fleet) passes on: its
+/// extremals are continued, and of its search only the starts it gave up on run again.
+pub fn solve_held(
+    p: &Params,
+    s: &RelativeState,
+    free: &ExactSolution,
+    free_search: &FreeSearch,
+    earliest_capture_s: f64,
+) -> Result<ExactSolution, ExactFailure> {
+    let free_extremals = &free_search.extremals;
     let target = earliest_capture_s;
     if free.time_s >= target || p.control_weight == 0.0 {
-        return Ok(free);
+        return Ok(free.clone());
     }
     if !reachable_from(p, s, target) {
         return Err(ExactFailure::NoIntercept(NoIntercept::OutOfReachAfter {
@@ -58,7 +73,7 @@ pub fn solve_no_earlier(
             found.push(c);
         }
     };
-    for c in free_extremals {
+    for &c in free_extremals {
         if c.endpoint.time_s >= target {
             push(c, &mut found);
         } else if let Some(held) = follow_to(p, s, &c, target) {
@@ -124,10 +139,11 @@ pub fn solve_no_earlier(
         }
     }
     // Free extremals that capture after T and cost less than every held one: the free search
-    // above pruned whatever cost more than the free optimum, and where no path meets the
-    // carrier at T itself (a zigzag cannot stretch that far under the hard bound) a later
-    // capture, a loop for example, is the answer.
-    for c in search::extremals_after(p, s, target, incumbent * (1.0 + 1e-9)) {
+    // pruned whatever cost more than the free optimum (its starts given up run again here),
+    // and where no path meets the carrier at T itself (a zigzag cannot stretch that far under
+    // the hard bound) a later capture, a loop for example, is the answer.
+    let ceiling = incumbent * (1.0 + 1e-9);
+    for c in search::extremals_after(p, s, target, ceiling, Some(free_search)) {
         push(c, &mut found);
     }
     if past_deadline() {

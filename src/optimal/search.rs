@@ -402,3 +402,43 @@ fn search(
         .sort_by(|a, b| a.endpoint.cost.total_cmp(&b.endpoint.cost));
     record
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::examples::domain_case;
+
+    /// The later-capture search from a free search's record finds every extremal the search
+    /// from scratch finds (their union with the record's own extremals that capture after `T`
+    /// holds each of them): the starts it skips are the same deterministic Newton runs. 203
+    /// extremals compared; with no start run again it misses some (seed 2 the first).
+    #[test]
+    fn a_later_search_from_the_free_record_misses_nothing_a_fresh_one_finds() {
+        let mut compared = 0;
+        for seed in 0..150 {
+            let (p, s) = domain_case(seed);
+            if p.control_weight == 0.0 {
+                continue;
+            }
+            let free = extremals(&p, &s, None);
+            let Some(best) = free.extremals.first() else {
+                continue;
+            };
+            for factor in [1.05, 1.5, 3.0] {
+                let t = factor * best.endpoint.time_s;
+                let ceiling = 2.0 * factor * best.endpoint.cost;
+                let fresh = extremals_after(&p, &s, t, ceiling, None);
+                let mut union = extremals_after(&p, &s, t, ceiling, Some(&free));
+                union.extend(free.extremals.iter().filter(|c| c.endpoint.time_s >= t));
+                for c in fresh.iter().filter(|c| c.endpoint.cost < ceiling) {
+                    assert!(
+                        union.iter().any(|u| same_extremal(u, c)),
+                        "seed {seed} T {t}: {c:?} missing"
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared > 150, "{compared}");
+    }
+}

@@ -262,8 +262,8 @@ const OUT_OF_REACH_PIECES: usize = 256;
 
 /// Whether some path may meet the carrier at `T` or later (`false` is a proof). A faster
 /// carrier is out of reach by length after the later root of `|d(t)| = v_u t` (`|d(t)|` is
-/// convex, so `|d(t)| - v_u t` stays positive past it); up to it, the hard bound's turn is
-/// counted (`bound::may_capture_between`).
+/// convex, so `f(t) = |d(t)| - v_u t` is too, and positive past that root it grows for ever);
+/// up to it, the hard bound's turn is counted (`bound::may_capture_between`).
 fn may_capture_after(p: &Params, s: &RelativeState, t: f64) -> bool {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     if vd <= vu {
@@ -283,8 +283,25 @@ fn may_capture_after(p: &Params, s: &RelativeState, t: f64) -> bool {
         // Never within reach by length.
         return false;
     }
-    let latest = (-b + disc.sqrt()) / (2.0 * a);
-    may_capture_between(p, s, t, latest * (1.0 + 1e-9), OUT_OF_REACH_PIECES)
+    match window_end_past(p, s, (-b + disc.sqrt()) / (2.0 * a)) {
+        Some(end) => may_capture_between(p, s, t, end, OUT_OF_REACH_PIECES),
+        None => true,
+    }
+}
+
+/// A time past the later root of `f(t) = |d(t)| - v_u t`, from its rounded value `root`: near
+/// a double root the quadratic's rounding moves the root by up to `sqrt(eps)` of itself, so
+/// the end is widened until `f` there is positive by more than the rounding of its own
+/// evaluation (a few ulps of `|x| + |y| + (v_d + v_u) t`; 1e-14 of it is ~45), which with `f`
+/// convex and negative before is a proof. `None` where no widening shows it.
+fn window_end_past(p: &Params, s: &RelativeState, root: f64) -> Option<f64> {
+    let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+    [1e-9, 1e-7, 1e-5, 1e-3].into_iter().find_map(|margin| {
+        let end = root * (1.0 + margin);
+        let f = (s.x_m + vd * end).hypot(s.y_m) - vu * end;
+        let rounding = 1e-14 * (s.x_m.abs() + s.y_m.abs() + (vd + vu) * end);
+        (f > rounding).then_some(end)
+    })
 }
 
 /// How far the net turn moves per unit of `a` (`family::net_turn_rad`): across a grid cell it
@@ -477,6 +494,37 @@ mod tests {
             "{}",
             sol.cost
         );
+    }
+
+    #[test]
+    fn the_proof_s_window_ends_past_a_nearly_double_root() {
+        // A carrier at 25 m/s from 1 km behind passes at just the UAV's reach (20 m/s) where
+        // y = 4/3 |x|: |d(t)| = v_u t then has a double root at 111.1 s. Slightly nearer, two
+        // roots close together, which the quadratic's rounding moves by up to ~1e-8 of their
+        // time: the end must be past the later one, shown by |d| > v_u t there (at 1e-14 the
+        // end the proof had used, 1e-9 past the rounded root, has |d| - v_u t = 0).
+        let p = params(25.0, 1.0, true);
+        let mut ends = 0;
+        for delta in [1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14] {
+            let (x, y) = (-1000.0, 4000.0 / 3.0 * (1.0 - delta));
+            let s = RelativeState {
+                x_m: x,
+                y_m: y,
+                heading_rad: 0.0,
+            };
+            let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
+            let (a, b, c) = (vd * vd - vu * vu, 2.0 * x * vd, x * x + y * y);
+            let disc = b * b - 4.0 * a * c;
+            if disc < 0.0 {
+                continue;
+            }
+            let root = (-b + disc.sqrt()) / (2.0 * a);
+            let end = window_end_past(&p, &s, root).expect("an end past the root");
+            assert!(end >= root && end <= root * (1.0 + 1e-3));
+            assert!((s.x_m + vd * end).hypot(s.y_m) > vu * end, "{delta}: {end}");
+            ends += 1;
+        }
+        assert!(ends >= 4, "{ends}");
     }
 
     #[test]

@@ -174,18 +174,14 @@ pub fn solve_held(
 /// Follows the extremal `c` (free, capturing before `target`) along its branch as its capture
 /// time is held later, to `target`: Newton from each held time's extremal, moved along the
 /// secant of the last two, to the next; the step doubled after a success and halved after a
-/// failure, given up after `FOLLOW_STEPS` steps or below `FOLLOW_MIN_STEP` of the way (seen: a
-/// branch that ends in a fold, or whose path turns into the other shape at a turning point; the
-/// grid finds what lies beyond).
+/// failure, given up below `FOLLOW_MIN_STEP` of the way (seen: a branch that ends in a fold, or
+/// whose path turns into the other shape at a turning point; the grid finds what lies beyond).
 fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Option<Converged> {
     let t0 = c.endpoint.time_s;
     let (mut t, mut last) = (t0, *c);
     let mut previous: Option<(f64, Unknowns)> = None;
     let mut step = 0.25 * (target - t0);
-    for _ in 0..FOLLOW_STEPS {
-        if t >= target {
-            break;
-        }
+    while t < target {
         if past_deadline() || step < FOLLOW_MIN_STEP * (target - t0) {
             return None;
         }
@@ -234,19 +230,11 @@ fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Optio
             None => step *= 0.5,
         }
     }
-    (t >= target).then_some(last)
+    Some(last)
 }
 
 /// The smallest continuation step, as a share of the whole delay.
 const FOLLOW_MIN_STEP: f64 = 1e-3;
-
-/// Steps a follow may take: a clean one takes three (a quarter of the way, then doubling), and
-/// one failure is allowed. A follow that fails more is near a fold, and an unbounded one spent
-/// up to 85 Newton solves there (36% of the held solves' evaluations in the fleet benchmark's
-/// 100 x 10 fleet). With this budget, and with no follow at all, the answers are the same: held
-/// domain cases (1,939 with delays of 1% to 150%, 1,291 of 1e-4 to 1e-2) and both fleets of the
-/// benchmark; the follow stays for the small delays its continuity argument covers.
-const FOLLOW_STEPS: usize = 4;
 
 /// Some path of length `v_u T` reaches the carrier at some `t >= T`. The shortfall
 /// `f(t) = v_u t - |p0 + v_d t e_x|` is concave (a norm of an affine map is convex); it is

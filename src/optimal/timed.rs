@@ -485,6 +485,35 @@ mod tests {
     }
 
     #[test]
+    fn small_delays_keep_the_held_path_next_to_the_free_one() {
+        // Delays of 1e-4 and 3e-5 of the free time (domain seeds from a review): following the
+        // free optimum to T takes up to ~110 continuation steps here, and a follow cut to four
+        // steps answered a later capture or a far dearer held path (2x to 2,000x; seed 3807,
+        // a faster carrier, "not converged"), the grid not finding the held one. The held
+        // optima cost 2e-5 to 3.5e-4 more than the free ones.
+        use crate::examples::domain_case;
+        for (seed, delay) in [
+            (41, 1e-4),
+            (3807, 1e-4),
+            (550, 1e-4),
+            (1663, 1e-4),
+            (5183, 1e-4),
+            (5931, 3e-5),
+        ] {
+            let (p, s) = domain_case(seed);
+            let free = solve(&p, &s).unwrap();
+            let t = free.time_s * (1.0 + delay);
+            let sol = solve_no_earlier(&p, &s, t).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+            assert!(
+                sol.cost <= free.cost * (1.0 + 1e-3),
+                "seed {seed}: {} against the free {}",
+                sol.cost,
+                free.cost
+            );
+        }
+    }
+
+    #[test]
     fn the_proof_s_window_ends_past_a_nearly_double_root() {
         // A carrier at 25 m/s from 1 km behind passes at just the UAV's reach (20 m/s) where
         // y = 4/3 |x|: |d(t)| = v_u t then has a double root at 111.1 s. Slightly nearer, two

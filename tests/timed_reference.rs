@@ -102,3 +102,55 @@ fn held_captures_match_a_direct_transcription() {
     // limit of the reference, listed above, and must stay rare.
     assert!(skipped.len() * 10 <= compared.max(1), "{skipped:?}");
 }
+
+/// Known limitation (README): domain seed 942 held 1.5e-5 to 3.7e-5 of its free time later.
+/// There the held path's costate `mu` passes through zero (fitted to the transcription: its
+/// direction turns by `pi` between 1.1e-5 and 1.5e-5, `M` down to ~1e-3 of 1/s from 0.04), where
+/// the `(theta_c, a)` chart is singular: the follow of the free optimum cannot cross it, and
+/// beyond it the held optimum (the same Left monotone branch at `theta_c + pi`, in a valley about
+/// 0.005 rad wide) lies between the grid's points. The planner answers 155,000-372,000 from
+/// 1.2e-5 to 3.6e-5 and a dearer extremal at 3.7e-5 (40.722128 against 40.721373). The transcription,
+/// started from the planner's own held path at 1.1e-5, is a real control of the continuous
+/// problem (a Ritz method), so its cost bounds the optimum from above: the planner's global
+/// optimum may not cost more (beyond its rounding, 1e-9). Fails today; run with
+/// `cargo test --release --test timed_reference -- --ignored`.
+#[test]
+#[ignore = "known limitation: a held costate through zero (README, Known limitations)"]
+fn a_held_costate_through_zero_keeps_the_optimum() {
+    let (p, s) = domain_case(942);
+    let free = optimal::solve_free(&p, &s);
+    let sol = free.solution.clone().unwrap();
+    let near = optimal::timed::solve_held(&p, &s, &sol, &free.search, sol.time_s * (1.0 + 1.1e-5))
+        .unwrap();
+    let mut failures = vec![];
+    for delay in [1.5e-5, 2e-5, 3e-5, 3.7e-5] {
+        let t = sol.time_s * (1.0 + delay);
+        let held = optimal::timed::solve_held(&p, &s, &sol, &free.search, t).unwrap();
+        let times: Vec<f64> = (0..=400).map(|k| t * k as f64 / 400.0).collect();
+        let start: Vec<f64> = near
+            .sample(&p, &s, &times)
+            .into_iter()
+            .map(|(_, c)| c)
+            .collect();
+        let fp = FixedTimeProblem {
+            x0_m: s.x_m,
+            y0_m: s.y_m,
+            theta0_rad: s.heading_rad,
+            uav_speed_mps: p.uav_speed_mps,
+            carrier_speed_mps: p.carrier_speed_mps,
+            turn_radius_m: p.turn_radius_m,
+            control_weight: p.control_weight,
+            hard_bound: p.hard_bound,
+            capture_time_s: t,
+        };
+        let best = local_optima(&fp, &[start], 100);
+        let reference = best.first().expect("the transcription converges").cost;
+        if held.cost > reference * (1.0 + 1e-9) {
+            failures.push(format!(
+                "delay {delay}: planner {} transcription {reference}",
+                held.cost
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -103,19 +103,17 @@ fn held_captures_match_a_direct_transcription() {
     assert!(skipped.len() * 10 <= compared.max(1), "{skipped:?}");
 }
 
-/// Known limitation (README): domain seed 942 held 1.5e-5 to 3.7e-5 of its free time later.
-/// There the held path's costate `mu` passes through zero (fitted to the transcription: its
-/// direction turns by `pi` between 1.1e-5 and 1.5e-5, `M` down to ~1e-3 of 1/s from 0.04), where
-/// the `(theta_c, a)` chart is singular: the follow of the free optimum cannot cross it, and
-/// beyond it the held optimum (the same Left monotone branch at `theta_c + pi`, in a valley about
-/// 0.005 rad wide) lies between the grid's points. The planner answers 155,000-372,000 from
-/// 1.2e-5 to 3.6e-5 and a dearer extremal at 3.7e-5 (40.722128 against 40.721373). The transcription,
-/// started from the planner's own held path at 1.1e-5, is a real control of the continuous
-/// problem (a Ritz method), so its cost bounds the optimum from above: the planner's global
-/// optimum may not cost more (beyond its rounding, 1e-9). Fails today; run with
-/// `cargo test --release --test timed_reference -- --ignored`.
+/// Domain seed 942 held 1.5e-5 to 3.7e-5 of its free time later: the held path's costate `mu`
+/// passes near zero there (fitted to the transcription: its direction turns by `pi` between
+/// 1.1e-5 and 1.5e-5, `M` down to ~1e-3 of 1/s from 0.04), so `theta_c` turns by `pi` while `T`
+/// barely moves, and the held optimum beyond (the same Left monotone branch, in a valley about
+/// 0.005 rad wide) lies between the grid's points. A follow in `T` alone could not keep up
+/// (the planner answered 155,000-372,000, and a dearer extremal at 3.7e-5: 40.722128 against
+/// 40.721373); the arclength follow crosses it. The transcription, started from the planner's
+/// own held path at 1.1e-5, is a real control of the continuous problem (a Ritz method, its
+/// end met to its tolerance), so its cost bounds the optimum from above: the planner's global
+/// optimum may not cost more (beyond its rounding, 1e-9).
 #[test]
-#[ignore = "known limitation: a held costate through zero (README, Known limitations)"]
 fn a_held_costate_through_zero_keeps_the_optimum() {
     let (p, s) = domain_case(942);
     let free = optimal::solve_free(&p, &s);

@@ -22,6 +22,8 @@ use crate::dynamics::integrators::past_deadline;
 use crate::feasibility::NoIntercept;
 use crate::frames::RelativeState;
 use crate::problem::Params;
+use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
+use std::f64::consts::{PI, TAU};
 
 /// Full oscillations searched after a branch's own legs. Each adds a turn of `2 (2 pi - 2 a)`:
 /// a wait is absorbed more cheaply by a lazier turn (the cost of a turn `A` spread over `T` is
@@ -172,69 +174,147 @@ pub fn solve_held(
 }
 
 /// Follows the extremal `c` (free, capturing before `target`) along its branch as its capture
-/// time is held later, to `target`: Newton from each held time's extremal, moved along the
-/// secant of the last two, to the next; the step doubled after a success and halved after a
-/// failure, given up below `FOLLOW_MIN_STEP` of the way (seen: a branch that ends in a fold, or
-/// whose path turns into the other shape at a turning point; the grid finds what lies beyond).
+/// time is held later, to `target`, by pseudo-arclength continuation of the curve of held
+/// extremals in `(D0, zeta, tau)` (`tau = (T - t_f) / (target - t_f)`, `zeta` weighted by its
+/// depth): each step predicts along the curve's tangent (the null vector of the endpoint's 2 x 3
+/// Jacobian) and corrects back onto it at a fixed distance along that tangent, so a stretch
+/// where the path moves much faster than `T` (the costate passing near zero, where `theta_c`
+/// turns by `pi` while `T` barely moves) costs no more steps than its length, and a fold (the
+/// tangent's `tau` turning negative: no held extremal of this branch beyond it) ends the follow
+/// at once instead of after halving the step to nothing. `None` at a fold, at the branch's edge
+/// (`zeta > 0`: the path starts at a turning point and changes shape; the grid searches both
+/// shapes), or where the steps shrink below `FOLLOW_MIN_ARC`.
 fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Option<Converged> {
     let t0 = c.endpoint.time_s;
-    let (mut t, mut last) = (t0, *c);
-    let mut previous: Option<(f64, Unknowns)> = None;
-    let mut step = 0.25 * (target - t0);
-    while t < target {
-        if past_deadline() || step < FOLLOW_MIN_STEP * (target - t0) {
+    let span = target - t0;
+    let branch = c.branch;
+    let scale = 1.0 / s.range_m();
+    let a_max = |d0: f64| d0.min(TAU - d0).max(1e-300);
+    let d0 = family::initial_error_rad(s, branch, c.unknowns.collision_heading_rad);
+    let zeta0 = (c.unknowns.log_tan_quarter_final_error - (0.25 * a_max(d0)).tan().ln()).min(0.0);
+    // A tail's depth sets the scale on which its `zeta` moves.
+    let wz = 1.0 / (1.0 + zeta0.abs());
+    let unknowns = |y: &Vector3<f64>| Unknowns {
+        collision_heading_rad: s.heading_rad + branch.sense.sign() * y.x,
+        log_tan_quarter_final_error: (y.y / wz).min(0.0) + (0.25 * a_max(y.x)).tan().ln(),
+    };
+    let miss = |y: &Vector3<f64>| -> Option<Vector2<f64>> {
+        if !(y.x > 0.0 && y.x < TAU && y.y <= 0.0) {
             return None;
         }
-        let next = if t + step >= target * (1.0 - 1e-12) {
-            target
-        } else {
-            t + step
-        };
         let timed = Timed {
-            capture_time_s: next,
+            capture_time_s: t0 + span * y.z,
             oscillations: 0,
         };
-        let seed = match previous {
-            Some((tp, up)) => {
-                let f = (next - t) / (t - tp);
-                let (u, d) = (&last.unknowns, |a: f64, b: f64| a + f * (a - b));
-                Unknowns {
-                    collision_heading_rad: d(u.collision_heading_rad, up.collision_heading_rad),
-                    log_tan_quarter_final_error: d(
-                        u.log_tan_quarter_final_error,
-                        up.log_tan_quarter_final_error,
-                    )
-                    .min(0.0),
+        let z = unknowns(y).log_tan_quarter_final_error;
+        family::endpoint_timed_at(p, s, branch, y.x, z, timed).map(|e| e.miss_m * scale)
+    };
+    // Forward differences, inwards in `D0` and `zeta` (as `family::newton_with`); the step in
+    // `tau` moves `T` by at least 1e-9 of itself, above its rounding.
+    let jacobian = |y: &Vector3<f64>, r: &Vector2<f64>| -> Option<Matrix2x3<f64>> {
+        let room = y.x.min(TAU - y.x);
+        let hd = (1e-7 * room.min(1.0)).max(1e-8) * if y.x < PI { 1.0 } else { -1.0 };
+        let hz = -1e-7 * (wz + y.y.abs());
+        let ht = 1e-7f64.max(1e-9 * t0 / span);
+        let steps = [hd, hz, ht];
+        let mut j = Matrix2x3::zeros();
+        for (k, h) in steps.into_iter().enumerate() {
+            let mut yk = *y;
+            yk[k] += h;
+            j.set_column(k, &((miss(&yk)? - r) / h));
+        }
+        Some(j)
+    };
+    // The null vector of `J`, oriented along `along`.
+    let tangent = |j: &Matrix2x3<f64>, along: &Vector3<f64>| -> Option<Vector3<f64>> {
+        let t = j.row(0).transpose().cross(&j.row(1).transpose());
+        let t = t.try_normalize(0.0)?;
+        Some(if t.dot(along) < 0.0 { -t } else { t })
+    };
+    let mut y = Vector3::new(d0, wz * zeta0, 0.0);
+    let mut j = jacobian(&y, &miss(&y)?)?;
+    let mut tan = tangent(&j, &Vector3::z())?;
+    let mut arc = FOLLOW_FIRST_ARC;
+    for _ in 0..FOLLOW_STEPS {
+        if past_deadline() || arc < FOLLOW_MIN_ARC || tan.z <= 0.0 {
+            return None;
+        }
+        // The target within this step: the held extremal there, from the tangent's point at it.
+        if y.z + arc * tan.z >= 1.0 {
+            let at_target = y + tan * ((1.0 - y.z) / tan.z);
+            let timed = Timed {
+                capture_time_s: target,
+                oscillations: 0,
+            };
+            let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
+            let seed = unknowns(&at_target);
+            let held =
+                family::newton_with(s, branch, seed, family::Start::Continuation, at, |_, _| {
+                    false
+                });
+            if held.is_some() {
+                return held;
+            }
+            arc = 0.5 * (1.0 - y.z) / tan.z;
+            continue;
+        }
+        // Corrector on `G = [miss; tan . (y - predicted)] = 0`, from the last point's `J`
+        // updated by Broyden's rank-one steps (one evaluation an iteration).
+        let predicted = y + tan * arc;
+        let mut b = Matrix3::from_rows(&[
+            j.row(0).into_owned(),
+            j.row(1).into_owned(),
+            tan.transpose(),
+        ]);
+        let g_at = |x: &Vector3<f64>| {
+            miss(x).map(|r| (r, Vector3::new(r.x, r.y, tan.dot(&(x - predicted)))))
+        };
+        let mut x = predicted;
+        let mut corrected = None;
+        if let Some((mut rx, mut g)) = g_at(&x) {
+            for k in 0..FOLLOW_CORRECTIONS {
+                if rx.amax() <= FOLLOW_TOL {
+                    corrected = Some((x, rx, k));
+                    break;
+                }
+                let Some(dx) = b.lu().solve(&(-g)) else { break };
+                let Some((rn, gn)) = g_at(&(x + dx)) else {
+                    break;
+                };
+                if gn.norm() > 0.9 * g.norm() {
+                    break;
+                }
+                b += (gn - g - b * dx) * dx.transpose() / dx.norm_squared();
+                (x, rx, g) = (x + dx, rn, gn);
+            }
+        }
+        match corrected.and_then(|(x, rx, k)| Some((x, jacobian(&x, &rx)?, k))) {
+            Some((x, jx, corrections)) => {
+                (y, j, tan) = (x, jx, tangent(&jx, &tan)?);
+                // A quick correction: the curve is straighter than the step.
+                if corrections <= FOLLOW_QUICK {
+                    arc = (2.0 * arc).min(FOLLOW_MAX_ARC);
                 }
             }
-            None => last.unknowns,
-        };
-        let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, c.branch, d0, z, timed);
-        let newton = |seed| {
-            family::newton_with(
-                s,
-                c.branch,
-                seed,
-                family::Start::Continuation,
-                at,
-                |_, _| false,
-            )
-        };
-        // The secant's prediction, or where it overshoots, the last extremal itself.
-        match newton(seed).or_else(|| previous.and_then(|_| newton(last.unknowns))) {
-            Some(held) => {
-                previous = Some((t, last.unknowns));
-                (t, last) = (next, held);
-                step *= 2.0;
-            }
-            None => step *= 0.5,
+            None => arc *= 0.5,
         }
     }
-    Some(last)
+    None
 }
 
-/// The smallest continuation step, as a share of the whole delay.
-const FOLLOW_MIN_STEP: f64 = 1e-3;
+/// The continuation's arc lengths in `(D0, weighted zeta, tau)`: the first (a quarter of the
+/// delay where the curve runs along `tau`), the longest, and the shortest before the follow
+/// gives up (ten halvings of the first); at most `FOLLOW_STEPS` steps.
+const FOLLOW_FIRST_ARC: f64 = 0.25;
+const FOLLOW_MAX_ARC: f64 = 1.0;
+const FOLLOW_MIN_ARC: f64 = 2.5e-4;
+const FOLLOW_STEPS: usize = 200;
+/// Corrector iterations, and the miss (relative to the range) at which a point is on the curve:
+/// the final solve at the target then takes it to `family::NEWTON_TOL`.
+const FOLLOW_CORRECTIONS: usize = 8;
+const FOLLOW_TOL: f64 = 1e-9;
+/// Corrections within which a step counts as quick, and the next one is twice as long.
+const FOLLOW_QUICK: usize = 3;
 
 /// Some path of length `v_u T` reaches the carrier at some `t >= T`. The shortfall
 /// `f(t) = v_u t - |p0 + v_d t e_x|` is concave (a norm of an affine map is convex); it is
@@ -487,10 +567,10 @@ mod tests {
     #[test]
     fn small_delays_keep_the_held_path_next_to_the_free_one() {
         // Delays of 1e-4 and 3e-5 of the free time (domain seeds from a review): following the
-        // free optimum to T takes up to ~110 continuation steps here, and a follow cut to four
-        // steps answered a later capture or a far dearer held path (2x to 2,000x; seed 3807,
+        // free optimum to T took up to ~110 steps of a continuation in T alone here, and a follow
+        // cut to four such steps answered a later capture or a far dearer held path (2x to 2,000x; seed 3807,
         // a faster carrier, "not converged"), the grid not finding the held one. The held
-        // optima cost 2e-5 to 3.5e-4 more than the free ones.
+        // optima cost 2e-5 to 3.5e-4 more than the free ones (2.4e-3 at a delay of 3e-3).
         use crate::examples::domain_case;
         for (seed, delay) in [
             (41, 1e-4),
@@ -499,13 +579,23 @@ mod tests {
             (1663, 1e-4),
             (5183, 1e-4),
             (5931, 3e-5),
+            // The continuation in T alone answered these 1.08x to 6,242x dearer (1827: not
+            // converged); the arclength follow, cheaper than those and flown (2,000 domain
+            // seeds at 14 delays, none dearer).
+            (942, 2e-5),
+            (38, 1e-4),
+            (1187, 1e-5),
+            (1264, 1e-6),
+            (1265, 3e-4),
+            (1798, 3e-3),
+            (1827, 3e-4),
         ] {
             let (p, s) = domain_case(seed);
             let free = solve(&p, &s).unwrap();
             let t = free.time_s * (1.0 + delay);
             let sol = solve_no_earlier(&p, &s, t).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
             assert!(
-                sol.cost <= free.cost * (1.0 + 1e-3),
+                sol.cost <= free.cost * (1.0 + 1e-3 + delay),
                 "seed {seed}: {} against the free {}",
                 sol.cost,
                 free.cost

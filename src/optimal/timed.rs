@@ -579,9 +579,9 @@ mod tests {
             (1663, 1e-4),
             (5183, 1e-4),
             (5931, 3e-5),
-            // The continuation in T alone answered these 1.08x to 6,242x dearer (1827: not
-            // converged); the arclength follow, cheaper than those and flown (2,000 domain
-            // seeds at 14 delays, none dearer).
+            // The continuation in T alone answered these 1.08x to 212,667x dearer (1827: not
+            // converged); the arclength follow, cheaper than those, flown, and each within the
+            // transcription's error bar (3,904 domain seeds at 14 delays, none dearer).
             (942, 2e-5),
             (38, 1e-4),
             (1187, 1e-5),
@@ -589,6 +589,9 @@ mod tests {
             (1265, 3e-4),
             (1798, 3e-3),
             (1827, 3e-4),
+            (3913, 1e-6),
+            (4174, 1e-5),
+            (5180, 1e-5),
         ] {
             let (p, s) = domain_case(seed);
             let free = solve(&p, &s).unwrap();

@@ -13,7 +13,9 @@
 mod transcription;
 
 use intercept_planner::examples::{domain_case, SplitMix64};
+use intercept_planner::frames::RelativeState;
 use intercept_planner::optimal::{self, timed::solve_no_earlier};
+use intercept_planner::problem::Params;
 use transcription::{local_optima, refined, FixedTimeProblem};
 
 fn cases() -> u64 {
@@ -22,6 +24,21 @@ fn cases() -> u64 {
         .and_then(|v| v.parse().ok())
         .unwrap_or(2000)
         / 10
+}
+
+/// The transcription's problem of a domain case held to capture at `t`.
+fn fixed_time(p: &Params, s: &RelativeState, t: f64) -> FixedTimeProblem {
+    FixedTimeProblem {
+        x0_m: s.x_m,
+        y0_m: s.y_m,
+        theta0_rad: s.heading_rad,
+        uav_speed_mps: p.uav_speed_mps,
+        carrier_speed_mps: p.carrier_speed_mps,
+        turn_radius_m: p.turn_radius_m,
+        control_weight: p.control_weight,
+        hard_bound: p.hard_bound,
+        capture_time_s: t,
+    }
 }
 
 #[test]
@@ -44,17 +61,7 @@ fn held_captures_match_a_direct_transcription() {
         let Ok(sol) = solve_no_earlier(&p, &s, t) else {
             continue;
         };
-        let fp = FixedTimeProblem {
-            x0_m: s.x_m,
-            y0_m: s.y_m,
-            theta0_rad: s.heading_rad,
-            uav_speed_mps: p.uav_speed_mps,
-            carrier_speed_mps: p.carrier_speed_mps,
-            turn_radius_m: p.turn_radius_m,
-            control_weight: p.control_weight,
-            hard_bound: p.hard_bound,
-            capture_time_s: sol.time_s,
-        };
+        let fp = fixed_time(&p, &s, sol.time_s);
         // The planner's control, densely sampled, as the transcription's start (it must resolve
         // the sharpest turn).
         let times: Vec<f64> = (0..=4000).map(|k| sol.time_s * k as f64 / 4000.0).collect();
@@ -130,17 +137,7 @@ fn a_held_costate_through_zero_keeps_the_optimum() {
             .into_iter()
             .map(|(_, c)| c)
             .collect();
-        let fp = FixedTimeProblem {
-            x0_m: s.x_m,
-            y0_m: s.y_m,
-            theta0_rad: s.heading_rad,
-            uav_speed_mps: p.uav_speed_mps,
-            carrier_speed_mps: p.carrier_speed_mps,
-            turn_radius_m: p.turn_radius_m,
-            control_weight: p.control_weight,
-            hard_bound: p.hard_bound,
-            capture_time_s: t,
-        };
+        let fp = fixed_time(&p, &s, t);
         let best = local_optima(&fp, &[start], 100);
         let reference = best.first().expect("the transcription converges").cost;
         if held.cost > reference * (1.0 + 1e-9) {

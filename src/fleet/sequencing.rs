@@ -25,8 +25,9 @@ pub struct TurnFailure {
 }
 
 /// The turns on one carrier: `members` are the assigned UAVs with their pair problems, free
-/// optima and the searches that found them. A UAV that cannot be held to its time gives its place to the next (the gap it leaves
-/// is not closed up: the next UAV is held from the last landing, as before).
+/// optima and the searches that found them. A UAV that cannot be held to its time gives its
+/// place to the next (the gap it leaves is not closed up: the next UAV is held from the last
+/// landing, as before).
 pub fn sequence(
     members: &[(usize, &Problem, &ExactSolution, &FreeSearch)],
     min_separation_s: f64,

@@ -86,7 +86,7 @@ fn from_extremal(
 
 /// The exact optimum from a relative state (range > 0).
 pub fn solve(p: &Params, s: &RelativeState) -> Result<ExactSolution, ExactFailure> {
-    solve_with(p, s, None, true, &mut FreeSearch::default())
+    solve_free(p, s).solution
 }
 
 /// A free plan with the search behind it: what a held capture time starts from

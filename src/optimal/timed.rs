@@ -567,10 +567,11 @@ mod tests {
     #[test]
     fn small_delays_keep_the_held_path_next_to_the_free_one() {
         // Delays of 1e-4 and 3e-5 of the free time (domain seeds from a review): following the
-        // free optimum to T took up to ~110 steps of a continuation in T alone here, and a follow
-        // cut to four such steps answered a later capture or a far dearer held path (2x to 2,000x; seed 3807,
-        // a faster carrier, "not converged"), the grid not finding the held one. The held
-        // optima cost 2e-5 to 3.5e-4 more than the free ones (2.4e-3 at a delay of 3e-3).
+        // free optimum to T took up to ~110 steps of a continuation in T alone here, and a
+        // follow cut to four such steps answered a later capture or a far dearer held path (2x
+        // to 2,000x; seed 3807, a faster carrier, "not converged"), the grid not finding the
+        // held one. The held optima cost 2e-5 to 3.5e-4 more than the free ones (2.4e-3 at a
+        // delay of 3e-3).
         use crate::examples::domain_case;
         for (seed, delay) in [
             (41, 1e-4),

@@ -148,53 +148,88 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Newton's starts on one branch from the grid, for an endpoint function of `(theta_c, zeta)`
-/// (a timed family: `timed`). A grid point is not evaluated where `excluded(D0, a, dD0, da)`
-/// holds: no extremal within its cell (`D0` and `a` within `dD0` and `da` of the point's, the
-/// most they move to a neighbour) can be the answer. A point alone is not enough: a Newton run
-/// from it can step into a narrow valley between grid points (excluding points by their own
-/// `(D0, a)` lost optima on 3 of 1,200 held cases).
-pub(super) fn starts_on(
-    s: &RelativeState,
-    branch: Branch,
-    miss_at: impl Fn(f64, f64) -> Option<Vector2<f64>>,
-    excluded: impl Fn(f64, f64, f64, f64) -> bool,
-) -> Vec<Unknowns> {
-    let nz = SEED_LOG_ERRORS.len();
-    let mut d0a = [[(0.0, 0.0); SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
-    for (i, row) in d0a.iter_mut().enumerate() {
-        let theta_c = grid_heading(s, i as f64);
-        let d0 = family::initial_error_rad(s, branch, theta_c);
-        for (j, x) in row.iter_mut().enumerate() {
-            let u = family::unknowns_from_relative(s, branch, theta_c, SEED_LOG_ERRORS[j]);
-            *x = (d0, u.final_error_rad());
-        }
-    }
-    let skip = |i: usize, j: usize| {
-        let (d0, a) = d0a[i][j];
-        let (mut dd0, mut da) = (0f64, 0f64);
-        for di in -1i64..=1 {
-            let ii = (i as i64 + di).rem_euclid(SEED_HEADINGS as i64) as usize;
-            for &(n0, na) in &d0a[ii][j.saturating_sub(1)..=(j + 1).min(nz - 1)] {
-                // D0 is continuous across the grid except where it wraps at 0 / 2 pi.
-                dd0 = dd0.max(wrap_angle(n0 - d0).abs());
-                da = da.max((na - a).abs());
+/// One turn sense's seed grid for a timed family (`timed`), prepared once: a held search runs
+/// it for both shapes and each count of oscillations, which change the endpoint and the
+/// exclusion but not the points (the heading constraint depends on the sense alone), so each
+/// point's `D0`, final error `a` and `log tan(a / 4)` and its cell's reach are computed once.
+pub(super) struct SenseGrid {
+    sense: Sense,
+    points: [[GridPoint; SEED_LOG_ERRORS.len()]; SEED_HEADINGS],
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct GridPoint {
+    d0: f64,
+    a: f64,
+    log_tan_quarter_a: f64,
+    /// The most `D0` and `a` move to a neighbour: within the point's cell they stay that close.
+    reach_d0: f64,
+    reach_a: f64,
+}
+
+impl SenseGrid {
+    pub(super) fn new(s: &RelativeState, sense: Sense) -> Self {
+        // Either shape: the unknowns and `D0` of a grid point depend on the sense alone.
+        let branch = Branch::new(sense, Shape::Monotone);
+        let nz = SEED_LOG_ERRORS.len();
+        let mut points = [[GridPoint::default(); SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+        for (i, row) in points.iter_mut().enumerate() {
+            let theta_c = grid_heading(s, i as f64);
+            let d0 = family::initial_error_rad(s, branch, theta_c);
+            for (j, x) in row.iter_mut().enumerate() {
+                let u = family::unknowns_from_relative(s, branch, theta_c, SEED_LOG_ERRORS[j]);
+                x.d0 = d0;
+                x.a = u.final_error_rad();
+                x.log_tan_quarter_a = u.log_tan_quarter_final_error;
             }
         }
-        excluded(d0, a, dd0, da)
-    };
-    let mut ends: GridMisses = [[None; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
-    for (i, row) in ends.iter_mut().enumerate() {
-        for (j, e) in row.iter_mut().enumerate() {
-            if !skip(i, j) {
-                *e = miss_at(grid_heading(s, i as f64), SEED_LOG_ERRORS[j]);
+        for i in 0..SEED_HEADINGS {
+            for j in 0..nz {
+                let GridPoint { d0, a, .. } = points[i][j];
+                let (mut dd0, mut da) = (0f64, 0f64);
+                for di in -1i64..=1 {
+                    let ii = (i as i64 + di).rem_euclid(SEED_HEADINGS as i64) as usize;
+                    for n in &points[ii][j.saturating_sub(1)..=(j + 1).min(nz - 1)] {
+                        // D0 is continuous across the grid except where it wraps at 0 / 2 pi.
+                        dd0 = dd0.max(wrap_angle(n.d0 - d0).abs());
+                        da = da.max((n.a - a).abs());
+                    }
+                }
+                (points[i][j].reach_d0, points[i][j].reach_a) = (dd0, da);
             }
         }
+        SenseGrid { sense, points }
     }
-    branch_starts(&ends)
-        .into_iter()
-        .map(|(i, j)| family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j)))
-        .collect()
+
+    /// Newton's starts on `branch` (of this sense) from the grid, for its endpoint function
+    /// `miss_at(D0, log tan(a / 4))`. A grid point is not evaluated where
+    /// `excluded(D0, a, dD0, da)` holds: no extremal within its cell (`D0` and `a` within `dD0`
+    /// and `da` of the point's, the most they move to a neighbour) can be the answer. A point alone is not enough: a Newton run from it can step
+    /// into a narrow valley between grid points (excluding points by their own `(D0, a)` lost
+    /// optima on 3 of 1,200 held cases).
+    pub(super) fn starts(
+        &self,
+        s: &RelativeState,
+        branch: Branch,
+        miss_at: impl Fn(f64, f64) -> Option<Vector2<f64>>,
+        excluded: impl Fn(f64, f64, f64, f64) -> bool,
+    ) -> Vec<Unknowns> {
+        debug_assert_eq!(branch.sense, self.sense);
+        let mut ends: GridMisses = [[None; SEED_LOG_ERRORS.len()]; SEED_HEADINGS];
+        for (row, points) in ends.iter_mut().zip(&self.points) {
+            for (e, x) in row.iter_mut().zip(points) {
+                if !excluded(x.d0, x.a, x.reach_d0, x.reach_a) {
+                    *e = miss_at(x.d0, x.log_tan_quarter_a);
+                }
+            }
+        }
+        branch_starts(&ends)
+            .into_iter()
+            .map(|(i, j)| {
+                family::unknowns_from_relative(s, branch, grid_heading(s, i), grid_zeta(j))
+            })
+            .collect()
+    }
 }
 
 /// Newton's starts on every branch, from the grid (`branch_starts`), as fractional grid points.

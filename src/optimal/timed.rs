@@ -13,8 +13,8 @@
 //! The answer is checked like every other: flown forward, the Hamiltonian compared with `h`.
 
 use super::bound::{least_cost, may_capture_between, Around, CostBound, LEAST_COST_PIECES};
-use super::family::{self, Branch, Converged, Shape, Timed, Unknowns};
-use super::search::{self, same_extremal, starts_on};
+use super::family::{self, Branch, Converged, Sense, Shape, Timed, Unknowns};
+use super::search::{self, same_extremal, SenseGrid};
 use super::{
     checked, from_extremal, solve_free, ExactFailure, ExactSolution, FreePlan, FreeSearch,
 };
@@ -92,12 +92,20 @@ pub fn solve_held(
         .map(|c| c.endpoint.cost)
         .fold(f64::INFINITY, f64::min);
     let at_target = CostBound::at_time(p, s, target);
+    let (right, left) = (
+        SenseGrid::new(s, Sense::Right),
+        SenseGrid::new(s, Sense::Left),
+    );
     for oscillations in 0..=MAX_OSCILLATIONS {
         let timed = Timed {
             capture_time_s: target,
             oscillations,
         };
         for branch in Branch::ALL {
+            let grid = match branch.sense {
+                Sense::Right => &right,
+                Sense::Left => &left,
+            };
             let at = |d0: f64, z: f64| family::endpoint_timed_at(p, s, branch, d0, z, timed);
             // A cell (`dd0`, `da` its reach; zero at a point) is too dear: by its least net turn,
             // or by the range and the heading's variation at T (`CostBound`; its turning points
@@ -112,11 +120,7 @@ pub fn solve_held(
                         .as_ref()
                         .is_some_and(|b| b.excludes(branch, oscillations, d0, a, around, level))
             };
-            let miss_at = |theta_c: f64, zeta: f64| {
-                let u = family::unknowns_from_relative(s, branch, theta_c, zeta);
-                let d0 = family::initial_error_rad(s, branch, theta_c);
-                at(d0, u.log_tan_quarter_final_error).map(|e| e.miss_m / r0)
-            };
+            let miss_at = |d0: f64, z: f64| at(d0, z).map(|e| e.miss_m / r0);
             // Grid points whose cell no held path can make cheaper than the incumbent are not
             // evaluated (under the hard bound each is a root in M).
             let excluded = |d0: f64, a: f64, dd0: f64, da: f64| {
@@ -125,7 +129,7 @@ pub fn solve_held(
                 };
                 beaten(d0, a, dd0, da, cell, incumbent)
             };
-            let starts = starts_on(s, branch, miss_at, excluded);
+            let starts = grid.starts(s, branch, miss_at, excluded);
             for seed in starts {
                 if past_deadline() {
                     return Err(ExactFailure::DeadlineExceeded);

@@ -194,6 +194,60 @@ fn a_schedule_keeps_the_separation_and_flies_every_held_plan() {
     }
 }
 
+/// The held re-plans solved ahead, in parallel (`ValidFleet::holds`), give the schedule that
+/// solving each carrier's turns one after another gives, to the bit.
+#[test]
+fn holds_solved_ahead_give_the_turn_by_turn_schedule() {
+    let mut holds_seen = 0;
+    for seed in 0..6 {
+        for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
+            let mut req = fleet(2000 + seed, 12, 2, objective);
+            for c in &mut req.carriers {
+                c.landing_slots = 6;
+                c.min_separation_s = 45.0;
+            }
+            let valid = ValidFleet::new(req).unwrap();
+            let bounds: Vec<_> = (0..12).map(|i| valid.bounds_of(i)).collect();
+            let mut plans = valid.unplanned(&bounds);
+            let assigned = loop {
+                let (assigned, need) = valid.next(&bounds, &plans);
+                if need.is_empty() {
+                    break assigned;
+                }
+                for (i, j) in need {
+                    plans[i][j] = Some(valid.plan_pair(i, j));
+                }
+            };
+            let holds = valid.holds(&plans, &assigned);
+            holds_seen += holds.len();
+            let solved: Vec<_> = holds.iter().map(|&h| valid.plan_hold(&plans, h)).collect();
+            for j in 0..2 {
+                let ahead = valid.sequence_carrier(j, &plans, &assigned, &holds, &solved);
+                let serial = valid.sequence_carrier(j, &plans, &assigned, &[], &[]);
+                assert_eq!(ahead.len(), serial.len());
+                for (a, s) in ahead.iter().zip(&serial) {
+                    assert_eq!(a.uav, s.uav, "seed {seed}");
+                    match (&a.outcome, &s.outcome) {
+                        (Ok(a), Ok(s)) => {
+                            assert_eq!(a.cost.to_bits(), s.cost.to_bits(), "seed {seed}");
+                            assert_eq!(a.time_s.to_bits(), s.time_s.to_bits(), "seed {seed}");
+                            assert_eq!(a.held_capture_time_s, s.held_capture_time_s);
+                        }
+                        (Err(a), Err(s)) => {
+                            assert_eq!(a.held_capture_time_s, s.held_capture_time_s)
+                        }
+                        _ => panic!("seed {seed}: one landed, the other did not"),
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        holds_seen > 10,
+        "only {holds_seen} holds: the test holds too few"
+    );
+}
+
 #[test]
 fn uavs_that_do_not_land_say_why() {
     let mut req = fleet(7, 5, 1, Objective::SumOfCosts);

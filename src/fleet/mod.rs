@@ -14,7 +14,9 @@
 //!    of the pairs. Its objective is a proven lower bound on any schedule with as many
 //!    landings.
 //! 2. `ValidFleet::sequence_carrier`: per carrier, the order and the separated capture times,
-//!    re-planning a UAV held to a later time exactly (`sequencing`, a heuristic order).
+//!    re-planning a UAV held to a later time exactly (`sequencing`, a heuristic order); the
+//!    held re-plans of every carrier are known at once (`ValidFleet::holds`) and solved in
+//!    parallel first (`ValidFleet::plan_hold`).
 //!
 //! `ValidFleet::finish` puts them together with the gap between the schedule and the bound.
 
@@ -28,7 +30,7 @@ use crate::optimal::{self, ExactFailure, ExactSolution, FreePlan};
 use crate::problem::{
     check_carrier, check_settings, check_uav, InvalidInput, Problem, Scenario, Violations,
 };
-use sequencing::{Turn, TurnFailure};
+use sequencing::{Hold, Turn, TurnFailure};
 use std::time::{Duration, Instant};
 
 /// The documented domain of a fleet request (the assignment is O(n^2 m) in the smaller and the
@@ -434,14 +436,14 @@ impl ValidFleet {
                 .any(|pr| pr.params.carrier_speed_mps < pr.params.uav_speed_mps)
     }
 
-    /// Stage 2 for one carrier: its assigned UAVs' turns.
-    pub fn sequence_carrier(
-        &self,
+    /// Carrier `j`'s assigned UAVs with their free plans.
+    fn members<'a>(
+        &'a self,
         carrier: usize,
-        plans: &Plans,
+        plans: &'a Plans,
         assigned: &assignment::Assignment,
-    ) -> Vec<Turn> {
-        let members: Vec<_> = assigned
+    ) -> Vec<sequencing::Member<'a>> {
+        assigned
             .carrier_of
             .iter()
             .enumerate()
@@ -451,8 +453,66 @@ impl ValidFleet {
                 let solution = free.solution.as_ref().ok()?;
                 Some((i, &self.problems[i][carrier], solution, &free.search))
             })
+            .collect()
+    }
+
+    /// Stage 2's held re-plans on every carrier (`sequencing::holds`), as `(carrier, hold)`:
+    /// independent of each other, the edges solve them in parallel (`plan_hold`) and pass the
+    /// answers to `sequence_carrier`.
+    pub fn holds(&self, plans: &Plans, assigned: &assignment::Assignment) -> Vec<(usize, Hold)> {
+        self.request
+            .carriers
+            .iter()
+            .enumerate()
+            .flat_map(|(j, c)| {
+                sequencing::holds(&self.members(j, plans, assigned), c.min_separation_s)
+                    .into_iter()
+                    .map(move |h| (j, h))
+            })
+            .collect()
+    }
+
+    /// One held re-plan of `holds`.
+    pub fn plan_hold(
+        &self,
+        plans: &Plans,
+        (carrier, hold): (usize, Hold),
+    ) -> Result<ExactSolution, ExactFailure> {
+        let free = plans[hold.uav][carrier]
+            .as_ref()
+            .expect("a held UAV's pair is planned");
+        let solution = free.solution.as_ref().expect("and feasible");
+        let member = (
+            hold.uav,
+            &self.problems[hold.uav][carrier],
+            solution,
+            &free.search,
+        );
+        sequencing::solve_hold(&member, hold.capture_time_s)
+    }
+
+    /// Stage 2 for one carrier: its assigned UAVs' turns, with the held re-plans of `holds`
+    /// already solved (`solved[k]` answers `holds[k]`; any, or none: a turn whose hold is not
+    /// there is solved here).
+    pub fn sequence_carrier(
+        &self,
+        carrier: usize,
+        plans: &Plans,
+        assigned: &assignment::Assignment,
+        holds: &[(usize, Hold)],
+        solved: &[Result<ExactSolution, ExactFailure>],
+    ) -> Vec<Turn> {
+        let mine: Vec<_> = holds
+            .iter()
+            .zip(solved)
+            .filter(|((j, _), _)| *j == carrier)
+            .map(|((_, h), r)| (*h, r.clone()))
             .collect();
-        sequencing::sequence(&members, self.request.carriers[carrier].min_separation_s)
+        sequencing::sequence(
+            &self.members(carrier, plans, assigned),
+            self.request.carriers[carrier].min_separation_s,
+            &mine,
+        )
     }
 
     /// The schedule from the two stages' results (`turns[j]` from `sequence_carrier(j)`).
@@ -633,8 +693,10 @@ pub fn plan_fleet(valid: &ValidFleet, threads: usize) -> FleetPlan {
         }
     };
     let t1 = Instant::now();
+    let holds = valid.holds(&plans, &assigned);
+    let solved = parallel_map(holds.len(), threads, |k| valid.plan_hold(&plans, holds[k]));
     let turns = parallel_map(valid.request.carriers.len(), threads, |j| {
-        valid.sequence_carrier(j, &plans, &assigned)
+        valid.sequence_carrier(j, &plans, &assigned, &holds, &solved)
     });
     let times = StageTimes {
         planning: (t1 - t0).saturating_sub(assignment_time),

@@ -3,10 +3,10 @@
 //! protobuf.
 //!
 //! Each round of stage 1 (the assignment over what is known, a pool job; then the pairs it
-//! needs planned, a pool job each) and stage 2 (a carrier's sequence) are pool jobs in the
-//! solve lane, at most two per worker in flight at once: a large fleet never fills
-//! the queue, and other calls' jobs interleave with its own. Dropping the call drops the jobs
-//! (the pool stops them).
+//! needs planned, a pool job each) and stage 2 (each held re-plan, then a carrier's sequence)
+//! are pool jobs in the solve lane, at most two per worker in flight at once: a large fleet
+//! never fills the queue, and other calls' jobs interleave with its own. Dropping the call
+//! drops the jobs (the pool stops them).
 
 use super::convert::{carrier_pb, optimal_pb, uav_pb, Reader};
 use super::pb;
@@ -158,12 +158,28 @@ pub async fn plan_on_pool(
     };
     let t2 = Instant::now();
     let plans = Arc::new(plans);
-    let (v, p, a) = (valid.clone(), plans.clone(), assigned.clone());
+    let holds = Arc::new(valid.holds(&plans, &assigned));
+    let (v, p, h) = (valid.clone(), plans.clone(), holds.clone());
+    let solved = on_pool(
+        pool,
+        deadline,
+        holds.len(),
+        Arc::new(move |k| v.plan_hold(&p, h[k])),
+    )
+    .await?;
+    // Each carrier's turns from the held plans: a re-plan the holds did not foresee (rare) runs
+    // in its carrier's job.
+    let (v, p, a, s) = (
+        valid.clone(),
+        plans.clone(),
+        assigned.clone(),
+        Arc::new(solved),
+    );
     let turns = on_pool(
         pool,
         deadline,
         valid.request().carriers.len(),
-        Arc::new(move |j| v.sequence_carrier(j, &p, &a)),
+        Arc::new(move |j| v.sequence_carrier(j, &p, &a, &holds, &s)),
     )
     .await?;
     let times = StageTimes {

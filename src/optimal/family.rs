@@ -656,6 +656,16 @@ impl Start {
 /// extremals over 10,000 domain cases).
 const BACKTRACKS: usize = 8;
 
+/// A run far from any root (miss above `STALL_MISS` of the range) whose last
+/// `STALL_ITERATIONS` steps were all cut short and together lowered the miss by less than 1%
+/// is sliding along a valley with no root in it (`zeta` falling by a fraction of a unit a step
+/// at a constant miss): it is given up then rather than after all its iterations. Not while
+/// it dives into a tail (`zeta` more than half as deep again over those steps: a long chase's
+/// root lies hundreds of units deep, reached at a slowly falling miss), nor after a full step
+/// (the count starts again), nor below `STALL_MISS`.
+const STALL_ITERATIONS: usize = 8;
+const STALL_MISS: f64 = 1e-6;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Converged {
     pub branch: Branch,
@@ -776,6 +786,7 @@ pub fn newton_with(
     let mut x = Vector2::new(d0, relative_of(s, branch, &seed));
     let (mut r, mut e, mut u) = eval(&x)?;
     let mut jac: Option<Matrix2<f64>> = None;
+    let mut misses = [(f64::INFINITY, 0.0); STALL_ITERATIONS];
     for it in 0..start.iterations() {
         if r.amax() <= NEWTON_TOL {
             return Some(Converged {
@@ -785,6 +796,13 @@ pub fn newton_with(
                 iterations: it,
             });
         }
+        let miss = r.norm();
+        let (miss_then, zeta_then) = misses[it % STALL_ITERATIONS];
+        let diving = x.y < 1.5 * zeta_then - 0.5;
+        if miss > STALL_MISS && miss > 0.99 * miss_then && !diving {
+            return None;
+        }
+        misses[it % STALL_ITERATIONS] = (miss, x.y);
         let room = x.x.min(TAU - x.x);
         let j = match jac {
             Some(j) => j,
@@ -836,6 +854,9 @@ pub fn newton_with(
             }
             return None;
         };
+        if f == bound {
+            misses = [(f64::INFINITY, 0.0); STALL_ITERATIONS];
+        }
         let dx = cand - x;
         jac = (f == bound && dx.norm_squared() > 0.0)
             .then(|| j + (rc - r - j * dx) * dx.transpose() / dx.norm_squared());
@@ -850,6 +871,56 @@ pub fn newton_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The stall rule on the start that made it: a held re-plan of the fleet benchmark (UAV 90
+    /// on carrier 7 of `random_fleet(11, 100, 10)`, held from 30.8 s to 41.3 s) whose Newton run
+    /// slid along a valley at a constant miss of 92% of the range, `zeta` falling a quarter of
+    /// a unit a step, for 43 iterations and 365 evaluations (five such starts were 8 of that
+    /// solve's 10 ms). It is now given up after 57.
+    #[test]
+    fn a_start_sliding_along_a_rootless_valley_is_given_up_early() {
+        let p = Params {
+            uav_speed_mps: 16.87103719403655,
+            carrier_speed_mps: 1.5636861616016033,
+            turn_radius_m: 110.10544711651484,
+            control_weight: 2.781542839933137,
+            hard_bound: true,
+        };
+        let s = RelativeState {
+            x_m: -348.88252057901616,
+            y_m: 423.6770687066013,
+            heading_rad: 2.180470013402809,
+        };
+        let timed = Timed {
+            capture_time_s: 41.30365,
+            oscillations: 0,
+        };
+        let branch = Branch::new(Sense::Right, Shape::Monotone);
+        let theta_c = s.heading_rad + branch.sense.sign() * 6.275374;
+        assert!((initial_error_rad(&s, branch, theta_c) - 6.275374).abs() < 1e-9);
+        let seed = unknowns_from_relative(&s, branch, theta_c, -0.7475);
+        let evaluations = std::cell::Cell::new(0);
+        let at = |d0: f64, z: f64| {
+            evaluations.set(evaluations.get() + 1);
+            endpoint_timed_at(&p, &s, branch, d0, z, timed)
+        };
+        let run = newton_with(&s, branch, seed, Start::Seed, at, |_, _| false);
+        assert!(run.is_none());
+        assert!(evaluations.get() < 150, "{} evaluations", evaluations.get());
+    }
+
+    /// What the stall rule must not stop: a long chase's root hundreds of units deep in a tail,
+    /// reached at a miss that falls by a few parts in 10,000 a step (domain case 6119, a
+    /// 9.9-hour flight; a rule without the dive exception lost it for an extremal 9% dearer).
+    /// The cost is the one the independent reference confirms (`tests/properties.rs` at 10,000
+    /// cases).
+    #[test]
+    fn a_start_diving_deep_into_a_tail_is_not_given_up() {
+        let (p, s) = crate::examples::domain_case(6119);
+        let plan = crate::optimal::solve_free(&p, &s);
+        let cost = plan.solution.expect("an intercept").cost;
+        assert!((cost / 3.577202355125952e4 - 1.0).abs() < 1e-9, "{cost}");
+    }
 
     fn params(beta: f64, hard: bool) -> Params {
         Params {

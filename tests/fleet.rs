@@ -12,6 +12,33 @@ fn fleet(seed: u64, n: usize, m: usize, objective: Objective) -> FleetRequest {
     intercept_planner::examples::random_fleet(seed, n, m, objective)
 }
 
+/// Stage 1 as the planner runs it, serially: bounds stand in for the pairs not planned until
+/// the assignment needs them.
+fn stage_one(valid: &ValidFleet) -> (fleet::Plans, assignment::Assignment) {
+    let n = valid.request().uavs.len();
+    let bounds: Vec<_> = (0..n).map(|i| valid.bounds_of(i)).collect();
+    let mut plans = valid.unplanned(&bounds);
+    loop {
+        let (assigned, need) = valid.next(&bounds, &plans);
+        if need.is_empty() {
+            return (plans, assigned);
+        }
+        for (i, j) in need {
+            plans[i][j] = Some(valid.plan_pair(i, j));
+        }
+    }
+}
+
+/// `n` UAVs crowding two carriers: `slots` each and 45 s separations, so UAVs are held.
+fn crowded(seed: u64, n: usize, slots: u32, objective: Objective) -> ValidFleet {
+    let mut req = fleet(seed, n, 2, objective);
+    for c in &mut req.carriers {
+        c.landing_slots = slots;
+        c.min_separation_s = 45.0;
+    }
+    ValidFleet::new(req).unwrap()
+}
+
 /// Every assignment of UAVs to carriers (or none) within the slots: the most landings, then
 /// the least objective, by enumeration.
 fn exhaustive(
@@ -102,18 +129,7 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
                         .iter()
                         .map(|c| c.landing_slots as usize)
                         .collect();
-                    // The planner's own rounds: bounds standing in for the pairs not planned.
-                    let bounds: Vec<_> = (0..n).map(|i| valid.bounds_of(i)).collect();
-                    let mut plans = valid.unplanned(&bounds);
-                    let got = loop {
-                        let (a, need) = valid.next(&bounds, &plans);
-                        if need.is_empty() {
-                            break a;
-                        }
-                        for (i, j) in need {
-                            plans[i][j] = Some(valid.plan_pair(i, j));
-                        }
-                    };
+                    let (plans, got) = stage_one(&valid);
                     planned += plans.iter().flatten().filter(|p| p.is_some()).count();
                     total += n * m;
                     let (count, sum, late) = exhaustive(&pairs, &slots, objective);
@@ -151,13 +167,7 @@ fn the_assignment_is_optimal_against_enumeration_on_every_size_up_to_7_by_3() {
 fn a_schedule_keeps_the_separation_and_flies_every_held_plan() {
     for seed in 0..6 {
         for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
-            let mut req = fleet(1000 + seed, 8, 2, objective);
-            // Crowd the carriers: three slots each and long separations, so UAVs are held.
-            for c in &mut req.carriers {
-                c.landing_slots = 3;
-                c.min_separation_s = 45.0;
-            }
-            let valid = ValidFleet::new(req).unwrap();
+            let valid = crowded(1000 + seed, 8, 3, objective);
             let plan = fleet::plan_fleet(&valid, 2);
             let mut held = 0;
             for j in 0..2 {
@@ -201,23 +211,8 @@ fn holds_solved_ahead_give_the_turn_by_turn_schedule() {
     let mut holds_seen = 0;
     for seed in 0..6 {
         for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
-            let mut req = fleet(2000 + seed, 12, 2, objective);
-            for c in &mut req.carriers {
-                c.landing_slots = 6;
-                c.min_separation_s = 45.0;
-            }
-            let valid = ValidFleet::new(req).unwrap();
-            let bounds: Vec<_> = (0..12).map(|i| valid.bounds_of(i)).collect();
-            let mut plans = valid.unplanned(&bounds);
-            let assigned = loop {
-                let (assigned, need) = valid.next(&bounds, &plans);
-                if need.is_empty() {
-                    break assigned;
-                }
-                for (i, j) in need {
-                    plans[i][j] = Some(valid.plan_pair(i, j));
-                }
-            };
+            let valid = crowded(2000 + seed, 12, 6, objective);
+            let (plans, assigned) = stage_one(&valid);
             let holds = valid.holds(&plans, &assigned);
             holds_seen += holds.len();
             let solved: Vec<_> = holds.iter().map(|&h| valid.plan_hold(&plans, h)).collect();

@@ -2,6 +2,7 @@
 //! x 3 carriers, its schedule's separation and held plans, and what it says about UAVs that do
 //! not land.
 
+use intercept_planner::fleet::sequencing::{Hold, Turn};
 use intercept_planner::fleet::{
     self, assignment, FleetCarrier, FleetRequest, FleetUav, Objective, Unassigned, ValidFleet,
 };
@@ -205,42 +206,76 @@ fn a_schedule_keeps_the_separation_and_flies_every_held_plan() {
 }
 
 /// The held re-plans solved ahead, in parallel (`ValidFleet::holds`), give the schedule that
-/// solving each carrier's turns one after another gives, to the bit.
+/// solving each carrier's turns one after another gives, to the bit; and so do answers that do
+/// not fit the turns (held one second off) or only some of them: those turns are solved again.
 #[test]
 fn holds_solved_ahead_give_the_turn_by_turn_schedule() {
-    let mut holds_seen = 0;
+    let same = |a: &[Turn], b: &[Turn], seed: u64| {
+        assert_eq!(a.len(), b.len());
+        for (a, b) in a.iter().zip(b) {
+            assert_eq!(a.uav, b.uav, "seed {seed}");
+            match (&a.outcome, &b.outcome) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a.cost.to_bits(), b.cost.to_bits(), "seed {seed}");
+                    assert_eq!(a.time_s.to_bits(), b.time_s.to_bits(), "seed {seed}");
+                    assert_eq!(a.held_capture_time_s, b.held_capture_time_s);
+                }
+                (Err(a), Err(b)) => assert_eq!(a.held_capture_time_s, b.held_capture_time_s),
+                _ => panic!("seed {seed}: one landed, the other did not"),
+            }
+        }
+    };
+    let (mut predicted, mut used) = (0, 0);
     for seed in 0..6 {
         for objective in [Objective::SumOfCosts, Objective::LatestCapture] {
             let valid = crowded(2000 + seed, 12, 6, objective);
             let (plans, assigned) = stage_one(&valid);
             let holds = valid.holds(&plans, &assigned);
-            holds_seen += holds.len();
             let solved: Vec<_> = holds.iter().map(|&h| valid.plan_hold(&plans, h)).collect();
+            let off: Vec<_> = holds
+                .iter()
+                .map(|&(j, h)| {
+                    let capture_time_s = h.capture_time_s + 1.0;
+                    (
+                        j,
+                        Hold {
+                            capture_time_s,
+                            ..h
+                        },
+                    )
+                })
+                .collect();
+            let half = holds.len() / 2;
             for j in 0..2 {
-                let ahead = valid.sequence_carrier(j, &plans, &assigned, &holds, &solved);
                 let serial = valid.sequence_carrier(j, &plans, &assigned, &[], &[]);
-                assert_eq!(ahead.len(), serial.len());
-                for (a, s) in ahead.iter().zip(&serial) {
-                    assert_eq!(a.uav, s.uav, "seed {seed}");
-                    match (&a.outcome, &s.outcome) {
-                        (Ok(a), Ok(s)) => {
-                            assert_eq!(a.cost.to_bits(), s.cost.to_bits(), "seed {seed}");
-                            assert_eq!(a.time_s.to_bits(), s.time_s.to_bits(), "seed {seed}");
-                            assert_eq!(a.held_capture_time_s, s.held_capture_time_s);
-                        }
-                        (Err(a), Err(s)) => {
-                            assert_eq!(a.held_capture_time_s, s.held_capture_time_s)
-                        }
-                        _ => panic!("seed {seed}: one landed, the other did not"),
+                let ahead = valid.sequence_carrier(j, &plans, &assigned, &holds, &solved);
+                same(&ahead, &serial, seed);
+                let misfit = valid.sequence_carrier(j, &plans, &assigned, &off, &solved);
+                same(&misfit, &serial, seed);
+                let some =
+                    valid.sequence_carrier(j, &plans, &assigned, &holds[..half], &solved[..half]);
+                same(&some, &serial, seed);
+                // Each held turn whose time was foreseen used an answer solved ahead.
+                for t in &serial {
+                    let held = match &t.outcome {
+                        Ok(sol) => sol.held_capture_time_s,
+                        Err(f) => Some(f.held_capture_time_s),
+                    };
+                    if let Some(capture_time_s) = held {
+                        let hold = Hold {
+                            uav: t.uav,
+                            capture_time_s,
+                        };
+                        used += usize::from(holds.contains(&(j, hold)));
                     }
                 }
             }
+            predicted += holds.len();
         }
     }
-    assert!(
-        holds_seen > 10,
-        "only {holds_seen} holds: the test holds too few"
-    );
+    println!("{used} of {predicted} holds solved ahead were used");
+    assert!(used > 10, "only {used} holds used: the test holds too few");
+    assert!(used * 10 >= predicted * 9, "{used} of {predicted} used");
 }
 
 #[test]

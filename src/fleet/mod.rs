@@ -472,7 +472,8 @@ impl ValidFleet {
             .collect()
     }
 
-    /// One held re-plan of `holds`.
+    /// One held re-plan of `holds` (of the same `plans`: a held UAV's pair is planned and
+    /// feasible there, or this panics).
     pub fn plan_hold(
         &self,
         plans: &Plans,

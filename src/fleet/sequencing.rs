@@ -7,11 +7,14 @@
 //! times), and for the sum where every delay costs the same per second (`dJ/dT` is 1 for long
 //! delays), but not in general. The fleet's reply says so, with the gap to the relaxation.
 //!
-//! A held plan captures at its held time (to the timed solver's tolerance), so the held times a
-//! carrier's sequence needs are known before any is solved (`holds`), and the edges solve every
-//! carrier's at once, in parallel; `sequence` then walks each carrier's turns with those
-//! answers, solving again only where a turn's time came out otherwise (a later free capture was
-//! cheaper, or a held time had no plan). The schedule is the same as one solved turn by turn.
+//! A held plan's slot is its held time (it captures there to the timed solver's tolerance), so
+//! the held times a carrier's sequence needs can be predicted before any is solved (`holds`),
+//! and the edges solve every carrier's at once, in parallel; `sequence` then walks each
+//! carrier's turns with those answers, solving a turn itself where its time came out otherwise:
+//! after a held time with no plan (the next UAV is held from the last landing instead) or a
+//! held UAV that lands later (a free extremal capturing after its time is cheaper), every later
+//! prediction on that carrier is off and solved in vain. The schedule is the same as one solved
+//! turn by turn.
 
 use crate::optimal::{timed, ExactFailure, ExactSolution, FreeSearch};
 use crate::problem::Problem;

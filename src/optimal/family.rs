@@ -657,12 +657,13 @@ impl Start {
 const BACKTRACKS: usize = 8;
 
 /// A run far from any root (miss above `STALL_MISS` of the range) whose last
-/// `STALL_ITERATIONS` steps were all cut short and together lowered the miss by less than 1%
-/// is sliding along a valley with no root in it (`zeta` falling by a fraction of a unit a step
-/// at a constant miss): it is given up then rather than after all its iterations. Not while
-/// it dives into a tail (`zeta` more than half as deep again over those steps: a long chase's
-/// root lies hundreds of units deep, reached at a slowly falling miss), nor after a full step
-/// (the count starts again), nor below `STALL_MISS`.
+/// `STALL_ITERATIONS` iterations took no full step and together lowered the miss by less than
+/// 1% is sliding along a valley with no root in it (`zeta` falling by a fraction of a unit a
+/// step at a constant miss): it is given up then rather than after all its iterations. Not
+/// while it dives into a tail (`zeta` now below `1.5 zeta - 0.5` of then, more than half as deep
+/// again: a long chase's root lies hundreds of units deep, reached at a slowly falling miss),
+/// nor within `STALL_ITERATIONS` of a full step (the count starts again), nor below
+/// `STALL_MISS`.
 const STALL_ITERATIONS: usize = 8;
 const STALL_MISS: f64 = 1e-6;
 
@@ -876,7 +877,7 @@ mod tests {
     /// on carrier 7 of `random_fleet(11, 100, 10)`, held from 30.8 s to 41.3 s) whose Newton run
     /// slid along a valley at a constant miss of 92% of the range, `zeta` falling a quarter of
     /// a unit a step, for 43 iterations and 365 evaluations (five such starts were 8 of that
-    /// solve's 10 ms). It is now given up after 57.
+    /// solve's 10 ms). It is now given up after 57 evaluations.
     #[test]
     fn a_start_sliding_along_a_rootless_valley_is_given_up_early() {
         let p = Params {

@@ -204,9 +204,9 @@ impl SenseGrid {
     /// Newton's starts on `branch` (of this sense) from the grid, for its endpoint function
     /// `miss_at(D0, log tan(a / 4))`. A grid point is not evaluated where
     /// `excluded(D0, a, dD0, da)` holds: no extremal within its cell (`D0` and `a` within `dD0`
-    /// and `da` of the point's, the most they move to a neighbour) can be the answer. A point alone is not enough: a Newton run from it can step
-    /// into a narrow valley between grid points (excluding points by their own `(D0, a)` lost
-    /// optima on 3 of 1,200 held cases).
+    /// and `da` of the point's, the most they move to a neighbour) can be the answer. A point
+    /// alone is not enough: a Newton run from it can step into a narrow valley between grid
+    /// points (excluding points by their own `(D0, a)` lost optima on 3 of 1,200 held cases).
     pub(super) fn starts(
         &self,
         s: &RelativeState,

@@ -507,7 +507,7 @@ impl ValidFleet {
             .iter()
             .zip(solved)
             .filter(|((j, _), _)| *j == carrier)
-            .map(|((_, h), r)| (*h, r.clone()))
+            .map(|((_, h), r)| (*h, r))
             .collect();
         sequencing::sequence(
             &self.members(carrier, plans, assigned),

@@ -82,7 +82,7 @@ pub fn holds(members: &[Member], min_separation_s: f64) -> Vec<Hold> {
 pub fn sequence(
     members: &[Member],
     min_separation_s: f64,
-    solved: &[(Hold, Result<ExactSolution, ExactFailure>)],
+    solved: &[(Hold, &Result<ExactSolution, ExactFailure>)],
 ) -> Vec<Turn> {
     let mut last: Option<f64> = None;
     in_order(members)
@@ -100,7 +100,7 @@ pub fn sequence(
                 solved
                     .iter()
                     .find(|(h, _)| *h == hold)
-                    .map_or_else(|| solve_hold(&member, earliest), |(_, r)| r.clone())
+                    .map_or_else(|| solve_hold(&member, earliest), |(_, r)| (*r).clone())
                     .map_err(|failure| TurnFailure {
                         held_capture_time_s: earliest,
                         failure,

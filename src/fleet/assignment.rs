@@ -135,24 +135,31 @@ fn summarise(
 
 /// The min-cost assignment with the most landings, where `usable(cost, time)` gives the weight
 /// of a pair (`None`: not usable). Slots become columns (a carrier's `k` slots, `k` identical
-/// columns, at most one per UAV); the smaller side is the rows, as Kuhn-Munkres requires.
+/// columns, at most one per UAV); the smaller side is the rows, as Kuhn-Munkres requires. A UAV
+/// with no usable pair lands nowhere and is left out of the matrix: under a bottleneck's
+/// threshold that is most of them, and the solve is `O(rows^2 columns)`.
 fn solve(
     pairs: &PairCosts,
     slots: &[usize],
     usable: impl Fn(f64, f64) -> Option<f64>,
 ) -> Vec<Option<usize>> {
     let n = pairs.len();
+    let weight = |i: usize, j: usize| pairs[i][j].and_then(|(c, t)| usable(c, t));
+    let uavs: Vec<usize> = (0..n)
+        .filter(|&i| (0..slots.len()).any(|j| weight(i, j).is_some()))
+        .collect();
     let columns: Vec<usize> = slots
         .iter()
         .enumerate()
-        .flat_map(|(j, &k)| std::iter::repeat_n(j, k.min(n)))
+        .flat_map(|(j, &k)| std::iter::repeat_n(j, k.min(uavs.len())))
         .collect();
-    if n == 0 || columns.is_empty() {
-        return vec![None; n];
+    let mut carrier_of = vec![None; n];
+    if uavs.is_empty() || columns.is_empty() {
+        return carrier_of;
     }
-    let weight = |i: usize, j: usize| pairs[i][j].and_then(|(c, t)| usable(c, t));
-    let dearest = (0..n)
-        .flat_map(|i| (0..slots.len()).map(move |j| (i, j)))
+    let dearest = uavs
+        .iter()
+        .flat_map(|&i| (0..slots.len()).map(move |j| (i, j)))
         .filter_map(|(i, j)| weight(i, j))
         .fold(0.0, f64::max);
     let unit = if dearest > 0.0 {
@@ -161,26 +168,27 @@ fn solve(
         1.0
     };
     // More than every usable pair together: the most landings come first.
-    let unusable = (n.max(columns.len()) as i64 + 1) << 40;
-    let w = |i: usize, col: usize| {
-        weight(i, columns[col]).map_or(unusable, |c| (c / unit).round() as i64)
+    let unusable = (uavs.len().max(columns.len()) as i64 + 1) << 40;
+    // `k` indexes `uavs`.
+    let w = |k: usize, col: usize| {
+        weight(uavs[k], columns[col]).map_or(unusable, |c| (c / unit).round() as i64)
     };
-    let mut carrier_of = vec![None; n];
-    if n <= columns.len() {
-        let m = Matrix::from_fn(n, columns.len(), |(i, col)| w(i, col));
+    let mut land = |k: usize, col: usize| {
+        if w(k, col) < unusable {
+            carrier_of[uavs[k]] = Some(columns[col]);
+        }
+    };
+    if uavs.len() <= columns.len() {
+        let m = Matrix::from_fn(uavs.len(), columns.len(), |(k, col)| w(k, col));
         let (_, cols) = kuhn_munkres_min(&m);
-        for (i, col) in cols.into_iter().enumerate() {
-            if w(i, col) < unusable {
-                carrier_of[i] = Some(columns[col]);
-            }
+        for (k, col) in cols.into_iter().enumerate() {
+            land(k, col);
         }
     } else {
-        let m = Matrix::from_fn(columns.len(), n, |(col, i)| w(i, col));
-        let (_, uavs) = kuhn_munkres_min(&m);
-        for (col, i) in uavs.into_iter().enumerate() {
-            if w(i, col) < unusable {
-                carrier_of[i] = Some(columns[col]);
-            }
+        let m = Matrix::from_fn(columns.len(), uavs.len(), |(col, k)| w(k, col));
+        let (_, ks) = kuhn_munkres_min(&m);
+        for (col, k) in ks.into_iter().enumerate() {
+            land(k, col);
         }
     }
     carrier_of
@@ -215,6 +223,28 @@ mod tests {
         let a = min_total_cost(&pairs, &[2]);
         assert_eq!(a.carrier_of, vec![None, Some(0), Some(0)]);
         assert_eq!(a.lower_bound, 30.0);
+    }
+
+    #[test]
+    fn uavs_with_no_usable_pair_stay_out_of_the_matrix() {
+        // Four UAVs, three slots: UAVs 0 and 2 reach no carrier and stay out of the matrix,
+        // which then has fewer UAVs than slots and turns round. The sum takes each UAV's
+        // cheapest carrier; the bottleneck puts both on carrier 0 (latest 10, not 20).
+        let pairs = vec![
+            vec![None, None],
+            vec![Some((10.0, 10.0)), Some((4.0, 20.0))],
+            vec![None, None],
+            vec![Some((2.0, 5.0)), None],
+        ];
+        let sum = min_total_cost(&pairs, &[2, 1]);
+        assert_eq!(sum.carrier_of, vec![None, Some(1), None, Some(0)]);
+        assert_eq!(sum.lower_bound, 6.0);
+        let late = min_latest_capture(&pairs, &[2, 1]);
+        assert_eq!(late.carrier_of, vec![None, Some(0), None, Some(0)]);
+        assert_eq!(late.lower_bound, 10.0);
+        let nobody = vec![vec![None, None]; 3];
+        assert_eq!(min_total_cost(&nobody, &[2, 1]).carrier_of, vec![None; 3]);
+        assert_eq!(min_latest_capture(&nobody, &[2, 1]).landings, 0);
     }
 
     #[test]

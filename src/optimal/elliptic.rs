@@ -107,6 +107,41 @@ pub fn legendre_fe(sin_phi: f64, cos2_phi: f64, delta2: f64, k2: f64) -> (f64, f
     (sin_phi * rf, sin_phi * rf - k2 / 3.0 * s3 * rd)
 }
 
+/// Bulirsch's iteration for the complete integrals stops when its modulus sequence agrees to
+/// this: it converges quadratically, so the result then errs by about its square (~1e-16).
+const CEL_TOL: f64 = 1.5e-8;
+
+/// The complete integrals `(K(k), E(k))` from the complementary modulus `k' = sqrt(1 - k^2) in
+/// (0, 1]`, by Bulirsch's `cel(k', 1, 1, b)` with `b = 1` and `b = k'^2` (R. Bulirsch, "Numerical
+/// calculation of elliptic integrals and elliptic functions III", Numer. Math. 13, 1969; as
+/// `cel` in Numerical Recipes, 2nd ed., section 6.11). Both share one sequence of moduli: a
+/// square root an iteration, about six iterations for `k' = 1e-9`, against `carlson_rf_rd`'s
+/// ten duplications of three square roots. Every term stays positive (`p = 1`): no
+/// cancellation, where `E` from the arithmetic-geometric mean's sum loses digits as `k' -> 0`.
+pub fn complete_ke(kc: f64) -> (f64, f64) {
+    let (mut qc, mut e, mut em, mut p) = (kc, kc, 1.0, 1.0);
+    // (a, b) of K and of E.
+    let (mut ak, mut bk, mut ae, mut be) = (1.0, 1.0, 1.0, kc * kc);
+    for _ in 0..MAX_DUPLICATIONS {
+        let g = e / p;
+        let (fk, fe) = (ak, ae);
+        ak += bk / p;
+        ae += be / p;
+        bk = 2.0 * (bk + fk * g);
+        be = 2.0 * (be + fe * g);
+        p += g;
+        let last = em;
+        em += qc;
+        if (last - qc).abs() <= last * CEL_TOL {
+            break;
+        }
+        qc = 2.0 * e.sqrt();
+        e = qc * em;
+    }
+    let to = |a: f64, b: f64| std::f64::consts::FRAC_PI_2 * (b + a * em) / (em * (em + p));
+    (to(ak, bk), to(ae, be))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,6 +198,43 @@ mod tests {
             assert!((f - carlson_rf(x, y, z)).abs() <= 1e-15 * f, "{x} {y} {z}");
             assert!((d - carlson_rd(x, y, z)).abs() <= 1e-15 * d, "{x} {y} {z}");
         }
+    }
+
+    /// Bulirsch's complete integrals against values to 20 digits (mpmath's `ellipk`, `ellipe`
+    /// at `m = 1 - k'^2`, 30 digits working precision), down to the small-`a` forms' threshold
+    /// `k' = 1e-9` (`family::ASYMPTOTIC_SIN_HALF`); and against Carlson's (an independent
+    /// algorithm) on a fine sweep of `k'`: `K` to rounding, `E` to Carlson's own error, whose
+    /// `R_F - k^2 R_D / 3` cancels by `K / E` (at most 22 here; measured against mpmath at 301
+    /// points: Carlson's `E` errs by up to 1.4e-14, this one's by 6.6e-16).
+    #[test]
+    #[allow(clippy::excessive_precision)] // mpmath's 20 digits, as printed
+    fn complete_integrals_match_reference_values_and_carlson() {
+        let reference = [
+            (0.5, 2.1565156474996432354, 1.2110560275684595248),
+            (1e-1, 3.6956373629898746229, 1.0159935450252239371),
+            (1e-3, 8.2940514636154399645, 1.0000038970261720612),
+            (1e-5, 12.899219826387599453, 1.0000000006199609913),
+            (1e-7, 17.504390012078251713, 1.000000000000085022),
+            (1e-9, 22.109560198066293656, 1.0000000000000000108),
+        ];
+        for (kc, k_ref, e_ref) in reference {
+            let (k, e) = complete_ke(kc);
+            assert!(((k - k_ref) / k_ref).abs() < 1e-15, "K({kc}) = {k}");
+            assert!(((e - e_ref) / e_ref).abs() < 1e-15, "E({kc}) = {e}");
+        }
+        for i in 0..=900 {
+            let kc = 10f64.powf(-(i as f64) / 100.0);
+            let (k, e) = complete_ke(kc);
+            let (fk, fe) = legendre_fe(1.0, 0.0, kc * kc, (1.0 - kc) * (1.0 + kc));
+            assert!(((k - fk) / fk).abs() < 1e-15, "K at k' = {kc}: {k} vs {fk}");
+            let cancel = fk / fe;
+            assert!(
+                ((e - fe) / fe).abs() < 1e-15 * cancel,
+                "E at k' = {kc}: {e} vs {fe}"
+            );
+        }
+        let (k, e) = complete_ke(1.0);
+        assert!((k - PI / 2.0).abs() < 1e-16 && (e - PI / 2.0).abs() < 1e-16);
     }
 
     #[test]

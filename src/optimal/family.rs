@@ -17,7 +17,7 @@
 //! A `Right` branch ends at `D = a` with `D` falling (the last leg turns clockwise); `Left` is its
 //! mirror image (`y -> -y`, angles negated), evaluated as such.
 
-use super::elliptic::legendre_fe;
+use super::elliptic::{complete_ke, legendre_fe};
 use crate::frames::RelativeState;
 use crate::problem::Params;
 use nalgebra::{Matrix2, Vector2};
@@ -160,8 +160,8 @@ impl Pendulum {
         pend.full = if sa < ASYMPTOTIC_SIN_HALF {
             pend.small_a(PI)
         } else {
-            // sqrt(2) (K, K - 2E) with modulus cos(a/2).
-            let (k, e) = legendre_fe(1.0, 0.0, sa * sa, ca * ca);
+            // sqrt(2) (K, K - 2E) with modulus cos(a/2), complementary modulus sin(a/2).
+            let (k, e) = complete_ke(sa);
             let (g0, g1) = (SQRT_2 * k, SQRT_2 * (k - 2.0 * e));
             [g0, g1, pend.cos_a * g0 - g1]
         };
@@ -616,6 +616,13 @@ pub fn grid_endpoints(
 /// check can resolve (1e-9), and reached in one or two steps from 1e-6 (the Jacobian is good to
 /// ~1e-7).
 pub const NEWTON_TOL: f64 = 1e-13;
+/// Where rounding keeps Newton above `NEWTON_TOL` (deep in a tail, or near `zeta = 0`, the
+/// endpoint's own evaluation is noisy at ~1e-12 of the range), a point is still a root when its
+/// miss is under this and the full Newton step is at rounding of the unknowns: 100 times below
+/// what the flight check resolves, which confirms every answer anyway.
+const NEWTON_FLOOR_TOL: f64 = 1e-11;
+/// The full Newton step, relative to the unknowns, under which a miss is rounding.
+const ROUNDING_STEP: f64 = 1e-9;
 /// Where Newton starts, which sets how far it may go.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Start {
@@ -852,6 +859,17 @@ pub fn newton_with(
                 // The updated Jacobian led nowhere: try again with a fresh one.
                 jac = None;
                 continue;
+            }
+            // No step lowers the miss: at the floor of rounding this is the root.
+            let at_rounding = step.x.abs() <= ROUNDING_STEP * x.x.abs()
+                && step.y.abs() <= ROUNDING_STEP * (1.0 + x.y.abs());
+            if bound == 1.0 && at_rounding && r.amax() <= NEWTON_FLOOR_TOL {
+                return Some(Converged {
+                    branch,
+                    unknowns: u,
+                    endpoint: e,
+                    iterations: it,
+                });
             }
             return None;
         };

@@ -51,6 +51,26 @@ fn seed_from_fixed_point(
     ))
 }
 
+/// With the carrier faster than the UAV, optima can sit within ~1e-5 rad of the feasibility
+/// edge `cos theta_c = v_u cos a / v_d` (the closing speed near zero, `M` huge), where the grid's
+/// starts land in the infeasible side and die at their first evaluation: seeds just inside the
+/// edge on both sides of the carrier course, on every branch, with a small final error.
+fn faster_carrier_seeds(p: &Params, s: &RelativeState) -> Vec<Start> {
+    if p.carrier_speed_mps <= p.uav_speed_mps {
+        return Vec::new();
+    }
+    // Inside the edge by 3e-4 rad, the final error 5e-5 of its largest value (zeta = -10):
+    // 3e-5 and 3e-3 rad find the same roots on the domain seeds; zeta = -2.5 starts too far out.
+    let edge_rad = (p.uav_speed_mps / p.carrier_speed_mps).acos() + 3e-4;
+    Branch::ALL
+        .into_iter()
+        .flat_map(|b| {
+            [edge_rad, -edge_rad]
+                .map(|tc| Start::Seed(b, family::unknowns_from_relative(s, b, tc, -10.0)))
+        })
+        .collect()
+}
+
 /// The grid's point `(i, j)`: `theta_c` (a fractional `i` between headings) and `zeta`
 /// (piecewise linear between `SEED_LOG_ERRORS`).
 fn grid_heading(s: &RelativeState, i: f64) -> f64 {
@@ -430,6 +450,9 @@ fn search(
                 let _ = bound.set(w);
             }
             run(&grid_starts(p, s), &mut record);
+            // After the grid: an incumbent found first would prune grid runs on their way to
+            // cheaper roots.
+            run(&faster_carrier_seeds(p, s), &mut record);
         }
     }
     record

@@ -29,6 +29,13 @@ use std::f64::consts::TAU;
 /// than 1e-6 R0 (a turn radius, typically).
 pub const CHECK_REL_TOL: f64 = 1e-6;
 const FLIGHT_RTOL: f64 = 1e-9;
+/// A flight that fails at `FLIGHT_RTOL` is flown again at this before the answer is refused: the
+/// flight's own global error grows with the path, and long slow turns (turn radius about the
+/// range, 400-1000 s) end 1.2-2.1e-6 R0 off at 1e-9 where the answer's cost equals the test
+/// reference's to 1e-14 (5 of 100,000 domain cases); at 1e-11 they end within 8.4e-9 R0. A
+/// wrong extremal misses by a turn radius at any tolerance, and the second flight is paid only
+/// by answers that failed the first.
+const FINE_FLIGHT_RTOL: f64 = 1e-11;
 
 /// What the flight found. Every number comes from the flight, none from the solver.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -223,6 +230,16 @@ pub fn rhs<'a>(
     }
 }
 
+/// The check's verdict: the residuals of the flight at `FLIGHT_RTOL`, or where those fail, of
+/// the flight at `FINE_FLIGHT_RTOL`.
+pub fn verify(p: &Params, s: &RelativeState, law: &Law, claimed_cost: f64) -> Residuals {
+    let (res, _) = fly(p, s, law, claimed_cost, false);
+    if res.passes(s.range_m()) {
+        return res;
+    }
+    fly_to(p, s, law, claimed_cost, false, FINE_FLIGHT_RTOL).0
+}
+
 /// Flies `law` from `s`; returns the flight's residuals against `claimed_cost`, and the
 /// flight's segments when `keep` (for sampling).
 pub fn fly(
@@ -231,6 +248,17 @@ pub fn fly(
     law: &Law,
     claimed_cost: f64,
     keep: bool,
+) -> (Residuals, Vec<Segment>) {
+    fly_to(p, s, law, claimed_cost, keep, FLIGHT_RTOL)
+}
+
+fn fly_to(
+    p: &Params,
+    s: &RelativeState,
+    law: &Law,
+    claimed_cost: f64,
+    keep: bool,
+    rtol: f64,
 ) -> (Residuals, Vec<Segment>) {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let gain = vu / p.turn_radius_m;
@@ -255,10 +283,10 @@ pub fn fly(
             (h - law.hamiltonian).abs()
         };
         let tol = Tolerances {
-            rtol: FLIGHT_RTOL,
-            // mu_theta decays with the control: resolve it to FLIGHT_RTOL of its initial size,
-            // not relative to its own vanishing value (that would set the step in the tail).
-            atol: Vector5::new(a, a, FLIGHT_RTOL, 1e-12, FLIGHT_RTOL * mu_scale),
+            rtol,
+            // mu_theta decays with the control: resolve it to rtol of its initial size, not
+            // relative to its own vanishing value (that would set the step in the tail).
+            atol: Vector5::new(a, a, rtol, 1e-12, rtol * mu_scale),
             max_step: duration_s / 4.0,
             max_steps: 100_000,
         };

@@ -257,7 +257,7 @@ fn checked(
     s: &RelativeState,
     mut sol: ExactSolution,
 ) -> Result<ExactSolution, ExactFailure> {
-    let (res, _) = check::fly(p, s, &sol.law(p, s), sol.cost, false);
+    let res = check::verify(p, s, &sol.law(p, s), sol.cost);
     if past_deadline() {
         return Err(ExactFailure::DeadlineExceeded);
     }

@@ -149,62 +149,88 @@ const COST_REL_TOL: f64 = 1e-7;
 #[test]
 fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
     let n = cases(2000);
-    let failures = over_domain(n, |seed| {
-        let (p, s) = domain_case(seed);
-        let ours = optimal::solve(&p, &s);
-        let theirs = reference_optimum(&reference_problem(&p, &s));
-        match (ours, theirs) {
-            (Err(ExactFailure::NoIntercept(_)), None) => Ok(()),
-            (Err(ExactFailure::NoIntercept(n)), Some(r)) => Err(format!(
-                "we say no intercept ({n}), the reference finds J = {}",
-                r.cost
-            )),
-            (Err(e), _) => Err(format!("{e}")),
-            // An intercept the reference missed, provided this file's own flight confirms it
-            // (seen once in 10,000 cases, seed 9736).
-            (Ok(sol), None) => own_flight(&p, &s, &sol)
-                .map_err(|e| format!("the reference finds no intercept, we J = {}: {e}", sol.cost)),
-            (Ok(sol), Some(r)) => {
-                let rel = (sol.cost - r.cost) / r.cost;
-                // Cheaper than the reference is a path the reference missed, provided this file's
-                // own flight below confirms it reaches the carrier at that cost (seen once in
-                // 4000 cases, seed 2620); dearer is an extremal the planner missed.
-                if rel > COST_REL_TOL {
-                    return Err(format!(
+    let failures = over_domain(n, against_reference);
+    assert_none_failed(&failures, n);
+}
+
+/// Domain seeds beyond CI's 2000 where the planner once failed, found by running it over seeds
+/// 0..100,000 (README, "2026-12-25, core"):
+/// - Newton stalled at its rounding floor (a miss of 1e-13..1e-11 of the range, deep in a tail
+///   or near `zeta = 0`) and lost its start: 9599 (no extremal at all), 10258 (4.4% above the
+///   optimum), 32678 (3.96 times the optimum);
+/// - a carrier faster than the UAV with its optimum within ~3e-5 rad of the feasibility edge,
+///   where no grid start evaluates: 12549 (61% above), 14580 (3.27 times), 11348 and 20590
+///   (none; for 11348 the reference finds 2.3 times the planner's optimum);
+/// - honest answers on long slow turns refused by the flight check's own integration error
+///   (1.2-2.1e-6 of the range at its first tolerance): 21657, 98407.
+#[test]
+fn domain_seeds_that_once_failed_match_the_reference() {
+    let seeds = [9599, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407];
+    let failures: Vec<String> = seeds
+        .into_iter()
+        .filter_map(|seed| {
+            against_reference(seed)
+                .err()
+                .map(|e| format!("seed {seed}: {e}"))
+        })
+        .collect();
+    assert_none_failed(&failures, seeds.len() as u64);
+}
+
+/// Domain case `seed` against the reference, flown forward by this file's own RK4.
+fn against_reference(seed: u64) -> Result<(), String> {
+    let (p, s) = domain_case(seed);
+    let ours = optimal::solve(&p, &s);
+    let theirs = reference_optimum(&reference_problem(&p, &s));
+    match (ours, theirs) {
+        (Err(ExactFailure::NoIntercept(_)), None) => Ok(()),
+        (Err(ExactFailure::NoIntercept(n)), Some(r)) => Err(format!(
+            "we say no intercept ({n}), the reference finds J = {}",
+            r.cost
+        )),
+        (Err(e), _) => Err(format!("{e}")),
+        // An intercept the reference missed, provided this file's own flight confirms it
+        // (seen once in 10,000 cases, seed 9736).
+        (Ok(sol), None) => own_flight(&p, &s, &sol)
+            .map_err(|e| format!("the reference finds no intercept, we J = {}: {e}", sol.cost)),
+        (Ok(sol), Some(r)) => {
+            let rel = (sol.cost - r.cost) / r.cost;
+            // Cheaper than the reference is a path the reference missed, provided this file's
+            // own flight below confirms it reaches the carrier at that cost (seen once in
+            // 4000 cases, seed 2620); dearer is an extremal the planner missed.
+            if rel > COST_REL_TOL {
+                return Err(format!(
                         "J = {} vs reference {} (rel {rel:.2e}; {:?}, {} extremals, reference {}) {p:?} {s:?}",
                         sol.cost, r.cost, sol.shape(), sol.certificate.extremals_found, r.extremals_found
                     ));
-                }
-                let r0 = s.range_m();
-                if !sol.residuals.passes(r0) {
-                    return Err(format!("flight check: {:?}", sol.residuals));
-                }
-                own_flight(&p, &s, &sol)?;
-                // The proven lower bound holds under both optima: ours and the reference's
-                // (found without our search, so a bound that only our answers satisfy fails).
-                if !(sol.certificate.lower_bound_cost <= sol.cost
-                    && sol.certificate.lower_bound_cost <= r.cost * (1.0 + 1e-12)
-                    && sol.certificate.runner_up_cost.is_none_or(|c| c >= sol.cost))
-                {
-                    return Err(format!("certificate {:?}", sol.certificate));
-                }
-                // The hard bound holds along the whole flown path.
-                if p.hard_bound {
-                    let times: Vec<f64> =
-                        (0..=200).map(|i| sol.time_s * i as f64 / 200.0).collect();
-                    if let Some((_, c)) = sol
-                        .sample(&p, &s, &times)
-                        .iter()
-                        .find(|(_, c)| c.abs() > 1.0 + 1e-12)
-                    {
-                        return Err(format!("control {c} exceeds the hard bound"));
-                    }
-                }
-                Ok(())
             }
+            let r0 = s.range_m();
+            if !sol.residuals.passes(r0) {
+                return Err(format!("flight check: {:?}", sol.residuals));
+            }
+            own_flight(&p, &s, &sol)?;
+            // The proven lower bound holds under both optima: ours and the reference's
+            // (found without our search, so a bound that only our answers satisfy fails).
+            if !(sol.certificate.lower_bound_cost <= sol.cost
+                && sol.certificate.lower_bound_cost <= r.cost * (1.0 + 1e-12)
+                && sol.certificate.runner_up_cost.is_none_or(|c| c >= sol.cost))
+            {
+                return Err(format!("certificate {:?}", sol.certificate));
+            }
+            // The hard bound holds along the whole flown path.
+            if p.hard_bound {
+                let times: Vec<f64> = (0..=200).map(|i| sol.time_s * i as f64 / 200.0).collect();
+                if let Some((_, c)) = sol
+                    .sample(&p, &s, &times)
+                    .iter()
+                    .find(|(_, c)| c.abs() > 1.0 + 1e-12)
+                {
+                    return Err(format!("control {c} exceeds the hard bound"));
+                }
+            }
+            Ok(())
         }
-    });
-    assert_none_failed(&failures, n);
+    }
 }
 
 /// The corner the uniform domain rarely draws: a UAV already near its collision course (what

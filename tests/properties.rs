@@ -156,8 +156,8 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
 /// Domain seeds beyond CI's 2000 where the planner once failed, found by running it over seeds
 /// 0..100,000 (README, "2026-12-25, core"):
 /// - Newton stalled at its rounding floor (a miss of 1e-13..1e-11 of the range, deep in a tail
-///   or near `zeta = 0`) and lost its start: 9599 (no extremal at all), 10258 (4.4% above the
-///   optimum), 32678 (3.96 times the optimum);
+///   or near `zeta = 0`; 8.9e-11 at `zeta = -598`) and lost its start: 9599 and 66982 (no
+///   extremal at all), 10258 (4.4% above the optimum), 32678 (3.96 times the optimum);
 /// - a carrier faster than the UAV with its optimum within ~3e-5 rad of the feasibility edge,
 ///   where no grid start evaluates: 12549 (61% above), 14580 (3.27 times), 11348 and 20590
 ///   (none; for 11348 the reference finds 2.3 times the planner's optimum);
@@ -165,7 +165,9 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
 ///   (1.2-2.1e-6 of the range at its first tolerance): 21657, 98407.
 #[test]
 fn domain_seeds_that_once_failed_match_the_reference() {
-    let seeds = [9599, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407];
+    let seeds = [
+        9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407,
+    ];
     let failures: Vec<String> = seeds
         .into_iter()
         .filter_map(|seed| {

@@ -617,10 +617,14 @@ pub fn grid_endpoints(
 /// ~1e-7).
 pub const NEWTON_TOL: f64 = 1e-13;
 /// Where rounding keeps Newton above `NEWTON_TOL` (deep in a tail, or near `zeta = 0`, the
-/// endpoint's own evaluation is noisy at ~1e-12 of the range), a point is still a root when its
-/// miss is under this and the full Newton step is at rounding of the unknowns: 100 times below
-/// what the flight check resolves, which confirms every answer anyway.
+/// endpoint's own evaluation is noisy at 1e-13..1e-11 of the range), a point is still a root
+/// when the full Newton step is at rounding of the unknowns and its miss is under this plus
+/// `NEWTON_FLOOR_TOL_PER_ZETA` for each unit of the tail's depth: the tail's stretch on the
+/// collision course grows with it and cancels in the miss (seen: 1e-13..8e-12 at `zeta` -100 to
+/// -250, 8.9e-11 at -598, domain seed 66982), up to 1e-9 (from `zeta = -1000` on), what the flight
+/// check resolves; the check confirms every answer anyway.
 const NEWTON_FLOOR_TOL: f64 = 1e-11;
+const NEWTON_FLOOR_TOL_PER_ZETA: f64 = 1e-12;
 /// The full Newton step, relative to the unknowns, under which a miss is rounding.
 const ROUNDING_STEP: f64 = 1e-9;
 /// Where Newton starts, which sets how far it may go.
@@ -863,7 +867,8 @@ pub fn newton_with(
             // No step lowers the miss: at the floor of rounding this is the root.
             let at_rounding = step.x.abs() <= ROUNDING_STEP * x.x.abs()
                 && step.y.abs() <= ROUNDING_STEP * (1.0 + x.y.abs());
-            if bound == 1.0 && at_rounding && r.amax() <= NEWTON_FLOOR_TOL {
+            let floor = (NEWTON_FLOOR_TOL + NEWTON_FLOOR_TOL_PER_ZETA * x.y.abs()).min(1e-9);
+            if bound == 1.0 && at_rounding && r.amax() <= floor {
                 return Some(Converged {
                     branch,
                     unknowns: u,

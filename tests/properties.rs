@@ -128,17 +128,24 @@ fn fly_rk4(p: &Params, s: &RelativeState, sol: &ExactSolution, steps: usize) -> 
 /// This file's own flight: RK4 at 20,000 steps over a law that is a square root at its turning
 /// points converges like h^1.5, its error growing along the path: 1e-4 of the range or of the
 /// path flown, whichever is longer (a six-hour pursuit, seed 7060, flies 426 km to meet a
-/// carrier 1 km away), and 1e-5 of J.
+/// carrier 1 km away), and 1e-5 of J. A flight that fails is flown again at ten and a hundred
+/// times the steps before the answer is called wrong: hours-long chases at nearly equal speeds
+/// (seeds 15837, 16017, 16335: 2.2 to 14.4 hours) err by 1.8-3.2e-5 of J at 20,000 steps and by
+/// 5e-11 to 4e-8 at 2,000,000, where a wrong answer's error stays put.
 fn own_flight(p: &Params, s: &RelativeState, sol: &ExactSolution) -> Result<(), String> {
-    let (miss, cost) = fly_rk4(p, s, sol, 20_000);
     let scale_m = s.range_m().max(p.uav_speed_mps * sol.time_s);
-    if miss > 1e-4 * scale_m || (cost - sol.cost).abs() > 1e-5 * sol.cost {
-        return Err(format!(
-            "own RK4 flight ends {miss} m away, J {cost} vs {}",
+    let mut last = String::new();
+    for steps in [20_000, 200_000, 2_000_000] {
+        let (miss, cost) = fly_rk4(p, s, sol, steps);
+        if miss <= 1e-4 * scale_m && (cost - sol.cost).abs() <= 1e-5 * sol.cost {
+            return Ok(());
+        }
+        last = format!(
+            "own RK4 flight at {steps} steps ends {miss} m away, J {cost} vs {}",
             sol.cost
-        ));
+        );
     }
-    Ok(())
+    Err(last)
 }
 
 /// The cost against the reference: both solvers converge their endpoint equations to ~1e-12 of

@@ -169,11 +169,13 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
 ///   where no grid start evaluates: 12549 (61% above), 14580 (3.27 times), 11348 and 20590
 ///   (none; for 11348 the reference finds 2.3 times the planner's optimum);
 /// - honest answers on long slow turns refused by the flight check's own integration error
-///   (1.2-2.1e-6 of the range at its first tolerance): 21657, 98407.
+///   (1.2-2.1e-6 of the range at its first tolerance): 21657, 98407;
+/// - two minimum-time CS roots between two samples of the scan, missed together, and the
+///   planner said "no intercept": 76235.
 #[test]
 fn domain_seeds_that_once_failed_match_the_reference() {
     let seeds = [
-        9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407,
+        9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407, 76235,
     ];
     let failures: Vec<String> = seeds
         .into_iter()

@@ -86,39 +86,92 @@ fn cs_candidates(p: &Params, s: &RelativeState, out: &mut Vec<MinimumTimePath>) 
     let full_turn_s = TAU * p.turn_radius_m / p.uav_speed_mps;
     let r0 = s.range_m();
     for control in [1.0, -1.0] {
-        let g = |t1: f64| straight_to_capture(p, &after_arc(p, s, control, t1));
-        let mut prev = (0.0, g(0.0));
-        for k in 0..=SCAN {
-            let t1 = full_turn_s * k as f64 / SCAN as f64;
-            let cur = (t1, g(t1));
-            let root = if cur.1 .0 == 0.0 {
-                Some(t1)
-            } else if k > 0 && prev.1 .0 * cur.1 .0 < 0.0 {
-                Some(bisect(|t| g(t).0, prev.0, cur.0))
-            } else {
-                None
-            };
-            if let Some(t1) = root {
-                let end = after_arc(p, s, control, t1);
-                let (cross, t2) = straight_to_capture(p, &end);
-                if t2 >= 0.0 && cross.abs() <= 1e-9 * r0.max(1.0) {
-                    out.push(MinimumTimePath {
-                        arcs: vec![
-                            Arc {
-                                control,
-                                duration_s: t1,
-                            },
-                            Arc {
-                                control: 0.0,
-                                duration_s: t2,
-                            },
-                        ],
-                        time_s: t1 + t2,
-                    });
+        let cross = |t1: f64| straight_to_capture(p, &after_arc(p, s, control, t1)).0;
+        let samples: Vec<(f64, f64)> = (0..=SCAN)
+            .map(|k| full_turn_s * k as f64 / SCAN as f64)
+            .map(|t1| (t1, cross(t1)))
+            .collect();
+        let mut roots = Vec::new();
+        for (k, w) in samples.windows(2).enumerate() {
+            let ((t_a, c_a), (t_b, c_b)) = (w[0], w[1]);
+            if c_a == 0.0 {
+                roots.push(t_a);
+            } else if c_a * c_b < 0.0 {
+                roots.push(bisect(cross, t_a, t_b));
+            }
+            // Two roots within one interval leave no sign change at the samples: where the
+            // relative velocity after the turn nearly vanishes (a faster carrier, the heading
+            // near the collision course's edge) the cross-track miss swings through zero and
+            // back between two samples (domain seed 76235: its CS paths of 104.9 and 117.2 s
+            // were both missed, and the planner answered "no intercept"). A sample nearer zero
+            // than both neighbours brackets such a pair: the extremum between them, if past
+            // zero, splits it.
+            if let Some(&(t_c, c_c)) = samples.get(k + 2) {
+                if c_b != 0.0
+                    && c_a * c_b > 0.0
+                    && c_b * c_c > 0.0
+                    && c_b.abs() <= c_a.abs()
+                    && c_b.abs() <= c_c.abs()
+                {
+                    let sign = c_b.signum();
+                    let t_m = golden_min(|t| sign * cross(t), t_a, t_c);
+                    if sign * cross(t_m) < 0.0 {
+                        roots.push(bisect(cross, t_a, t_m));
+                        roots.push(bisect(cross, t_m, t_c));
+                    }
                 }
             }
-            prev = cur;
         }
+        if let Some(&(t_end, 0.0)) = samples.last() {
+            roots.push(t_end);
+        }
+        for t1 in roots {
+            let end = after_arc(p, s, control, t1);
+            let (cross, t2) = straight_to_capture(p, &end);
+            if t2 >= 0.0 && cross.abs() <= 1e-9 * r0.max(1.0) {
+                out.push(MinimumTimePath {
+                    arcs: vec![
+                        Arc {
+                            control,
+                            duration_s: t1,
+                        },
+                        Arc {
+                            control: 0.0,
+                            duration_s: t2,
+                        },
+                    ],
+                    time_s: t1 + t2,
+                });
+            }
+        }
+    }
+}
+
+/// Golden-section search for the minimum of `f` on `[lo, hi]`, to rounding of `t`.
+fn golden_min(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+    const R: f64 = 0.618_033_988_749_894_9;
+    let (mut x1, mut x2) = (hi - R * (hi - lo), lo + R * (hi - lo));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..200 {
+        if hi - lo <= 1e-15 * hi.abs().max(1.0) {
+            break;
+        }
+        if f1 < f2 {
+            hi = x2;
+            (x2, f2) = (x1, f1);
+            x1 = hi - R * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            (x1, f1) = (x2, f2);
+            x2 = lo + R * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    if f1 < f2 {
+        x1
+    } else {
+        x2
     }
 }
 
@@ -253,6 +306,29 @@ mod tests {
         };
         let c = candidates(&p(50.0, 0.0), &s);
         assert!((c[0].time_s - 50.0).abs() < 1e-9, "{:?}", c[0]);
+    }
+
+    /// Domain seed 76235 (a carrier 8.7% faster, turn radius 29.8 m): both CS roots lie within
+    /// one scan interval. The minimum time is the tests' reference's (`tests/reference`, an
+    /// exhaustive CS/CC scan of its own): 104.90027493059073 s, agreed to 1e-12.
+    #[test]
+    fn two_cs_roots_between_two_samples_are_both_found() {
+        let p = Params {
+            carrier_speed_mps: 21.737947631851142,
+            ..p(29.790455978892368, 0.0)
+        };
+        let s = RelativeState {
+            x_m: -444.69590683745935,
+            y_m: 895.6816122049228,
+            heading_rad: 2.9197897395384933,
+        };
+        let c = candidates(&p, &s);
+        assert!(!c.is_empty());
+        assert!(
+            (c[0].time_s - 104.90027493059073).abs() < 1e-12 * 104.9,
+            "{:?}",
+            c[0]
+        );
     }
 
     #[test]

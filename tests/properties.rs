@@ -171,11 +171,13 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
 /// - honest answers on long slow turns refused by the flight check's own integration error
 ///   (1.2-2.1e-6 of the range at its first tolerance): 21657, 98407;
 /// - two minimum-time CS roots between two samples of the scan, missed together, and the
-///   planner said "no intercept": 76235.
+///   planner said "no intercept": 76235;
+/// - roots the grid's linear model put near a grid point, ranked fifth of its predictions
+///   when four were run: 64791 (1.9% above the optimum), 65197 (0.9%).
 #[test]
 fn domain_seeds_that_once_failed_match_the_reference() {
     let seeds = [
-        9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407, 76235,
+        9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407, 76235, 64791, 65197,
     ];
     let failures: Vec<String> = seeds
         .into_iter()

@@ -23,8 +23,10 @@ const SEED_LOG_ERRORS: [f64; 7] = [-0.02, -0.4, -1.2, -2.5, -5.0, -10.0, -22.0];
 /// Newton starts per branch, from the grid's best local minima of the miss.
 const STARTS_PER_BRANCH: usize = 6;
 /// Newton starts per branch from grid points whose linear model puts a root near them, and how
-/// near (in grid cells).
-const CELL_STARTS: usize = 4;
+/// near (in grid cells). Four lost two optima in domain seeds 0..100,000 (64791: an S-turn 1.9%
+/// cheaper, 65197: 0.9%, both a faster carrier, their roots ranked fifth); five finds both, eight
+/// and twelve nothing more; six leaves a margin at no measurable cost.
+const CELL_STARTS: usize = 6;
 const CELL_REACH: f64 = 1.0;
 
 fn seed_from_fixed_point(

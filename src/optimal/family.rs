@@ -193,6 +193,10 @@ impl Pendulum {
 
     /// `cos a - cos D` without cancellation.
     fn gap(&self, d: f64) -> f64 {
+        if d == PI {
+            // 1 + cos a = 2 cos^2(a/2): the half swing's end, in every family.
+            return 2.0 * self.ca * self.ca;
+        }
         (2.0 * (0.5 * (d - self.a)).sin() * (0.5 * (d + self.a)).sin()).max(0.0)
     }
 
@@ -221,12 +225,18 @@ impl Pendulum {
     /// `tan phi tan psi = 1 / sin(a/2)`, where `K - F(phi) = F(psi)` and
     /// `E - E(phi) = E(psi) - cos^2(a/2) sin phi sin psi`, free of cancellation.
     fn integrals_to(&self, d: f64) -> [f64; 3] {
+        self.integrals_with_gap(d, self.gap(d))
+    }
+
+    /// `integrals_to` with `gap = self.gap(d)` known (a leg's integrals need it too).
+    fn integrals_with_gap(&self, d: f64, gap: f64) -> [f64; 3] {
         if self.sa < ASYMPTOTIC_SIN_HALF {
             return self.small_a(d);
         }
         let ca2 = self.ca * self.ca;
-        let sin_phi = ((0.5 * d).cos() / self.ca).clamp(0.0, 1.0);
-        let cos2_phi = (0.5 * self.gap(d) / ca2).min(1.0);
+        let (half, cos_half) = (0.5 * d).sin_cos();
+        let sin_phi = (cos_half / self.ca).clamp(0.0, 1.0);
+        let cos2_phi = (0.5 * gap / ca2).min(1.0);
         let (g0, g1) = if sin_phi * sin_phi >= 0.5 {
             let sa2 = self.sa * self.sa;
             let den = cos2_phi + sa2 * sin_phi * sin_phi;
@@ -237,7 +247,6 @@ impl Pendulum {
                 SQRT_2 * (f - 2.0 * e + 2.0 * ca2 * sin_phi * sin_psi),
             )
         } else {
-            let half = (0.5 * d).sin();
             let (f, e) = legendre_fe(sin_phi, cos2_phi, half * half, ca2);
             (
                 self.full[0] - SQRT_2 * f,
@@ -249,25 +258,30 @@ impl Pendulum {
 
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
     fn leg_integrals(&self, d: f64) -> [f64; 4] {
-        self.leg_integrals_with(d, |u| self.integrals_to(u))
+        self.leg_integrals_with(d, |u, gap| self.integrals_with_gap(u, gap))
     }
 
     /// `leg_integrals` with `G(d)` below the saturation given by `unsaturated` (a held capture
     /// time's search in `M` computes it once).
-    fn leg_integrals_with(&self, d: f64, unsaturated: impl FnOnce(f64) -> [f64; 3]) -> [f64; 4] {
+    fn leg_integrals_with(
+        &self,
+        d: f64,
+        unsaturated: impl FnOnce(f64, f64) -> [f64; 3],
+    ) -> [f64; 4] {
         let u = d.min(self.d_sat);
+        let gap = self.gap(u);
         let [g0, g1, g2] = if u >= PI {
             self.full
         } else if u == self.d_sat {
             self.at_sat
         } else {
-            unsaturated(u)
+            unsaturated(u, gap)
         };
         let scale = self.s_per_rad / self.lambda;
         let mut q = [
             scale * g0,
             scale * g1,
-            scale * 2.0 * self.gap(u).sqrt(),
+            scale * 2.0 * gap.sqrt(),
             self.m_vu * scale * g2,
         ];
         if d > self.d_sat {
@@ -285,14 +299,14 @@ impl Pendulum {
 
     /// `Q(D)` anywhere on `[a, 2 pi - a]`, by the symmetry `D -> 2 pi - D`.
     fn cumulative(&self, d: f64, q_pi: &[f64; 4]) -> [f64; 4] {
-        self.cumulative_with(d, q_pi, |u| self.integrals_to(u))
+        self.cumulative_with(d, q_pi, |u, gap| self.integrals_with_gap(u, gap))
     }
 
     fn cumulative_with(
         &self,
         d: f64,
         q_pi: &[f64; 4],
-        unsaturated: impl FnOnce(f64) -> [f64; 3],
+        unsaturated: impl FnOnce(f64, f64) -> [f64; 3],
     ) -> [f64; 4] {
         if d <= PI {
             self.leg_integrals_with(d, unsaturated)
@@ -310,8 +324,8 @@ impl Pendulum {
 
 /// `cos a` from `z = ln tan(a / 4)`.
 fn cos_of_final_error(z: f64) -> f64 {
-    let t2 = (2.0 * z).exp();
-    let sa = 2.0 * z.exp() / (1.0 + t2);
+    let t = z.exp();
+    let sa = 2.0 * t / (1.0 + t * t);
     1.0 - 2.0 * sa * sa
 }
 
@@ -326,13 +340,13 @@ pub fn endpoint(p: &Params, s: &RelativeState, branch: Branch, u: &Unknowns) -> 
 /// directly: near the end of a long tail `D0` is far below the rounding of `theta_c`.
 fn endpoint_at(p: &Params, s: &RelativeState, branch: Branch, d0: f64, z: f64) -> Option<Endpoint> {
     let m = -branch.sense.sign(); // +1 for Right, -1 for Left
-    let theta_c = m * s.heading_rad - d0;
-    let family = Family::new(p, theta_c.cos(), z)?;
+    let (sin_c, cos_c) = (m * s.heading_rad - d0).sin_cos();
+    let family = Family::new(p, cos_c, z)?;
     if !family.admits(d0) {
         return None;
     }
     let q0 = family.pend.cumulative(d0, &family.q_pi);
-    Some(family.finish(p, s, branch, theta_c, d0, &q0))
+    Some(family.finish(p, s, branch, (sin_c, cos_c), d0, &q0))
 }
 
 /// A capture time held at `capture_time_s` (a later capture than the free optimum's, `timed`),
@@ -359,7 +373,7 @@ pub fn endpoint_timed_at(
     timed: Timed,
 ) -> Option<Endpoint> {
     let m = -branch.sense.sign();
-    let theta_c = m * s.heading_rad - d0;
+    let sin_cos_c = (m * s.heading_rad - d0).sin_cos();
     let target = timed.capture_time_s;
     // Any M to start: the soft-bound time scales as 1 / sqrt(M).
     let m1 = 1.0 / p.uav_speed_mps;
@@ -372,10 +386,10 @@ pub fn endpoint_timed_at(
     // (the first is `base` itself).
     let unsaturated = std::cell::OnceCell::new();
     let on = |family: &Family| {
-        let q0 = family.pend.cumulative_with(d0, &family.q_pi, |u| {
-            *unsaturated.get_or_init(|| base.pend.integrals_to(u))
+        let q0 = family.pend.cumulative_with(d0, &family.q_pi, |u, gap| {
+            *unsaturated.get_or_init(|| base.pend.integrals_with_gap(u, gap))
         });
-        family.finish(p, s, branch, theta_c, d0, &q0)
+        family.finish(p, s, branch, sin_cos_c, d0, &q0)
     };
     let at = |costate: f64| base.at_costate(p, costate).map(|f| (on(&f), f.pend.d_sat));
     let e1 = on(&base);
@@ -507,14 +521,14 @@ impl Family {
         d0 >= self.pend.a && d0 <= TAU - self.pend.a
     }
 
-    /// The endpoint of `branch` from `D0` (mirrored for Left), `theta_c` in the mirrored frame,
-    /// `q0 = Q(D0)`.
+    /// The endpoint of `branch` from `D0` (mirrored for Left), `(sin, cos)` of `theta_c` in the
+    /// mirrored frame, `q0 = Q(D0)`.
     fn finish(
         &self,
         p: &Params,
         s: &RelativeState,
         branch: Branch,
-        theta_c: f64,
+        (sin_c, cos_c): (f64, f64),
         d0: f64,
         q0: &[f64; 4],
     ) -> Endpoint {
@@ -522,7 +536,6 @@ impl Family {
         let m = -branch.sense.sign();
         let y0 = m * s.y_m;
         let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
-        let (sin_c, cos_c) = theta_c.sin_cos();
         let q_pi = &self.q_pi;
         // Q(2 pi - a): the whole swing between the turning points (its sin integral is zero).
         let swing = [2.0 * q_pi[0], 2.0 * q_pi[1], 0.0, 2.0 * q_pi[3]];
@@ -583,7 +596,8 @@ pub fn grid_endpoints(
     let d0_left = (collision_heading_rad - s.heading_rad).rem_euclid(TAU);
     let z = unknowns_from_relative(s, Branch::ALL[0], collision_heading_rad, zeta)
         .log_tan_quarter_final_error;
-    let Some(family) = Family::new(p, collision_heading_rad.cos(), z) else {
+    let (sin_c, cos_c) = collision_heading_rad.sin_cos();
+    let Some(family) = Family::new(p, cos_c, z) else {
         return none;
     };
     if !family.admits(d0_right) {
@@ -603,12 +617,25 @@ pub fn grid_endpoints(
     } else {
         (far, near)
     };
+    // theta_c in each sense's mirrored frame: the collision heading, and its mirror image.
     Branch::ALL.map(|b| {
-        let (d0, q0, theta_c) = match b.sense {
-            Sense::Right => (d0_right, &q_right, s.heading_rad - d0_right),
-            Sense::Left => (d0_left, &q_left, -s.heading_rad - d0_left),
+        let (d0, q0, sin_cos_c) = match b.sense {
+            Sense::Right => (d0_right, &q_right, (sin_c, cos_c)),
+            Sense::Left => (d0_left, &q_left, (-sin_c, cos_c)),
         };
-        Some(family.finish(p, s, b, theta_c, d0, q0))
+        Some(family.finish(p, s, b, sin_cos_c, d0, q0))
+    })
+}
+
+/// `m x = b` for a 2 x 2 `m` by its explicit inverse (a tenth of the cost of an LU here, and
+/// as accurate for two unknowns); `None` where `m` is singular.
+pub(super) fn solve2(m: &Matrix2<f64>, b: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let det = m.m11 * m.m22 - m.m12 * m.m21;
+    (det != 0.0).then(|| {
+        Vector2::new(
+            (m.m22 * b.x - m.m12 * b.y) / det,
+            (m.m11 * b.y - m.m21 * b.x) / det,
+        )
     })
 }
 
@@ -830,7 +857,7 @@ pub fn newton_with(
                 Matrix2::from_columns(&[(rd - r) / sd, (r - rz) / hz])
             }
         };
-        let step = j.lu().solve(&(-r))?;
+        let step = solve2(&j, &(-r))?;
         // Towards the nearer end of (0, 2 pi) at most half the room left; away from it freely.
         let towards_end = (x.x < PI) == (step.x < 0.0);
         let d_limit = if towards_end { 0.5 * room } else { 0.5 };

@@ -139,7 +139,7 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
                 let far =
                     m2 > 2.05 * CELL_REACH * CELL_REACH * (di.norm_squared() + dj.norm_squared());
                 if !far {
-                    if let Some(step) = Matrix2::from_columns(&[di, dj]).lu().solve(&(-r)) {
+                    if let Some(step) = family::solve2(&Matrix2::from_columns(&[di, dj]), &(-r)) {
                         let reach = step.amax();
                         if reach <= CELL_REACH {
                             predicted.push((
@@ -151,10 +151,19 @@ fn branch_starts(ends: &GridMisses) -> Vec<(f64, f64)> {
                     }
                 }
             }
-            let lower = (-1i64..=1)
-                .flat_map(|di| (-1i64..=1).map(move |dj| (di, dj)))
-                .filter(|&d| d != (0, 0))
-                .any(|(di, dj)| norm2_at(i + di, j + dj) < m2);
+            const NEIGHBOURS: [(i64, i64); 8] = [
+                (-1, -1),
+                (-1, 0),
+                (-1, 1),
+                (0, -1),
+                (0, 1),
+                (1, -1),
+                (1, 0),
+                (1, 1),
+            ];
+            let lower = NEIGHBOURS
+                .iter()
+                .any(|&(di, dj)| norm2_at(i + di, j + dj) < m2);
             if !lower {
                 minima.push((m2.sqrt(), i as f64, j as f64));
             }

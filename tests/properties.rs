@@ -173,11 +173,15 @@ fn exact_plans_match_an_independent_solver_over_the_whole_domain() {
 /// - two minimum-time CS roots between two samples of the scan, missed together, and the
 ///   planner said "no intercept": 76235;
 /// - roots the grid's linear model put near a grid point, ranked fifth of its predictions
-///   when four were run: 64791 (1.9% above the optimum), 65197 (0.9%).
+///   when four were run: 64791 (1.9% above the optimum), 65197 (0.9%);
+/// - a narrow curved valley of the miss (its two components nearly parallel) whose floor
+///   Newton's steps left, cut to nothing, until the stall rule gave the run up: 20640 (none;
+///   the optimum J = 178.11679, a faster carrier under the hard bound).
 #[test]
 fn domain_seeds_that_once_failed_match_the_reference() {
     let seeds = [
         9599, 66982, 10258, 32678, 12549, 14580, 11348, 20590, 21657, 98407, 76235, 64791, 65197,
+        20640,
     ];
     let failures: Vec<String> = seeds
         .into_iter()

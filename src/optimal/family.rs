@@ -705,6 +705,80 @@ const BACKTRACKS: usize = 8;
 const STALL_ITERATIONS: usize = 8;
 const STALL_MISS: f64 = 1e-6;
 
+/// A run that stalls, or whose line search fails, this near a root (miss relative to the range)
+/// walks its valley's floor once (`valley_walk`).
+const VALLEY_MISS: f64 = 1e-3;
+/// Secant steps along a valley's floor, and Gauss-Newton steps to the floor at each.
+const VALLEY_STEPS: usize = 16;
+const FLOOR_STEPS: usize = 5;
+
+/// `ln tan(a_max / 4)`, `a_max = min(D0, 2 pi - D0)` the largest final error from `D0`: the
+/// reference of `zeta = z - ln tan(a_max / 4)`.
+fn log_tan_quarter_max(d0: f64) -> f64 {
+    (0.25 * d0.min(TAU - d0).max(1e-300)).tan().ln()
+}
+
+/// Where the miss's two components are nearly parallel, it lies in a narrow curved valley:
+/// Newton's steps along it leave its floor and are cut to nothing by the line search (domain
+/// seed 20640, a faster carrier under the hard bound: the valley to its optimum is 0.3 rad long
+/// in `D0` and its floor 0.01 wide in `zeta`). This walks the floor instead: at each `D0` the
+/// `z` of the least miss (Gauss-Newton in `z`), and a secant in `D0` on what is left of the miss
+/// across the floor, to where Newton can finish (the miss below 1e-9 of the range), or `None`.
+/// In `(D0, z)`, not `(D0, zeta)`: `a_max` turns at `D0 = pi`, a kink in `zeta` that such a
+/// valley crosses.
+fn valley_walk<T>(
+    eval: &impl Fn(&Vector2<f64>) -> Option<(Vector2<f64>, T)>,
+    x: &Vector2<f64>,
+) -> Option<(Vector2<f64>, Vector2<f64>, T)> {
+    // (D0, z) -> (D0, zeta); above the largest final error no extremal exists.
+    let to_zeta = |d0: f64, z: f64| {
+        let zeta = z - log_tan_quarter_max(d0);
+        (d0 > 0.0 && d0 < TAU && zeta <= 0.0).then(|| Vector2::new(d0, zeta))
+    };
+    // The floor at `d0` from `z`: the point, its miss, and the miss across the floor (signed).
+    let floor = |d0: f64, mut z: f64| {
+        let mut out = None;
+        for _ in 0..FLOOR_STEPS {
+            let x = to_zeta(d0, z)?;
+            let (r, rest) = eval(&x)?;
+            let hz = 1e-7 * (1.0 + z.abs());
+            let (rz, _) = eval(&to_zeta(d0, z - hz)?)?;
+            let jz = (r - rz) / hz;
+            let dz = -jz.dot(&r) / jz.norm_squared();
+            let across = (jz.x * r.y - jz.y * r.x) / jz.norm();
+            out = Some((x, r, rest, across));
+            if !dz.is_finite() || dz.abs() <= 1e-12 * (1.0 + z.abs()) {
+                break;
+            }
+            z += dz.clamp(-0.5, 0.5);
+        }
+        out
+    };
+    let z0 = x.y + log_tan_quarter_max(x.x);
+    let (mut xa, _, _, mut ha) = floor(x.x, z0)?;
+    let mut za = xa.y + log_tan_quarter_max(xa.x);
+    // The second point 1e-3 rad along D0, towards the middle of (0, 2 pi).
+    let d0b = xa.x + if xa.x < PI { 1e-3 } else { -1e-3 };
+    let (mut xb, mut rb, mut restb, mut hb) = floor(d0b, za)?;
+    for _ in 0..VALLEY_STEPS {
+        if rb.amax() <= 1e-9 {
+            return Some((xb, rb, restb));
+        }
+        let zb = xb.y + log_tan_quarter_max(xb.x);
+        let slope = (hb - ha) / (xb.x - xa.x);
+        let step = (-hb / slope).clamp(-0.25, 0.25);
+        if !step.is_finite() {
+            return None;
+        }
+        // The floor's z at the next D0, extrapolated from the last two.
+        let z_next = zb + (zb - za) / (xb.x - xa.x) * step;
+        let (xc, rc, restc, hc) = floor(xb.x + step, z_next)?;
+        (xa, ha, za) = (xb, hb, zb);
+        (xb, rb, restb, hb) = (xc, rc, restc, hc);
+    }
+    (rb.amax() <= 1e-9).then_some((xb, rb, restb))
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Converged {
     pub branch: Branch,
@@ -824,6 +898,15 @@ pub fn newton_with(
     let d0 = initial_error_rad(s, branch, seed.collision_heading_rad);
     let mut x = Vector2::new(d0, relative_of(s, branch, &seed));
     let (mut r, mut e, mut u) = eval(&x)?;
+    // The valley's walk, once a run (`valley_walk`).
+    let mut walked = false;
+    let mut walk = |x: &Vector2<f64>, r: &Vector2<f64>| {
+        if walked || r.norm() > VALLEY_MISS {
+            return None;
+        }
+        walked = true;
+        valley_walk(&|x: &Vector2<f64>| eval(x).map(|(r, e, u)| (r, (e, u))), x)
+    };
     let mut jac: Option<Matrix2<f64>> = None;
     let mut misses = [(f64::INFINITY, 0.0); STALL_ITERATIONS];
     for it in 0..start.iterations() {
@@ -839,7 +922,15 @@ pub fn newton_with(
         let (miss_then, zeta_then) = misses[it % STALL_ITERATIONS];
         let diving = x.y < 1.5 * zeta_then - 0.5;
         if miss > STALL_MISS && miss > 0.99 * miss_then && !diving {
-            return None;
+            match walk(&x, &r) {
+                Some(found) => {
+                    (x, r, (e, u)) = found;
+                    jac = None;
+                    misses = [(f64::INFINITY, 0.0); STALL_ITERATIONS];
+                    continue;
+                }
+                None => return None,
+            }
         }
         misses[it % STALL_ITERATIONS] = (miss, x.y);
         let room = x.x.min(TAU - x.x);
@@ -903,7 +994,13 @@ pub fn newton_with(
                     iterations: it,
                 });
             }
-            return None;
+            match walk(&x, &r) {
+                Some(found) => {
+                    (x, r, (e, u)) = found;
+                    continue;
+                }
+                None => return None,
+            }
         };
         if f == bound {
             misses = [(f64::INFINITY, 0.0); STALL_ITERATIONS];
@@ -971,6 +1068,26 @@ mod tests {
         let plan = crate::optimal::solve_free(&p, &s);
         let cost = plan.solution.expect("an intercept").cost;
         assert!((cost / 3.577202355125952e4 - 1.0).abs() < 1e-9, "{cost}");
+    }
+
+    /// The valley's walk on the case that made it (domain seed 20640): from the grid's start
+    /// nearest the optimum (`D0` 3.33, `zeta` -0.43), Newton reached the valley at a miss of
+    /// 4e-4 of the range and slid along it 0.005 rad a step until the stall rule stopped it;
+    /// the walk follows the floor across `D0 = pi` to the root (`D0` 3.0576), whose cost the
+    /// independent reference confirms (`tests/properties.rs`, the once-failed seeds).
+    #[test]
+    fn a_start_in_a_narrow_curved_valley_walks_its_floor_to_the_root() {
+        let (p, s) = crate::examples::domain_case(20640);
+        let branch = Branch::new(Sense::Right, Shape::Monotone);
+        let seed = unknowns_from_relative(&s, branch, 3.4164, -0.433);
+        assert!(initial_error_rad(&s, branch, seed.collision_heading_rad) > PI);
+        let c = newton_until(&p, &s, branch, seed, Start::Seed, |_, _| false).expect("the root");
+        assert!(
+            (c.endpoint.cost / 178.11679047110 - 1.0).abs() < 1e-9,
+            "{c:?}"
+        );
+        assert!(initial_error_rad(&s, branch, c.unknowns.collision_heading_rad) < PI);
+        assert!(c.endpoint.miss_m.amax() < 1e-9 * s.range_m());
     }
 
     fn params(beta: f64, hard: bool) -> Params {

@@ -30,14 +30,25 @@ fn cases(default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-/// Runs `f` on seeds `0..n` over two threads (the machine's cores); returns the failures.
+/// The first seed (`INTERCEPT_DOMAIN_FIRST`, default 0): a longer run can go on where another
+/// stopped.
+fn first_seed() -> u64 {
+    std::env::var("INTERCEPT_DOMAIN_FIRST")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Runs `f` on `n` seeds from `first_seed()` over two threads (the machine's cores); returns
+/// the failures.
 fn over_domain(n: u64, f: impl Fn(u64) -> Result<(), String> + Sync) -> Vec<String> {
     let f = &f;
+    let first = first_seed();
     std::thread::scope(|sc| {
         let parts: Vec<_> = (0..2u64)
             .map(|k| {
                 sc.spawn(move || {
-                    (k..n)
+                    (first + k..first + n)
                         .step_by(2)
                         .filter_map(|seed| f(seed).err().map(|e| format!("seed {seed}: {e}")))
                         .collect::<Vec<_>>()

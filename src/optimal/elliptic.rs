@@ -69,13 +69,14 @@ pub fn carlson_rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
         z = 0.25 * (z + lambda);
         let mf = (x + y + z) / 3.0;
         let md = 0.2 * (x + y + 3.0 * z);
-        let (fx, fy, fz) = ((mf - x) / mf, (mf - y) / mf, (mf - z) / mf);
-        let (dx, dy, dz) = ((md - x) / md, (md - y) / md, (md - z) / md);
-        let done = (fx.abs().max(fy.abs()).max(fz.abs()) <= RF_ERRTOL
-            && dx.abs().max(dy.abs()).max(dz.abs()) <= RD_ERRTOL)
+        // The spreads against the means scaled, not divided: one division a duplication.
+        let spread = |m: f64| (m - x).abs().max((m - y).abs()).max((m - z).abs());
+        let done = (spread(mf) <= RF_ERRTOL * mf && spread(md) <= RD_ERRTOL * md)
             || !md.is_finite()
             || n >= MAX_DUPLICATIONS;
         if done {
+            let (fx, fy, fz) = ((mf - x) / mf, (mf - y) / mf, (mf - z) / mf);
+            let (dx, dy, dz) = ((md - x) / md, (md - y) / md, (md - z) / md);
             let e2 = fx * fy - fz * fz;
             let e3 = fx * fy * fz;
             let rf = (1.0 + (e2 / 24.0 - 0.1 - 3.0 / 44.0 * e3) * e2 + e3 / 14.0) / mf.sqrt();
@@ -123,10 +124,11 @@ pub fn complete_ke(kc: f64) -> (f64, f64) {
     // (a, b) of K and of E.
     let (mut ak, mut bk, mut ae, mut be) = (1.0, 1.0, 1.0, kc * kc);
     for _ in 0..MAX_DUPLICATIONS {
-        let g = e / p;
+        let inv_p = 1.0 / p;
+        let g = e * inv_p;
         let (fk, fe) = (ak, ae);
-        ak += bk / p;
-        ae += be / p;
+        ak += bk * inv_p;
+        ae += be * inv_p;
         bk = 2.0 * (bk + fk * g);
         be = 2.0 * (be + fe * g);
         p += g;

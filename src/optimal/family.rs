@@ -821,16 +821,16 @@ pub fn unknowns_from_relative(
     collision_heading_rad: f64,
     zeta: f64,
 ) -> Unknowns {
-    let a_max = max_final_error_rad(s, branch, collision_heading_rad).max(1e-300);
+    let d0 = initial_error_rad(s, branch, collision_heading_rad);
     Unknowns {
         collision_heading_rad,
-        log_tan_quarter_final_error: zeta.min(0.0) + (0.25 * a_max).tan().ln(),
+        log_tan_quarter_final_error: zeta.min(0.0) + log_tan_quarter_max(d0),
     }
 }
 
 fn relative_of(s: &RelativeState, branch: Branch, u: &Unknowns) -> f64 {
-    let a_max = max_final_error_rad(s, branch, u.collision_heading_rad).max(1e-300);
-    (u.log_tan_quarter_final_error - (0.25 * a_max).tan().ln()).min(0.0)
+    let d0 = initial_error_rad(s, branch, u.collision_heading_rad);
+    (u.log_tan_quarter_final_error - log_tan_quarter_max(d0)).min(0.0)
 }
 
 /// Newton's method on the two endpoint equations in `(D0, zeta)` (`D0` the initial heading error
@@ -878,10 +878,7 @@ pub fn newton_with(
 ) -> Option<Converged> {
     let m = -branch.sense.sign();
     let scale = 1.0 / s.range_m();
-    let z_of = |x: &Vector2<f64>| {
-        let a_max = x.x.min(TAU - x.x).max(1e-300);
-        x.y.min(0.0) + (0.25 * a_max).tan().ln()
-    };
+    let z_of = |x: &Vector2<f64>| x.y.min(0.0) + log_tan_quarter_max(x.x);
     let eval = |x: &Vector2<f64>| {
         if !(x.x > 0.0 && x.x < TAU) {
             return None;

@@ -126,8 +126,20 @@ struct Pendulum {
     d_sat: f64,
     /// `G(pi)`, the kernel's integrals over the half swing (see `leg_integrals`).
     full: [f64; 3],
-    /// `G(d_sat)`: every leg that saturates, and the half swing, reach it.
+    /// `G(d_sat)`: every leg that saturates, and the half swing, reach it; and `d_sat`'s gap,
+    /// sine and cosine.
     at_sat: [f64; 3],
+    sat: Point,
+}
+
+/// A heading error `D` on the half swing `[a, pi]`, with the sine and cosine of `D / 2` and
+/// `cos a - cos D`: computed once for all of a leg's integrals.
+#[derive(Clone, Copy)]
+struct Point {
+    d: f64,
+    sin_half: f64,
+    cos_half: f64,
+    gap: f64,
 }
 
 /// Below this `sin(a/2)` the integrals take their small-`a` forms, exact to
@@ -156,9 +168,15 @@ impl Pendulum {
             d_sat: PI,
             full: [0.0; 3],
             at_sat: [0.0; 3],
+            sat: Point {
+                d: PI,
+                sin_half: 1.0,
+                cos_half: 0.0,
+                gap: 2.0 * ca * ca,
+            },
         };
         pend.full = if sa < ASYMPTOTIC_SIN_HALF {
-            pend.small_a(PI)
+            pend.small_a(&pend.sat)
         } else {
             // sqrt(2) (K, K - 2E) with modulus cos(a/2), complementary modulus sin(a/2).
             let (k, e) = complete_ke(sa);
@@ -183,29 +201,45 @@ impl Pendulum {
             d_sat,
             ..*self
         };
-        pend.at_sat = if d_sat >= PI {
-            pend.full
+        if d_sat < PI {
+            pend.sat = pend.point(d_sat);
+            pend.at_sat = pend.integrals_at(&pend.sat);
         } else {
-            pend.integrals_to(d_sat)
-        };
+            pend.sat = self.point(PI);
+            pend.at_sat = pend.full;
+        }
         pend
     }
 
-    /// `cos a - cos D` without cancellation.
-    fn gap(&self, d: f64) -> f64 {
+    /// The point `d` of the half swing. `cos a - cos D = 2 sin((D - a)/2) sin((D + a)/2)`
+    /// without cancellation: the first factor directly (it vanishes at the turning point), the
+    /// second from the half angles (`sin(D/2) cos(a/2) + cos(D/2) sin(a/2)`, a sum of
+    /// non-negative terms on `[a, pi]`); at `pi`, `1 + cos a = 2 cos^2(a/2)`.
+    fn point(&self, d: f64) -> Point {
         if d == PI {
-            // 1 + cos a = 2 cos^2(a/2): the half swing's end, in every family.
-            return 2.0 * self.ca * self.ca;
+            return Point {
+                d,
+                sin_half: 1.0,
+                cos_half: 0.0,
+                gap: 2.0 * self.ca * self.ca,
+            };
         }
-        (2.0 * (0.5 * (d - self.a)).sin() * (0.5 * (d + self.a)).sin()).max(0.0)
+        let (sin_half, cos_half) = (0.5 * d).sin_cos();
+        let gap = 2.0 * (0.5 * (d - self.a)).sin() * (sin_half * self.ca + cos_half * self.sa);
+        Point {
+            d,
+            sin_half,
+            cos_half,
+            gap: gap.max(0.0),
+        }
     }
 
     /// `G(d)` for `sin(a/2) -> 0`: with `s = sin(D/2)`,
     /// `G0 = sqrt 2 integral ds / (sqrt(1 - s^2) sqrt(s^2 - sin^2(a/2)))
     ///     = sqrt 2 (acosh(s / sin(a/2)) + ln(2 / (1 + cos(d/2))))`,
     /// `G2 = 2 sqrt 2 (1 - cos(d/2))`, `G1 = cos a G0 - G2`.
-    fn small_a(&self, d: f64) -> [f64; 3] {
-        let (sh, ch) = (0.5 * d).sin_cos();
+    fn small_a(&self, pt: &Point) -> [f64; 3] {
+        let (d, sh, ch) = (pt.d, pt.sin_half, pt.cos_half);
         let ratio = sh / self.sa;
         let acosh = if ratio.is_finite() && ratio < 1e150 {
             ratio.max(1.0).acosh()
@@ -224,19 +258,14 @@ impl Pendulum {
     /// point (`phi > pi/4`) they are taken at the complementary amplitude `psi`,
     /// `tan phi tan psi = 1 / sin(a/2)`, where `K - F(phi) = F(psi)` and
     /// `E - E(phi) = E(psi) - cos^2(a/2) sin phi sin psi`, free of cancellation.
-    fn integrals_to(&self, d: f64) -> [f64; 3] {
-        self.integrals_with_gap(d, self.gap(d))
-    }
-
-    /// `integrals_to` with `gap = self.gap(d)` known (a leg's integrals need it too).
-    fn integrals_with_gap(&self, d: f64, gap: f64) -> [f64; 3] {
+    fn integrals_at(&self, pt: &Point) -> [f64; 3] {
         if self.sa < ASYMPTOTIC_SIN_HALF {
-            return self.small_a(d);
+            return self.small_a(pt);
         }
         let ca2 = self.ca * self.ca;
-        let (half, cos_half) = (0.5 * d).sin_cos();
-        let sin_phi = (cos_half / self.ca).clamp(0.0, 1.0);
-        let cos2_phi = (0.5 * gap / ca2).min(1.0);
+        let half = pt.sin_half;
+        let sin_phi = (pt.cos_half / self.ca).clamp(0.0, 1.0);
+        let cos2_phi = (0.5 * pt.gap / ca2).min(1.0);
         let (g0, g1) = if sin_phi * sin_phi >= 0.5 {
             let sa2 = self.sa * self.sa;
             let den = cos2_phi + sa2 * sin_phi * sin_phi;
@@ -258,24 +287,18 @@ impl Pendulum {
 
     /// `Q(D)` for `D` in `[a, pi]`: `[t, integral cos D dt, integral sin D dt, beta integral c^2]`.
     fn leg_integrals(&self, d: f64) -> [f64; 4] {
-        self.leg_integrals_with(d, |u, gap| self.integrals_with_gap(u, gap))
+        self.leg_integrals_with(d, |pt| self.integrals_at(pt))
     }
 
     /// `leg_integrals` with `G(d)` below the saturation given by `unsaturated` (a held capture
     /// time's search in `M` computes it once).
-    fn leg_integrals_with(
-        &self,
-        d: f64,
-        unsaturated: impl FnOnce(f64, f64) -> [f64; 3],
-    ) -> [f64; 4] {
+    fn leg_integrals_with(&self, d: f64, unsaturated: impl FnOnce(&Point) -> [f64; 3]) -> [f64; 4] {
         let u = d.min(self.d_sat);
-        let gap = self.gap(u);
-        let [g0, g1, g2] = if u >= PI {
-            self.full
-        } else if u == self.d_sat {
-            self.at_sat
+        let (gap, [g0, g1, g2]) = if u == self.d_sat {
+            (self.sat.gap, self.at_sat)
         } else {
-            unsaturated(u, gap)
+            let pt = self.point(u);
+            (pt.gap, unsaturated(&pt))
         };
         let scale = self.s_per_rad / self.lambda;
         let mut q = [
@@ -287,7 +310,9 @@ impl Pendulum {
         if d > self.d_sat {
             // The saturated arc from d_sat to d, flown at |c| = 1.
             let (s1, c1) = d.sin_cos();
-            let (s0, c0) = self.d_sat.sin_cos();
+            // sin and cos of d_sat from its half angle's.
+            let (sh, ch) = (self.sat.sin_half, self.sat.cos_half);
+            let (s0, c0) = (2.0 * sh * ch, (ch - sh) * (ch + sh));
             let dt = self.s_per_rad * (d - self.d_sat);
             q[0] += dt;
             q[1] += self.s_per_rad * (s1 - s0);
@@ -299,14 +324,14 @@ impl Pendulum {
 
     /// `Q(D)` anywhere on `[a, 2 pi - a]`, by the symmetry `D -> 2 pi - D`.
     fn cumulative(&self, d: f64, q_pi: &[f64; 4]) -> [f64; 4] {
-        self.cumulative_with(d, q_pi, |u, gap| self.integrals_with_gap(u, gap))
+        self.cumulative_with(d, q_pi, |pt| self.integrals_at(pt))
     }
 
     fn cumulative_with(
         &self,
         d: f64,
         q_pi: &[f64; 4],
-        unsaturated: impl FnOnce(f64, f64) -> [f64; 3],
+        unsaturated: impl FnOnce(&Point) -> [f64; 3],
     ) -> [f64; 4] {
         if d <= PI {
             self.leg_integrals_with(d, unsaturated)
@@ -386,8 +411,8 @@ pub fn endpoint_timed_at(
     // (the first is `base` itself).
     let unsaturated = std::cell::OnceCell::new();
     let on = |family: &Family| {
-        let q0 = family.pend.cumulative_with(d0, &family.q_pi, |u, gap| {
-            *unsaturated.get_or_init(|| base.pend.integrals_with_gap(u, gap))
+        let q0 = family.pend.cumulative_with(d0, &family.q_pi, |pt| {
+            *unsaturated.get_or_init(|| base.pend.integrals_at(pt))
         });
         family.finish(p, s, branch, sin_cos_c, d0, &q0)
     };
@@ -714,8 +739,18 @@ const FLOOR_STEPS: usize = 5;
 
 /// `ln tan(a_max / 4)`, `a_max = min(D0, 2 pi - D0)` the largest final error from `D0`: the
 /// reference of `zeta = z - ln tan(a_max / 4)`.
-fn log_tan_quarter_max(d0: f64) -> f64 {
+pub fn log_tan_quarter_max(d0: f64) -> f64 {
     (0.25 * d0.min(TAU - d0).max(1e-300)).tan().ln()
+}
+
+/// Its slope in `D0` on `D0`'s side of `pi`: `+-1 / (2 sin(a_max / 2))`.
+pub fn log_tan_quarter_max_slope(d0: f64) -> f64 {
+    let slope = 0.5 / (0.5 * d0.min(TAU - d0)).sin();
+    if d0 < PI {
+        slope
+    } else {
+        -slope
+    }
 }
 
 /// Where the miss's two components are nearly parallel, it lies in a narrow curved valley:

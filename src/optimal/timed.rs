@@ -193,14 +193,14 @@ fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Optio
     let span = target - t0;
     let branch = c.branch;
     let scale = 1.0 / s.range_m();
-    let a_max = |d0: f64| d0.min(TAU - d0).max(1e-300);
+    let l = family::log_tan_quarter_max;
     let d0 = family::initial_error_rad(s, branch, c.unknowns.collision_heading_rad);
-    let zeta0 = (c.unknowns.log_tan_quarter_final_error - (0.25 * a_max(d0)).tan().ln()).min(0.0);
+    let zeta0 = (c.unknowns.log_tan_quarter_final_error - l(d0)).min(0.0);
     // A tail's depth sets the scale on which its `zeta` moves.
     let wz = 1.0 / (1.0 + zeta0.abs());
     let unknowns = |y: &Vector3<f64>| Unknowns {
         collision_heading_rad: s.heading_rad + branch.sense.sign() * y.x,
-        log_tan_quarter_final_error: (y.y / wz).min(0.0) + (0.25 * a_max(y.x)).tan().ln(),
+        log_tan_quarter_final_error: (y.y / wz).min(0.0) + l(y.x),
     };
     let miss = |y: &Vector3<f64>| -> Option<Vector2<f64>> {
         if !(y.x > 0.0 && y.x < TAU && y.y <= 0.0) {
@@ -264,10 +264,23 @@ fn follow_to(p: &Params, s: &RelativeState, c: &Converged, target: f64) -> Optio
         }
         // Corrector on `G = [miss; tan . (y - predicted)] = 0`, from the last point's `J`
         // updated by Broyden's rank-one steps (one evaluation an iteration).
-        let predicted = y + tan * arc;
+        let mut predicted = y + tan * arc;
+        // Across D0 = pi zeta's reference `a_max = min(D0, 2 pi - D0)` turns, and the curve has
+        // a kink in (D0, zeta): the step is taken as linear in `z = zeta + ln tan(a_max / 4)`
+        // instead, in which it is smooth, and corrected from a Jacobian of the far side (domain
+        // seed 38 at a delay of 1e-4 kept its held path across it only by rounding).
+        let mut jp = j;
+        if (predicted.x - PI) * (y.x - PI) < 0.0 {
+            let kink =
+                l(y.x) + arc * tan.x * family::log_tan_quarter_max_slope(y.x) - l(predicted.x);
+            predicted.y += wz * kink;
+            if let Some(far) = miss(&predicted).and_then(|r| jacobian(&predicted, &r)) {
+                jp = far;
+            }
+        }
         let mut b = Matrix3::from_rows(&[
-            j.row(0).into_owned(),
-            j.row(1).into_owned(),
+            jp.row(0).into_owned(),
+            jp.row(1).into_owned(),
             tan.transpose(),
         ]);
         let g_at = |x: &Vector3<f64>| {

@@ -99,6 +99,16 @@ pub const MIN_TURN_RADIUS_M: f64 = 1e-3;
 pub const MAX_TURN_RADIUS_M: f64 = 1e8;
 pub const MAX_CAPTURE_RADIUS_M: f64 = 1e8;
 
+/// The number a client sent, echoed in a rule's text: ` (got x)`, or ` (got a non-finite number)`
+/// (replies carry no NaN or infinity, not even in a detail's text).
+pub fn got(x: f64) -> String {
+    if x.is_finite() {
+        format!(" (got {x})")
+    } else {
+        " (got a non-finite number)".into()
+    }
+}
+
 /// Collects violations so that one reply lists every bad field.
 #[derive(Default)]
 pub struct Violations(Vec<FieldViolation>);

@@ -15,7 +15,7 @@
 
 use crate::frames::CarrierState;
 use crate::planner::{self, Plan, PlanError, ValidPlanRequest};
-use crate::problem::{InvalidInput, Violations, MAX_CAPTURE_RADIUS_M};
+use crate::problem::{got, InvalidInput, Violations, MAX_CAPTURE_RADIUS_M};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2};
 use std::f64::consts::{PI, SQRT_2, TAU};
 
@@ -93,7 +93,7 @@ impl RiskRequest {
             if !(c > 0.0 && c <= MAX_CAPTURE_RADIUS_M) {
                 v.add(
                     "abort_clearance_m",
-                    format!("must be in (0, {MAX_CAPTURE_RADIUS_M:e}] m (got {c})"),
+                    format!("must be in (0, {MAX_CAPTURE_RADIUS_M:e}] m{}", got(c)),
                 );
             }
         }

@@ -359,7 +359,7 @@ async fn a_navigation_constant_is_checked_and_only_for_proportional_navigation()
                 navigation_constant: Some(f64::NAN),
                 ..pn
             },
-            "must be in [1, 10] (got NaN)",
+            "must be in [1, 10] (got a non-finite number)",
         ),
         (
             pb::GuidanceSetup {

@@ -10,7 +10,7 @@ use crate::frames::{
     StandIn, UavState,
 };
 use crate::problem::{
-    check_carrier, check_carrier_turn_rate, check_settings, check_uav, settings_params,
+    check_carrier, check_carrier_turn_rate, check_settings, check_uav, got, settings_params,
     InvalidInput, Params, Violations,
 };
 
@@ -55,7 +55,7 @@ impl SessionSetup {
             } else if !NAVIGATION_CONSTANT_RANGE.contains(&n) {
                 v.add(
                     "setup.navigation_constant",
-                    format!("must be in [{lo}, {hi}] (got {n})"),
+                    format!("must be in [{lo}, {hi}]{}", got(n)),
                 );
             }
         }

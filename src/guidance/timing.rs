@@ -9,7 +9,7 @@
 use crate::estimation::EstimatorSettings;
 use crate::frames::{CarrierState, UavState};
 use crate::guidance::LawKind;
-use crate::problem::Violations;
+use crate::problem::{got, Violations};
 use nalgebra::Vector2;
 
 /// A guidance stream silent for this long ends (the server's `--idle-timeout-s` default, and a
@@ -100,7 +100,7 @@ impl TelemetrySettings {
             if !(a > 0.0 && a <= MAX_TELEMETRY_AGE_S) {
                 v.add(
                     field,
-                    format!("must be in (0, {MAX_TELEMETRY_AGE_S}] s (got {a})"),
+                    format!("must be in (0, {MAX_TELEMETRY_AGE_S}] s{}", got(a)),
                 );
             } else if a <= self.actuation_latency_s {
                 // A command would be stale before it acts.
@@ -117,7 +117,7 @@ impl TelemetrySettings {
         if !(s > 0.0 && s.is_finite()) {
             v.add(
                 format!("{prefix}silence_timeout_s"),
-                format!("must be > 0 s (got {s})"),
+                format!("must be > 0 s{}", got(s)),
             );
         }
         if let Some(m) = self
@@ -126,7 +126,7 @@ impl TelemetrySettings {
         {
             v.add(
                 format!("{prefix}carrier_estimation.max_velocity_sigma_mps"),
-                format!("must be > 0 m/s (got {m})"),
+                format!("must be > 0 m/s{}", got(m)),
             );
         }
         if let Some(e) = &self.carrier_estimation {
@@ -150,7 +150,10 @@ pub fn check_latency(v: &mut Violations, field: &str, latency_s: f64) {
     if !(0.0..=MAX_ACTUATION_LATENCY_S).contains(&latency_s) {
         v.add(
             field,
-            format!("must be in [0, {MAX_ACTUATION_LATENCY_S}] s (got {latency_s})"),
+            format!(
+                "must be in [0, {MAX_ACTUATION_LATENCY_S}] s{}",
+                got(latency_s)
+            ),
         );
     }
 }
@@ -259,6 +262,22 @@ pub(crate) fn fly_rk4(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A rule's text echoes the number sent only when it is finite (a fuzzed telemetry with a
+    /// NaN latency had put "NaN" into the rejection's detail).
+    #[test]
+    fn a_non_finite_latency_is_named_without_echoing_it() {
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 11.0] {
+            let mut v = Violations::default();
+            check_latency(&mut v, "telemetry.actuation_latency_s", x);
+            let bad = v.into_result(()).unwrap_err().violations;
+            assert_eq!(bad.len(), 1);
+            assert_eq!(bad[0].field, "telemetry.actuation_latency_s");
+            let rule = &bad[0].rule;
+            assert!(!rule.contains("NaN") && !rule.contains("inf"), "{rule}");
+            assert!(rule.starts_with("must be in [0, 10] s (got "), "{rule}");
+        }
+    }
 
     #[test]
     fn the_arc_matches_a_fine_integration() {

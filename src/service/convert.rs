@@ -10,7 +10,7 @@ use crate::guidance::timing::{TelemetryClock, TelemetrySettings};
 use crate::guidance::{Command, LawKind, Phase};
 use crate::optimal::{ExactMethod, PathShape};
 use crate::planner::{Method, OptimalSummary, Plan, PlanRequest, Sample, ValidPlanRequest};
-use crate::problem::{FieldViolation, InvalidInput, Scenario, Violations};
+use crate::problem::{got, FieldViolation, InvalidInput, Scenario, Violations};
 use crate::risk::{Risk, RiskRequest};
 use crate::simulation::scenario::{
     Model, SimulationEnd, SimulationRequest, SimulationSample, ValidSimulationRequest,
@@ -341,7 +341,8 @@ pub fn session_setup(
         r.0.push(FieldViolation {
             field: "setup.silence_timeout_s".into(),
             rule: format!(
-                "must be at most the server's idle timeout, {idle_timeout_s} s (got {t})"
+                "must be at most the server's idle timeout, {idle_timeout_s} s{}",
+                got(t)
             ),
         });
     }

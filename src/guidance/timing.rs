@@ -102,7 +102,8 @@ impl TelemetrySettings {
                     field,
                     format!("must be in (0, {MAX_TELEMETRY_AGE_S}] s{}", got(a)),
                 );
-            } else if a <= self.actuation_latency_s {
+            } else if self.actuation_latency_s.is_finite() && a <= self.actuation_latency_s {
+                // (A latency that is not finite has its own violation.)
                 // A command would be stale before it acts.
                 v.add(
                     field,
@@ -262,6 +263,23 @@ pub(crate) fn fly_rk4(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An infinite latency is named once, and the age rule that compares with it does not
+    /// echo it.
+    #[test]
+    fn an_infinite_latency_is_not_echoed_by_the_age_rule() {
+        let settings = TelemetrySettings {
+            actuation_latency_s: f64::INFINITY,
+            max_age_s: Some(1.0),
+            ..TelemetrySettings::default()
+        };
+        let mut v = Violations::default();
+        settings.check(&mut v, "setup.");
+        let bad = v.into_result(()).unwrap_err().violations;
+        assert_eq!(bad.len(), 1, "{bad:?}");
+        assert_eq!(bad[0].field, "setup.actuation_latency_s");
+        assert!(!bad[0].rule.contains("inf"), "{}", bad[0].rule);
+    }
 
     /// A rule's text echoes the number sent only when it is finite (a fuzzed telemetry with a
     /// NaN latency had put "NaN" into the rejection's detail).

@@ -53,8 +53,12 @@ fn invalid(e: &InvalidInput) -> Status {
 
 fn infeasible(n: &NoIntercept) -> Status {
     let mut meta = HashMap::from([("cause".to_string(), n.code().to_string())]);
+    // A time that is not a number (a closing speed that rounds to zero) is left out: the
+    // message words it, and replies carry no NaN or infinity.
     if let NoIntercept::BeyondHorizon { time_s } = n {
-        meta.insert("collision_course_time_s".into(), format!("{time_s}"));
+        if time_s.is_finite() {
+            meta.insert("collision_course_time_s".into(), format!("{time_s}"));
+        }
     }
     Status::with_error_details(
         Code::FailedPrecondition,
@@ -113,6 +117,35 @@ impl From<ServiceError> for Status {
             ServiceError::StreamTimeout(what) => Status::deadline_exceeded(what),
             ServiceError::ShuttingDown => {
                 Status::unavailable("the server is shutting down; reconnect to another replica")
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A collision course beyond the horizon by a closing speed that rounds to zero has no time
+    /// to report: its ErrorInfo leaves the key out rather than send "inf" or "NaN".
+    #[test]
+    fn a_time_that_is_not_a_number_is_left_out_of_the_error_info() {
+        for (time_s, kept) in [(f64::INFINITY, false), (f64::NAN, false), (2e7, true)] {
+            let n = NoIntercept::BeyondHorizon { time_s };
+            let status: Status = ServiceError::Plan(PlanError::NoIntercept(n)).into();
+            assert_eq!(status.code(), Code::FailedPrecondition);
+            let info = status.get_details_error_info().expect("ErrorInfo");
+            assert_eq!(
+                info.metadata.get("cause").map(String::as_str),
+                Some("BEYOND_HORIZON")
+            );
+            assert_eq!(info.metadata.contains_key("collision_course_time_s"), kept);
+            for text in info
+                .metadata
+                .values()
+                .chain([&status.message().to_string()])
+            {
+                assert!(!text.contains("inf") && !text.contains("NaN"), "{text}");
             }
         }
     }

@@ -5,12 +5,13 @@ an earliest capture time), PlanFleet and
 SimulateIntercept requests drawn from every double (NaN, infinities, subnormals, 1e308, the
 domain's edges and just past them), every enum value including unknown ones, and every sample
 count. The server must answer each with OK, INVALID_ARGUMENT (naming a field), FAILED_PRECONDITION
-or DEADLINE_EXCEEDED, never INTERNAL, UNKNOWN or a dropped connection, and an OK reply must carry
-only finite numbers. FUZZ_EXAMPLES sets the number of requests per RPC (default 300).
+or DEADLINE_EXCEEDED, never INTERNAL, UNKNOWN or a dropped connection; an OK reply must carry
+only finite numbers, and a refusal's message no NaN or infinity. FUZZ_EXAMPLES sets the number of requests per RPC (default 300).
 """
 
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -46,6 +47,12 @@ def non_finite(msg, path=""):
             elif field.type in (field.TYPE_DOUBLE, field.TYPE_FLOAT) and not math.isfinite(v):
                 out.append(f"{name} = {v}")
     return out
+
+
+def non_finite_words(text):
+    """The words of a status message that are a NaN or an infinity (a rule echoes the number a
+    client sent only when it is finite)."""
+    return [w for w in re.split(r"[^A-Za-z0-9._-]", text or "") if w in ("NaN", "inf", "-inf")]
 
 
 def main():
@@ -134,6 +141,7 @@ def main():
                 not_converged.append((e.details(), req))
                 return None
             assert e.code() in OK_CODES, (e.code(), e.details(), req)
+            assert not non_finite_words(e.details()), (e.details(), req)
             return None
 
     failures = []

@@ -126,9 +126,9 @@ struct Pendulum {
     d_sat: f64,
     /// `G(pi)`, the kernel's integrals over the half swing (see `leg_integrals`).
     full: [f64; 3],
-    /// `G(d_sat)`: every leg that saturates, and the half swing, reach it; and `d_sat`'s gap,
-    /// sine and cosine.
+    /// `G(d_sat)`: every leg that saturates, and the half swing, reach it.
     at_sat: [f64; 3],
+    /// The point `d_sat` (its gap, and the sine and cosine of `d_sat / 2`).
     sat: Point,
 }
 
@@ -1051,6 +1051,33 @@ pub fn newton_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `log_tan_quarter_max_slope` against a central difference of `log_tan_quarter_max` on
+    /// each side of `pi`, `h = 1e-6`. The difference's truncation error `h^2 |L'''| / 6` is
+    /// largest at `D0 = 1e-3`, where `L ~ ln D0` (`L''' ~ 2 / D0^3`): 3e-7 of the slope's 1000;
+    /// its rounding, `~1e-16 |L| / h`, is ~1e-9. Hence 1e-6 relative.
+    #[test]
+    fn the_references_slope_is_its_derivative_on_each_side_of_pi() {
+        let h = 1e-6;
+        for d0 in [
+            1e-3,
+            0.3,
+            1.0,
+            2.5,
+            PI - 1e-3,
+            PI + 1e-3,
+            4.0,
+            5.9,
+            TAU - 1e-3,
+        ] {
+            let fd = (log_tan_quarter_max(d0 + h) - log_tan_quarter_max(d0 - h)) / (2.0 * h);
+            let slope = log_tan_quarter_max_slope(d0);
+            assert!(
+                (fd - slope).abs() <= 1e-6 * slope.abs(),
+                "{d0}: {fd} vs {slope}"
+            );
+        }
+    }
 
     /// The stall rule on the start that made it: a held re-plan of the fleet benchmark (UAV 90
     /// on carrier 7 of `random_fleet(11, 100, 10)`, held from 30.8 s to 41.3 s) whose Newton run

@@ -119,10 +119,7 @@ impl Law {
                 lambda,
                 final_error_rad: a,
                 ..
-            } => {
-                let gap = (2.0 * (0.5 * (d - a)).sin() * (0.5 * (d + a)).sin()).max(0.0);
-                sign * lambda * gap.sqrt()
-            }
+            } => sign * lambda * turn_gap((0.5 * d).sin(), (0.5 * a).sin()).sqrt(),
             Control::Constant => sign,
         }
     }
@@ -169,15 +166,7 @@ impl Law {
     /// The control flown on a segment, from the state `z` (`z[2]` the heading, `z[4]` the
     /// integrated `mu_theta`).
     pub fn control(&self, p: &Params, leg: &Leg, from_costate: bool, z: &State<5>) -> f64 {
-        let d = z[2] - self.collision_heading_rad;
-        if from_costate {
-            let beta = p.control_weight;
-            self.saturate(-z[4] * p.uav_speed_mps / (2.0 * beta * p.turn_radius_m))
-        } else if self.control != Control::Constant && leg.sign * (d - leg.end_error_rad) >= 0.0 {
-            0.0
-        } else {
-            self.saturate(self.unsaturated(leg.sign, d))
-        }
+        Rule::new(p, self, *leg, from_costate).at(z).control
     }
 
     /// Each leg split into a costate-flown lead, the heading law, and a costate-flown tail (both
@@ -204,6 +193,91 @@ impl Law {
     }
 }
 
+/// `cos a - cos D = 2 (sin^2(D/2) - sin^2(a/2))` from the half angles' sines, factored so that it
+/// vanishes at a turning point (`|sin(D/2)| = sin(a/2)`) with no cancellation beyond their
+/// rounding; zero past it.
+fn turn_gap(sin_half_d: f64, sin_half_a: f64) -> f64 {
+    let s = sin_half_d.abs();
+    (2.0 * (s - sin_half_a) * (s + sin_half_a)).max(0.0)
+}
+
+/// One segment's rule with what it needs of the law computed once (the flight evaluates it at
+/// every stage): the control, and the heading's sine and cosine, all from one `sin_cos` of half
+/// the heading error.
+#[derive(Debug, Clone, Copy)]
+struct Rule<'a> {
+    law: &'a Law,
+    leg: Leg,
+    from_costate: bool,
+    /// `c = -mu_theta * costate_gain` on a costate-flown stretch.
+    costate_gain: f64,
+    sin_c: f64,
+    cos_c: f64,
+    sin_half_a: f64,
+}
+
+/// The rule's values at a state.
+#[derive(Debug, Clone, Copy)]
+struct Flown {
+    control: f64,
+    /// Before the hard bound, for the saturation events.
+    unsaturated: f64,
+    sin_heading: f64,
+    cos_heading: f64,
+    sin_error: f64,
+    cos_error: f64,
+}
+
+impl<'a> Rule<'a> {
+    fn new(p: &Params, law: &'a Law, leg: Leg, from_costate: bool) -> Self {
+        let (sin_c, cos_c) = law.collision_heading_rad.sin_cos();
+        let sin_half_a = match law.control {
+            Control::Extremal {
+                final_error_rad, ..
+            } => (0.5 * final_error_rad).sin(),
+            Control::Constant => 0.0,
+        };
+        Rule {
+            law,
+            leg,
+            from_costate,
+            costate_gain: p.uav_speed_mps / (2.0 * p.control_weight * p.turn_radius_m),
+            sin_c,
+            cos_c,
+            sin_half_a,
+        }
+    }
+
+    fn at(&self, z: &State<5>) -> Flown {
+        let law = self.law;
+        let d = z[2] - law.collision_heading_rad;
+        let (sh, ch) = (0.5 * d).sin_cos();
+        let unsaturated = if self.from_costate {
+            -z[4] * self.costate_gain
+        } else {
+            match law.control {
+                Control::Constant => self.leg.sign,
+                // Flown past the leg's turning point (rounding) the leg has ended: hold.
+                Control::Extremal { .. } if self.leg.sign * (d - self.leg.end_error_rad) >= 0.0 => {
+                    0.0
+                }
+                Control::Extremal { lambda, .. } => {
+                    self.leg.sign * lambda * turn_gap(sh, self.sin_half_a).sqrt()
+                }
+            }
+        };
+        let (sin_error, cos_error) = (2.0 * sh * ch, (ch - sh) * (ch + sh));
+        Flown {
+            control: law.saturate(unsaturated),
+            unsaturated,
+            sin_heading: sin_error * self.cos_c + cos_error * self.sin_c,
+            cos_heading: cos_error * self.cos_c - sin_error * self.sin_c,
+            sin_error,
+            cos_error,
+        }
+    }
+}
+
 /// Eqs 8-10 with `[x, y, theta, t + beta integral c^2, mu_theta]` on one segment.
 pub fn rhs<'a>(
     p: &'a Params,
@@ -213,19 +287,17 @@ pub fn rhs<'a>(
 ) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let gain = vu / p.turn_radius_m;
-    let (mu_m, tc) = (law.costate_magnitude_spm, law.collision_heading_rad);
-    let (sin_c, cos_c) = tc.sin_cos();
+    let mu_m = law.costate_magnitude_spm;
+    let rule = Rule::new(p, law, leg, from_costate);
     move |_t: f64, z: &State<5>| {
-        let c = law.control(p, &leg, from_costate, z);
-        let (sn, cs) = z[2].sin_cos();
-        // sin D = sin(theta - theta_c)
-        let sin_d = sn * cos_c - cs * sin_c;
+        let f = rule.at(z);
+        let c = f.control;
         Vector5::new(
-            vd - vu * cs,
-            -vu * sn,
+            vd - vu * f.cos_heading,
+            -vu * f.sin_heading,
             gain * c,
             1.0 + p.control_weight * c * c,
-            -mu_m * vu * sin_d,
+            -mu_m * vu * f.sin_error,
         )
     }
 }
@@ -262,8 +334,8 @@ fn fly_to(
 ) -> (Residuals, Vec<Segment>) {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let gain = vu / p.turn_radius_m;
-    let (mu_m, tc) = (law.costate_magnitude_spm, law.collision_heading_rad);
-    let (sin_c, cos_c) = tc.sin_cos();
+    let mu_m = law.costate_magnitude_spm;
+    let cos_c = law.collision_heading_rad.cos();
     let a = 1e-10 * s.range_m();
     let mut y = Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
     // The costate's scale: mu_theta at |c| = 1.
@@ -273,12 +345,14 @@ fn fly_to(
     let mut out = Vec::new();
     for (leg, duration_s, from_costate) in law.segments(p) {
         let f = rhs(p, law, leg, from_costate);
+        let rule = Rule::new(p, law, leg, from_costate);
         let hamiltonian = |z: &State<5>| {
-            let c = law.control(p, &leg, from_costate, z);
-            let (sn, cs) = z[2].sin_cos();
+            let r = rule.at(z);
+            let c = r.control;
+            // cos_c (v_d - v_u cos theta) - sin_c v_u sin theta = v_d cos_c - v_u cos D.
             let h = 1.0
                 + p.control_weight * c * c
-                + mu_m * (cos_c * (vd - vu * cs) - sin_c * vu * sn)
+                + mu_m * (vd * cos_c - vu * r.cos_error)
                 + z[4] * gain * c;
             (h - law.hamiltonian).abs()
         };
@@ -292,13 +366,7 @@ fn fly_to(
         };
         // Where the control leaves or meets the bound its derivative jumps: stop there and
         // start a fresh step, rather than let one step straddle the kink.
-        let unsat = |z: &State<5>| {
-            if from_costate {
-                (z[4] * vu / (2.0 * p.control_weight * p.turn_radius_m)).abs()
-            } else {
-                law.unsaturated(leg.sign, z[2] - tc).abs()
-            }
-        };
+        let unsat = |z: &State<5>| rule.at(z).unsaturated.abs();
         let saturation = |_t: f64, z: &State<5>, _dz: &State<5>| unsat(z) - 1.0;
         let kinks = [
             Event {
@@ -466,5 +534,92 @@ pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -
                 end_error_rad: 0.0,
             })
             .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    /// The rule's values from half the heading error against the direct forms: the turn gap
+    /// against `2 sin((D - a)/2) sin((D + a)/2)` (they differ by the rounding of the half
+    /// angles' sines, `~2 eps (sin(D/2) + sin(a/2))^2`), the
+    /// heading's sine and cosine against the library's at `theta_c + D` (a few ulp of 1), over
+    /// both turn senses and the whole range between the turning points, zero at them.
+    #[test]
+    fn the_rule_from_half_angles_matches_the_direct_forms() {
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 8.0,
+            turn_radius_m: 50.0,
+            control_weight: 1.5,
+            hard_bound: false,
+        };
+        let mut checked = 0;
+        for (i, a) in [1e-30, 1e-9, 1e-3, 0.4, 1.5, 2.9, 3.1]
+            .into_iter()
+            .enumerate()
+        {
+            for sign in [1.0, -1.0] {
+                let law = Law {
+                    collision_heading_rad: 0.3 + i as f64,
+                    costate_magnitude_spm: 0.07,
+                    hamiltonian: 0.0,
+                    initial_costate: 0.0,
+                    control: Control::Extremal {
+                        lambda: 2.0,
+                        final_error_rad: a,
+                        hard: false,
+                    },
+                    legs: vec![],
+                };
+                // A leg towards the turning point `sign * a` from the far side.
+                let leg = Leg {
+                    sign: -sign,
+                    duration_s: 1.0,
+                    end_error_rad: sign * a,
+                };
+                let rule = Rule::new(&p, &law, leg, false);
+                for k in 0..=200 {
+                    let d = sign * (a + (TAU - 2.0 * a) * k as f64 / 200.0);
+                    let z = Vector5::new(0.0, 0.0, law.collision_heading_rad + d, 0.0, 0.0);
+                    let f = rule.at(&z);
+                    let d = z[2] - law.collision_heading_rad;
+                    // The direct form on the near half; on the far half at the mirror
+                    // `2 pi - D` (`D + a` would round there), which `TAU` misplaces by
+                    // `2 pi - TAU ~ 2.4e-16`: the gap's slope `sin D` times that.
+                    let (m, mirror) = if d.abs() <= PI {
+                        (d.abs(), 0.0)
+                    } else {
+                        (TAU - d.abs(), 4e-16 * d.sin().abs())
+                    };
+                    let direct = (2.0 * (0.5 * (m - a)).sin() * (0.5 * (m + a)).sin()).max(0.0);
+                    let gap = turn_gap((0.5 * d).sin(), (0.5 * a).sin());
+                    let scale = ((0.5 * d).sin().abs() + (0.5 * a).sin()).powi(2);
+                    assert!(
+                        (gap - direct).abs() <= 8.0 * f64::EPSILON * scale + mirror,
+                        "a {a} d {d}: {gap} vs {direct}"
+                    );
+                    let (sn, cs) = z[2].sin_cos();
+                    assert!((f.sin_heading - sn).abs() <= 4.0 * f64::EPSILON, "{d}");
+                    assert!((f.cos_heading - cs).abs() <= 4.0 * f64::EPSILON, "{d}");
+                    assert!((f.sin_error - d.sin()).abs() <= 4.0 * f64::EPSILON, "{d}");
+                    assert_eq!(f.control, -sign * 2.0 * gap.sqrt(), "{d}");
+                    checked += 1;
+                }
+                assert_eq!(turn_gap((0.5 * a).sin(), (0.5 * a).sin()), 0.0);
+                // Past the turning point the leg has ended: held at zero.
+                let past = Vector5::new(
+                    0.0,
+                    0.0,
+                    law.collision_heading_rad + 0.5 * sign * a,
+                    0.0,
+                    0.0,
+                );
+                assert_eq!(rule.at(&past).control, 0.0);
+            }
+        }
+        assert_eq!(checked, 7 * 2 * 201);
     }
 }

@@ -24,19 +24,20 @@ use nalgebra::{Rotation2, Vector2};
 use reference::{reference_extremals, reference_optimum, RefProblem};
 
 fn cases(default: u64) -> u64 {
-    std::env::var("INTERCEPT_DOMAIN_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
+    env_u64("INTERCEPT_DOMAIN_CASES", default)
 }
 
 /// The first seed (`INTERCEPT_DOMAIN_FIRST`, default 0): a longer run can go on where another
 /// stopped.
 fn first_seed() -> u64 {
-    std::env::var("INTERCEPT_DOMAIN_FIRST")
+    env_u64("INTERCEPT_DOMAIN_FIRST", 0)
+}
+
+fn env_u64(name: &str, default: u64) -> u64 {
+    std::env::var(name)
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(0)
+        .unwrap_or(default)
 }
 
 /// Runs `f` on `n` seeds from `first_seed()` over two threads (the machine's cores); returns

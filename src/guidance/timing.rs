@@ -103,8 +103,8 @@ impl TelemetrySettings {
                     format!("must be in (0, {MAX_TELEMETRY_AGE_S}] s{}", got(a)),
                 );
             } else if self.actuation_latency_s.is_finite() && a <= self.actuation_latency_s {
-                // (A latency that is not finite has its own violation.)
-                // A command would be stale before it acts.
+                // A command would be stale before it acts (a latency that is not finite has
+                // its own violation).
                 v.add(
                     field,
                     format!(

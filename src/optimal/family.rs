@@ -202,7 +202,18 @@ impl Pendulum {
             ..*self
         };
         if d_sat < PI {
-            pend.sat = pend.point(d_sat);
+            // The saturation's point in closed form: `sin^2(d_sat/2) = sat2` and, as
+            // `lambda sqrt(cos a - cos D) = 1` there, a gap of `1 / lambda^2`. From `d_sat`
+            // itself the gap would cancel in `d_sat - a`, which the rounding of `d_sat`
+            // swamps once `lambda` is large (near the feasibility edge `M` grows without
+            // bound): at `lambda = 1e10` the gap is 1e-20 and `d_sat` rounds by 1e-16.
+            let inv_lambda2 = 1.0 / (lambda * lambda);
+            pend.sat = Point {
+                d: d_sat,
+                sin_half: sat2.sqrt(),
+                cos_half: (self.ca * self.ca - 0.5 * inv_lambda2).max(0.0).sqrt(),
+                gap: inv_lambda2,
+            };
             pend.at_sat = pend.integrals_at(&pend.sat);
         } else {
             pend.sat = self.point(PI);
@@ -1311,5 +1322,31 @@ mod tests {
         // Equal steps in z add equal time in the tail.
         let (d1, d2) = (e2.time_s - e1.time_s, e3.time_s - e2.time_s);
         assert!((d1 - d2).abs() < 1e-9 * d1, "{d1} {d2}");
+    }
+
+    /// The saturation's point in closed form is the point of `d_sat` where that is well
+    /// conditioned (the sines and the gap to a few ulp), and keeps `lambda^2 gap = 1`, the
+    /// bound, where it is not: at `lambda = 1e9` the gap from `d_sat` is off by more than 0.1%.
+    #[test]
+    fn the_saturation_point_is_on_the_bound() {
+        for z in [-1.0, -3.0, -6.0] {
+            for m_vu in [3.0, 30.0, 1e4, 1e18] {
+                let pend = Pendulum::new(z, m_vu, 1.0, 2.0, true);
+                assert!(pend.d_sat < PI, "z {z} M v_u {m_vu}");
+                let sat = pend.sat;
+                assert_eq!(sat.d, pend.d_sat);
+                let l2 = pend.lambda * pend.lambda;
+                assert!((sat.gap * l2 - 1.0).abs() < 1e-15, "{}", sat.gap * l2);
+                let from_d = pend.point(pend.d_sat);
+                assert!((sat.sin_half - from_d.sin_half).abs() < 4e-16);
+                assert!((sat.cos_half - from_d.cos_half).abs() < 4e-16);
+                let off = (from_d.gap * l2 - 1.0).abs();
+                if m_vu < 1e3 {
+                    assert!(off < 1e-13, "z {z} M v_u {m_vu}: {off}");
+                } else if m_vu > 1e17 {
+                    assert!(off > 1e-3, "z {z} M v_u {m_vu}: {off}");
+                }
+            }
+        }
     }
 }

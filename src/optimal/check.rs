@@ -1,9 +1,9 @@
 //! The independent check of every exact answer (notes section 9, last point): the returned
 //! control is flown forward from the true initial state through eqs 8-10 with the adaptive
-//! Dormand-Prince integrator (no elliptic integral, no Newton), and the residuals a plan reports
-//! are read off that flight: where it ends against the carrier, and the Pontryagin conditions
-//! with `mu_theta` integrated as its own state (`mu_theta' = -M v_u sin D`), not derived from the
-//! control.
+//! Dormand-Prince 8(5,3) integrator (no elliptic integral, no Newton), and the residuals a plan
+//! reports are read off that flight: where it ends against the carrier, and the Pontryagin
+//! conditions with `mu_theta` integrated as its own state (`mu_theta' = -M v_u sin D`), not
+//! derived from the control.
 //!
 //! The control is flown as the extremal's law in the flown heading,
 //! `c = sigma lambda sqrt(cos a - cos D)` (saturated), leg by leg at the returned leg durations:
@@ -17,7 +17,7 @@
 
 use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
-use crate::dynamics::integrators::{dopri5, Event, State, StopReason, Tolerances, Trajectory};
+use crate::dynamics::integrators::{dop853, Event, State, StopReason, Tolerances, Trajectory};
 use crate::frames::RelativeState;
 use crate::problem::Params;
 use nalgebra::Vector5;
@@ -25,16 +25,18 @@ use std::f64::consts::TAU;
 
 /// The check's acceptance: the flown end within this fraction of the initial range of the
 /// carrier, and the flown cost within this fraction of the claimed one. The flight integrates to
-/// `FLIGHT_RTOL`, so an honest answer ends ~1e-9 R0 away; a wrong extremal misses by far more
-/// than 1e-6 R0 (a turn radius, typically).
+/// `FLIGHT_RTOL`, so an honest answer ends ~1e-11 R0 away (over domain seeds 0..5000: median
+/// 1.1e-11, worst 5.9e-8, the long slow turns of `FINE_FLIGHT_RTOL` apart); a wrong extremal
+/// misses by far more than 1e-6 R0 (a turn radius, typically).
 pub const CHECK_REL_TOL: f64 = 1e-6;
 const FLIGHT_RTOL: f64 = 1e-9;
 /// A flight that fails at `FLIGHT_RTOL` is flown again at this before the answer is refused: the
 /// flight's own global error grows with the path, and long slow turns (turn radius about the
 /// range, 400-1000 s) end 1.2-2.1e-6 R0 off at 1e-9 where the answer's cost equals the test
-/// reference's to 1e-14 (5 of 100,000 domain cases); at 1e-11 they end within 8.4e-9 R0. A
-/// wrong extremal misses by a turn radius at any tolerance, and the second flight is paid only
-/// by answers that failed the first.
+/// reference's to 1e-14 (5 of 100,000 domain cases, with Dormand-Prince 5(4) or 8(5,3) alike:
+/// the heading's error accumulated over the turn, not the steps' order); at 1e-11 they end
+/// within 8.4e-9 R0. A wrong extremal misses by a turn radius at any tolerance, and the second
+/// flight is paid only by answers that failed the first.
 const FINE_FLIGHT_RTOL: f64 = 1e-11;
 
 /// What the flight found. Every number comes from the flight, none from the solver.
@@ -361,7 +363,15 @@ fn fly_to(
             // mu_theta decays with the control: resolve it to rtol of its initial size, not
             // relative to its own vanishing value (that would set the step in the tail).
             atol: Vector5::new(a, a, rtol, 1e-12, rtol * mu_scale),
-            max_step: duration_s / 4.0,
+            // The first step tried (and the longest): a costate-flown stretch whole (it is at
+            // most the layer's time scale long, and one DOP853 step often covers it), a quarter
+            // of the heading law's (a longer first step is mostly rejected, at 11 right-hand
+            // sides each).
+            max_step: if from_costate {
+                duration_s
+            } else {
+                duration_s / 4.0
+            },
             max_steps: 100_000,
         };
         // Where the control leaves or meets the bound its derivative jumps: stop there and
@@ -389,7 +399,7 @@ fn fly_to(
                 &[]
             };
             restarts += 1;
-            let tr = dopri5(&f, t, y, t_end, &tol, events, true);
+            let tr = dop853(&f, t, y, t_end, &tol, events, true);
             let stuck = tr.last().0 <= t;
             if stuck || !matches!(tr.stop, StopReason::End | StopReason::Event(_)) {
                 let bad = Residuals {

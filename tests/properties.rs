@@ -100,9 +100,10 @@ fn fly_rk4(p: &Params, s: &RelativeState, sol: &ExactSolution, steps: usize) -> 
     // [x, y, theta, cost, mu_theta]
     let mut y = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, 0.0);
     for (k, leg) in law.legs.iter().enumerate() {
+        let control = law.segment_control(p, leg, false);
         let f = |y: &nalgebra::Vector5<f64>| {
             let c = if k == 0 || beta == 0.0 {
-                law.control(p, leg, false, y)
+                control(y)
             } else {
                 let c = -y[4] * vu / (2.0 * beta * rc);
                 if p.hard_bound {

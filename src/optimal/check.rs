@@ -168,7 +168,19 @@ impl Law {
     /// The control flown on a segment, from the state `z` (`z[2]` the heading, `z[4]` the
     /// integrated `mu_theta`).
     pub fn control(&self, p: &Params, leg: &Leg, from_costate: bool, z: &State<5>) -> f64 {
-        Rule::new(p, self, *leg, from_costate).at(z).control
+        self.segment_control(p, leg, from_costate)(z)
+    }
+
+    /// `control` on one segment as a function of the state, the segment's constants computed
+    /// once (for a flight's inner loop).
+    pub fn segment_control<'a>(
+        &'a self,
+        p: &Params,
+        leg: &Leg,
+        from_costate: bool,
+    ) -> impl Fn(&State<5>) -> f64 + 'a {
+        let rule = Rule::new(p, self, *leg, from_costate);
+        move |z| rule.at(z).control
     }
 
     /// Each leg split into a costate-flown lead, the heading law, and a costate-flown tail (both
@@ -287,10 +299,13 @@ pub fn rhs<'a>(
     leg: Leg,
     from_costate: bool,
 ) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
+    rhs_of(p, Rule::new(p, law, leg, from_costate))
+}
+
+fn rhs_of<'a>(p: &'a Params, rule: Rule<'a>) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let gain = vu / p.turn_radius_m;
-    let mu_m = law.costate_magnitude_spm;
-    let rule = Rule::new(p, law, leg, from_costate);
+    let mu_m = rule.law.costate_magnitude_spm;
     move |_t: f64, z: &State<5>| {
         let f = rule.at(z);
         let c = f.control;
@@ -346,8 +361,8 @@ fn fly_to(
     let mut h_max: f64 = 0.0;
     let mut out = Vec::new();
     for (leg, duration_s, from_costate) in law.segments(p) {
-        let f = rhs(p, law, leg, from_costate);
         let rule = Rule::new(p, law, leg, from_costate);
+        let f = rhs_of(p, rule);
         let hamiltonian = |z: &State<5>| {
             let r = rule.at(z);
             let c = r.control;

@@ -655,76 +655,48 @@ mod tests {
         assert!(a3.norm() / b3.norm() > 2f64.powi(3), "{a3} {b3}");
     }
 
-    #[test]
-    fn dop853_meets_tolerance_both_directions_with_fewer_steps() {
-        let tol = Tolerances::uniform(1e-11, 1e-13, 1.0);
-        let tr = dop853(
-            &oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &tol,
-            &[],
-            true,
-        );
+    /// The oscillator flown with the pair `P` over `[0, 10]` to `tol` and back, and sampled
+    /// between its nodes (exact to the step's local error); the forward flight's steps.
+    fn flies_the_oscillator_both_ways<P: Pair>(tol: &Tolerances<2>) -> usize {
+        let start = Vector2::new(1.0, 0.0);
+        let tr = adaptive::<P, 2>(&oscillator, 0.0, start, 10.0, tol, &[], true);
         let (t, y) = tr.last();
-        assert_eq!((tr.stop, tr.method), (StopReason::End, Method::Dop853));
+        assert_eq!((tr.stop, tr.method), (StopReason::End, P::METHOD));
         assert_eq!(t, 10.0);
         assert!((y - Vector2::new(10f64.cos(), -10f64.sin())).norm() < 1e-9);
-        let back = dop853(&oscillator, 10.0, y, 0.0, &tol, &[], false);
-        assert!((back.last().1 - Vector2::new(1.0, 0.0)).norm() < 2e-9);
+        let back = adaptive::<P, 2>(&oscillator, 10.0, y, 0.0, tol, &[], false);
+        assert!((back.last().1 - start).norm() < 2e-9);
         let s = sample_at(&oscillator, &tr, 3.3);
         assert!((s - Vector2::new(3.3f64.cos(), -3.3f64.sin())).norm() < 1e-9);
-        // 12 right-hand sides a step against 6: fewer than half the steps to break even.
-        let five = dopri5(
-            &oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &tol,
-            &[],
-            true,
-        );
-        assert!(2 * tr.steps < five.steps, "{} vs {}", tr.steps, five.steps);
+        tr.steps
+    }
+
+    /// Where the pair `P` places `x = cos t` crossing 0.5 downwards (at `t = pi/3`): its error.
+    fn crossing_error<P: Pair>(tol: &Tolerances<2>) -> f64 {
         let g = |_t: f64, y: &Vector2<f64>, _d: &Vector2<f64>| y.x - 0.5;
         let ev = [Event {
             g: &g,
             direction: -1.0,
         }];
-        let tr = dop853(
-            &oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &tol,
-            &ev,
-            false,
-        );
+        let start = Vector2::new(1.0, 0.0);
+        let tr = adaptive::<P, 2>(&oscillator, 0.0, start, 10.0, tol, &ev, false);
         assert_eq!(tr.stop, StopReason::Event(0));
-        assert!((tr.last().0 - std::f64::consts::FRAC_PI_3).abs() < 1e-12);
+        (tr.last().0 - std::f64::consts::FRAC_PI_3).abs()
+    }
+
+    #[test]
+    fn dop853_meets_tolerance_both_directions_with_fewer_steps() {
+        let tol = Tolerances::uniform(1e-11, 1e-13, 1.0);
+        let steps = flies_the_oscillator_both_ways::<Dop853>(&tol);
+        // 12 right-hand sides a step against 6: fewer than half the steps to break even.
+        let five = flies_the_oscillator_both_ways::<Dopri5>(&tol);
+        assert!(2 * steps < five, "{steps} vs {five}");
+        assert!(crossing_error::<Dop853>(&tol) < 1e-12);
     }
 
     #[test]
     fn dopri5_meets_tolerance_both_directions() {
-        let tol = Tolerances::uniform(1e-11, 1e-13, 1.0);
-        let tr = dopri5(
-            &oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &tol,
-            &[],
-            true,
-        );
-        let (t, y) = tr.last();
-        assert_eq!(tr.stop, StopReason::End);
-        assert_eq!(t, 10.0);
-        assert!((y - Vector2::new(10f64.cos(), -10f64.sin())).norm() < 1e-9);
-        let back = dopri5(&oscillator, 10.0, y, 0.0, &tol, &[], false);
-        assert!((back.last().1 - Vector2::new(1.0, 0.0)).norm() < 2e-9);
-        // Sampling between nodes is exact to the step's local error.
-        let s = sample_at(&oscillator, &tr, 3.3);
-        assert!((s - Vector2::new(3.3f64.cos(), -3.3f64.sin())).norm() < 1e-9);
+        flies_the_oscillator_both_ways::<Dopri5>(&Tolerances::uniform(1e-11, 1e-13, 1.0));
     }
 
     #[test]
@@ -759,23 +731,6 @@ mod tests {
 
     #[test]
     fn event_is_located_precisely() {
-        let tol = Tolerances::uniform(1e-10, 1e-12, 0.7);
-        // x = cos t crosses 0.5 downwards at t = pi/3.
-        let g = |_t: f64, y: &Vector2<f64>, _d: &Vector2<f64>| y.x - 0.5;
-        let ev = [Event {
-            g: &g,
-            direction: -1.0,
-        }];
-        let tr = dopri5(
-            &oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &tol,
-            &ev,
-            false,
-        );
-        assert_eq!(tr.stop, StopReason::Event(0));
-        assert!((tr.last().0 - std::f64::consts::FRAC_PI_3).abs() < 1e-10);
+        assert!(crossing_error::<Dopri5>(&Tolerances::uniform(1e-10, 1e-12, 0.7)) < 1e-10);
     }
 }

@@ -113,6 +113,16 @@ impl GuidanceLaw for SptClosedLoop {
 /// moved) sends it to the full search, near the end too: holding the SPT command there for the
 /// rest of a long turn time constant is flying a law too slow for the time left (domain case
 /// 153 of the Monte Carlo, a 526 m turn radius: 15 s of it at the end missed by 4.4 m).
+///
+/// New speeds (`retune`): Bellman's principle holds for the problem the extremal was searched
+/// under, and another extremal may be the optimum of a changed one (domain seed 388: the UAV 3%
+/// faster, the followed extremal captures at 107.6 s for a cost 17.5% above the new optimum's,
+/// which captures at 30.3 s). Newton follows through noise; once either speed has moved by more
+/// than `RESEARCH_SPEED_DRIFT` of the UAV's since that search, the next step (one guidance
+/// period later, so that the service can queue it as a search) searches beside its follow and
+/// takes the search's optimum if it is cheaper by `SWITCH_MARGIN`. A follow that fails is held
+/// as above, drift or not: answering it with the search at once instead flew dearer on the
+/// Monte Carlo's noisy estimates (median flown / optimum 1.0072 -> 1.0086 on seed 1).
 pub struct OptimalFeedback {
     params: Params,
     capture_radius_m: f64,
@@ -128,6 +138,25 @@ struct Carried {
     /// The last successful solve, the straight collision course at the tail's end included
     /// (it keeps `law`): the hold's clock.
     succeeded_at_s: f64,
+    /// The parameters of the search that found the extremal, and whether the speeds had
+    /// drifted from them at the last step (`RESEARCH_SPEED_DRIFT`).
+    searched_under: Params,
+    drifted: bool,
+}
+
+/// The change of either speed since the carried extremal's search, as a fraction of the UAV's
+/// speed then, past which the law searches again. Over domain seeds 0..2000 a change of 0.2%
+/// of one speed, followed by Newton, ended at the new optimum in every one of 4,923 follows; at
+/// 1%, one landed 8.3e-5 above it (seed 659), at 3%, 17.5% (seed 388). On the Monte Carlo
+/// (seeds 1 and 2, 200 scenarios, optimal feedback) 0.5% and 2% fly alike (median flown /
+/// optimum 1.0068 and 1.0072 on seed 1, 1.0063 on seed 2); the smaller bounds the loss more.
+const RESEARCH_SPEED_DRIFT: f64 = 0.005;
+
+fn speeds_drifted(searched: &Params, now: &Params) -> bool {
+    let drift = (now.uav_speed_mps - searched.uav_speed_mps)
+        .abs()
+        .max((now.carrier_speed_mps - searched.carrier_speed_mps).abs());
+    drift > RESEARCH_SPEED_DRIFT * searched.uav_speed_mps
 }
 
 impl OptimalFeedback {
@@ -178,6 +207,19 @@ impl OptimalFeedback {
             phase_of(d),
         ))
     }
+
+    /// After the speeds drifted: the optimum of a search under them where it is cheaper than
+    /// the followed extremal by `SWITCH_MARGIN`, else the followed one.
+    fn cheaper_optimum(
+        &self,
+        s: &RelativeState,
+        followed: optimal::ExactSolution,
+    ) -> optimal::ExactSolution {
+        match optimal::solve(&self.params, s) {
+            Ok(best) if best.cost < (1.0 - SWITCH_MARGIN) * followed.cost => best,
+            _ => followed,
+        }
+    }
 }
 
 /// How long after the last success a failed follow may be held (the carried extremal's own
@@ -189,8 +231,14 @@ impl OptimalFeedback {
 /// tens of seconds, missed the carrier by metres that way).
 const HOLD_MAX_S: f64 = 1.0;
 
+/// How much cheaper the optimum of a search after a drift of speeds must be than the followed
+/// extremal to be taken instead: estimated speeds jitter, and a law that switched between
+/// nearly equal extremals at each jitter would fly neither.
+const SWITCH_MARGIN: f64 = 0.01;
+
 impl GuidanceLaw for OptimalFeedback {
-    /// The extremal stays as the warm start: Newton absorbs a small change of speed.
+    /// The extremal stays as the warm start: Newton absorbs a small change of speed, and a
+    /// larger one (`RESEARCH_SPEED_DRIFT`) has the step after the next search again.
     fn retune(&mut self, p: Params) -> bool {
         self.params = p;
         true
@@ -204,11 +252,11 @@ impl GuidanceLaw for OptimalFeedback {
         }
     }
 
-    /// With no extremal carried (the first step, or after no intercept or a failed solve). A
-    /// follow that fails and ends in a search (after `HOLD_MAX_S` of failed follows) is not
-    /// foreseen.
+    /// With no extremal carried (the first step, or after no intercept or a failed solve), and
+    /// after the speeds drifted from the carried extremal's search. A follow that fails and ends
+    /// in a search (after `HOLD_MAX_S` of failed follows) is not foreseen.
     fn next_step_searches(&self) -> bool {
-        self.carried.is_none()
+        self.carried.as_ref().is_none_or(|c| c.drifted)
     }
 
     fn command(&mut self, t_s: f64, s: &RelativeState) -> Command {
@@ -216,18 +264,27 @@ impl GuidanceLaw for OptimalFeedback {
         if s.range_m() <= self.capture_radius_m {
             return Command::captured(&p, s);
         }
-        let solved = match &self.carried {
+        // The parameters an answer's extremal was searched under: these for a search, the
+        // carried extremal's for a follow.
+        let (solved, searched_under) = match &self.carried {
             Some(c) => match optimal::follow_only(&p, s, &c.warm) {
-                Ok(sol) => Ok(sol),
-                Err(optimal::ExactFailure::DeadlineExceeded) => {
-                    Err(optimal::ExactFailure::DeadlineExceeded)
-                }
+                Ok(followed) if c.drifted => (Ok(self.cheaper_optimum(s, followed)), p),
+                Ok(sol) => (Ok(sol), c.searched_under),
+                Err(optimal::ExactFailure::DeadlineExceeded) => (
+                    Err(optimal::ExactFailure::DeadlineExceeded),
+                    c.searched_under,
+                ),
                 Err(_) => match self.hold(t_s, s) {
-                    Some(cmd) => return cmd,
-                    None => optimal::solve(&p, s),
+                    Some(cmd) => {
+                        if let Some(c) = &mut self.carried {
+                            c.drifted = speeds_drifted(&c.searched_under, &p);
+                        }
+                        return cmd;
+                    }
+                    None => (optimal::solve(&p, s), p),
                 },
             },
-            None => optimal::solve(&p, s),
+            None => (optimal::solve(&p, s), p),
         };
         match solved {
             Ok(sol) => {
@@ -244,11 +301,15 @@ impl GuidanceLaw for OptimalFeedback {
                         solved_at_s: t_s,
                         time_to_go_s: sol.time_s,
                         succeeded_at_s: t_s,
+                        searched_under,
+                        drifted: speeds_drifted(&searched_under, &p),
                     });
                 } else if p.control_weight == 0.0 {
                     self.carried = None;
                 } else if let Some(c) = &mut self.carried {
                     c.succeeded_at_s = t_s;
+                    c.searched_under = searched_under;
+                    c.drifted = speeds_drifted(&searched_under, &p);
                 }
                 Command::new(
                     &p,
@@ -310,5 +371,56 @@ mod tests {
                 .contains("leaves the UAV's reach"),
             "{c:?}"
         );
+    }
+
+    /// Domain seed 388: with the UAV 3% faster the extremal it follows still exists (captures
+    /// at 107.6 s) but costs 17.5% more than the new optimum, which captures at 30.3 s; the
+    /// step after the change follows it, the next searches (foreseen) and answers the optimum.
+    #[test]
+    fn a_change_of_speed_past_the_drift_searches_again_at_the_next_step() {
+        let (p, s) = crate::examples::domain_case(388);
+        let mut law = OptimalFeedback::new(p, 1.0);
+        let first = law.command(0.0, &s);
+        assert!((first.time_to_go_s - 109.007).abs() < 1e-3, "{first:?}");
+        assert!(!law.next_step_searches());
+        let q = Params {
+            uav_speed_mps: 1.03 * p.uav_speed_mps,
+            ..p
+        };
+        assert!(law.retune(q));
+        let followed = law.command(0.01, &s);
+        assert!(
+            (followed.time_to_go_s - 107.571).abs() < 1e-3,
+            "{followed:?}"
+        );
+        assert!(law.next_step_searches());
+        let searched = law.command(0.02, &s);
+        // The same solve from the same inputs: bit for bit.
+        let best = optimal::solve(&q, &s).expect("an intercept");
+        assert!((best.time_s - 30.307).abs() < 1e-3, "{best:?}");
+        assert_eq!(searched.time_to_go_s, best.time_s);
+        assert_eq!(searched.control, best.initial_control);
+        assert!(!law.next_step_searches());
+    }
+
+    /// The drift is counted from the search, not from step to step: changes of 0.2% of the
+    /// UAV's speed a step keep following for two steps (0.4% in all) and search after the
+    /// third (0.6%); from there the count starts again.
+    #[test]
+    fn small_changes_of_speed_follow_until_their_sum_passes_the_drift() {
+        let (p, s) = crate::examples::paper_relative(0.08);
+        let mut law = OptimalFeedback::new(p, 1.0);
+        law.command(0.0, &s);
+        let mut searches = vec![];
+        for k in 1..=5 {
+            let q = Params {
+                carrier_speed_mps: p.carrier_speed_mps + 0.002 * k as f64 * p.uav_speed_mps,
+                ..p
+            };
+            assert!(law.retune(q));
+            law.command(0.01 * k as f64, &s);
+            searches.push(law.next_step_searches());
+        }
+        assert_eq!(searches, [false, false, true, false, false]);
     }
 }

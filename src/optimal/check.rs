@@ -14,19 +14,27 @@
 //! `c = -mu_theta v_u / (2 beta R_c)`, smooth through a turning point; each stretch is at most
 //! `1 / (lambda v_u / R_c)`, the layer's own time scale, so the costate law's instability grows
 //! rounding by at most `e` there.
+//!
+//! The flight carries the heading as the unit vector of half its error,
+//! `(cos(D/2), sin(D/2))`, which the turn rotates at half its rate: the law and eqs 8-10 need
+//! only that vector's sines and cosines, so a right-hand side calls no trigonometric function
+//! (two library calls had been a third of the check's instructions). `D = 2 atan2(sin, cos)`
+//! is the heading error without wrapping for `|D| < 2 pi`, which holds between an extremal's
+//! turning points.
 
 use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
 use crate::dynamics::integrators::{dop853, Event, State, StopReason, Tolerances, Trajectory};
 use crate::frames::RelativeState;
 use crate::problem::Params;
-use nalgebra::Vector5;
+use nalgebra::{Vector5, Vector6};
 use std::f64::consts::TAU;
 
 /// The check's acceptance: the flown end within this fraction of the initial range of the
 /// carrier, and the flown cost within this fraction of the claimed one. The flight integrates to
 /// `FLIGHT_RTOL`, so an honest answer ends ~1e-11 R0 away (over domain seeds 0..5000: median
-/// 1.1e-11, worst 5.9e-8, the long slow turns of `FINE_FLIGHT_RTOL` apart); a wrong extremal
+/// 3.7e-11, p99 2.6e-9, worst 6.0e-8, the long slow turns of `FINE_FLIGHT_RTOL` apart); a
+/// wrong extremal
 /// misses by far more than 1e-6 R0 (a turn radius, typically).
 pub const CHECK_REL_TOL: f64 = 1e-6;
 const FLIGHT_RTOL: f64 = 1e-9;
@@ -110,7 +118,8 @@ pub struct Segment {
     pub start_s: f64,
     pub leg: Leg,
     pub from_costate: bool,
-    pub trajectory: Trajectory<5>,
+    /// `[x, y, cos(D/2), sin(D/2), J, mu_theta]` (the module's documentation).
+    pub trajectory: Trajectory<6>,
 }
 
 impl Law {
@@ -228,6 +237,8 @@ struct Rule<'a> {
     sin_c: f64,
     cos_c: f64,
     sin_half_a: f64,
+    /// `(cos, sin)` of half the leg's end error, for the test that the leg has ended.
+    half_end: (f64, f64),
 }
 
 /// The rule's values at a state.
@@ -259,20 +270,32 @@ impl<'a> Rule<'a> {
             sin_c,
             cos_c,
             sin_half_a,
+            half_end: {
+                let (s, c) = (0.5 * leg.end_error_rad).sin_cos();
+                (c, s)
+            },
         }
     }
 
+    /// The rule at the heading state `[x, y, theta, J, mu_theta]` (the laws' own form).
     fn at(&self, z: &State<5>) -> Flown {
+        let (sh, ch) = (0.5 * (z[2] - self.law.collision_heading_rad)).sin_cos();
+        self.at_half(ch, sh, z[4])
+    }
+
+    /// The rule at half the heading error's cosine `ch` and sine `sh` and `mu_theta`.
+    fn at_half(&self, ch: f64, sh: f64, mu_theta: f64) -> Flown {
         let law = self.law;
-        let d = z[2] - law.collision_heading_rad;
-        let (sh, ch) = (0.5 * d).sin_cos();
         let unsaturated = if self.from_costate {
-            -z[4] * self.costate_gain
+            -mu_theta * self.costate_gain
         } else {
             match law.control {
                 Control::Constant => self.leg.sign,
                 // Flown past the leg's turning point (rounding) the leg has ended: hold.
-                Control::Extremal { .. } if self.leg.sign * (d - self.leg.end_error_rad) >= 0.0 => {
+                // `sin((D - e) / 2)` has the sign of `D - e` for `|D - e| < 2 pi`.
+                Control::Extremal { .. }
+                    if self.leg.sign * (sh * self.half_end.0 - ch * self.half_end.1) >= 0.0 =>
+                {
                     0.0
                 }
                 Control::Extremal { lambda, .. } => {
@@ -292,27 +315,35 @@ impl<'a> Rule<'a> {
     }
 }
 
-/// Eqs 8-10 with `[x, y, theta, t + beta integral c^2, mu_theta]` on one segment.
-pub fn rhs<'a>(
-    p: &'a Params,
-    law: &'a Law,
-    leg: Leg,
-    from_costate: bool,
-) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
-    rhs_of(p, Rule::new(p, law, leg, from_costate))
+impl Law {
+    /// The flight's state `[x, y, cos(D/2), sin(D/2), J, mu_theta]` from the heading state.
+    fn half_state(&self, z: &State<5>) -> State<6> {
+        let (sh, ch) = (0.5 * (z[2] - self.collision_heading_rad)).sin_cos();
+        Vector6::new(z[0], z[1], ch, sh, z[3], z[4])
+    }
+
+    /// The heading state from the flight's (`theta` within `2 pi` of `theta_c`).
+    fn heading_state(&self, y: &State<6>) -> State<5> {
+        let theta = self.collision_heading_rad + 2.0 * y[3].atan2(y[2]);
+        Vector5::new(y[0], y[1], theta, y[4], y[5])
+    }
 }
 
-fn rhs_of<'a>(p: &'a Params, rule: Rule<'a>) -> impl Fn(f64, &State<5>) -> State<5> + 'a {
+/// Eqs 8-10 with `[x, y, cos(D/2), sin(D/2), t + beta integral c^2, mu_theta]` on one segment.
+fn rhs_of<'a>(p: &'a Params, rule: Rule<'a>) -> impl Fn(f64, &State<6>) -> State<6> + 'a {
     let (vu, vd) = (p.uav_speed_mps, p.carrier_speed_mps);
     let gain = vu / p.turn_radius_m;
     let mu_m = rule.law.costate_magnitude_spm;
-    move |_t: f64, z: &State<5>| {
-        let f = rule.at(z);
+    move |_t: f64, z: &State<6>| {
+        let f = rule.at_half(z[2], z[3], z[5]);
         let c = f.control;
-        Vector5::new(
+        // The half angle turns at half the heading's rate.
+        let half_rate = 0.5 * gain * c;
+        Vector6::new(
             vd - vu * f.cos_heading,
             -vu * f.sin_heading,
-            gain * c,
+            -half_rate * z[3],
+            half_rate * z[2],
             1.0 + p.control_weight * c * c,
             -mu_m * vu * f.sin_error,
         )
@@ -354,7 +385,15 @@ fn fly_to(
     let mu_m = law.costate_magnitude_spm;
     let cos_c = law.collision_heading_rad.cos();
     let a = 1e-10 * s.range_m();
-    let mut y = Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, law.initial_costate);
+    // The half-angle vector runs on from segment to segment: it passes `D = +-2 pi` (the
+    // vector at (-1, 0)) continuously, where `atan2` would jump.
+    let mut y = law.half_state(&Vector5::new(
+        s.x_m,
+        s.y_m,
+        s.heading_rad,
+        0.0,
+        law.initial_costate,
+    ));
     // The costate's scale: mu_theta at |c| = 1.
     let mu_scale = 2.0 * p.control_weight.max(1e-300) * p.turn_radius_m / vu;
     let mut t0 = 0.0;
@@ -363,21 +402,21 @@ fn fly_to(
     for (leg, duration_s, from_costate) in law.segments(p) {
         let rule = Rule::new(p, law, leg, from_costate);
         let f = rhs_of(p, rule);
-        let hamiltonian = |z: &State<5>| {
-            let r = rule.at(z);
+        let hamiltonian = |z: &State<6>| {
+            let r = rule.at_half(z[2], z[3], z[5]);
             let c = r.control;
             // cos_c (v_d - v_u cos theta) - sin_c v_u sin theta = v_d cos_c - v_u cos D.
             let h = 1.0
                 + p.control_weight * c * c
                 + mu_m * (vd * cos_c - vu * r.cos_error)
-                + z[4] * gain * c;
+                + z[5] * gain * c;
             (h - law.hamiltonian).abs()
         };
         let tol = Tolerances {
             rtol,
             // mu_theta decays with the control: resolve it to rtol of its initial size, not
             // relative to its own vanishing value (that would set the step in the tail).
-            atol: Vector5::new(a, a, rtol, 1e-12, rtol * mu_scale),
+            atol: Vector6::new(a, a, 0.5 * rtol, 0.5 * rtol, 1e-12, rtol * mu_scale),
             // The first step tried (and the longest): a costate-flown stretch whole (it is at
             // most the layer's time scale long, and one DOP853 step often covers it), a quarter
             // of the heading law's (a longer first step is mostly rejected, at 11 right-hand
@@ -391,8 +430,8 @@ fn fly_to(
         };
         // Where the control leaves or meets the bound its derivative jumps: stop there and
         // start a fresh step, rather than let one step straddle the kink.
-        let unsat = |z: &State<5>| rule.at(z).unsaturated.abs();
-        let saturation = |_t: f64, z: &State<5>, _dz: &State<5>| unsat(z) - 1.0;
+        let unsat = |z: &State<6>| rule.at_half(z[2], z[3], z[5]).unsaturated.abs();
+        let saturation = |_t: f64, z: &State<6>, _dz: &State<6>| unsat(z) - 1.0;
         let kinks = [
             Event {
                 g: &saturation,
@@ -408,7 +447,7 @@ fn fly_to(
         let mut restarts = 0;
         let (t_end, mut t) = (t0 + duration_s, t0);
         while t < t_end {
-            let events: &[Event<5>] = if law.saturates() && restarts < 4 {
+            let events: &[Event<6>] = if law.saturates() && restarts < 4 {
                 &kinks
             } else {
                 &[]
@@ -442,31 +481,39 @@ fn fly_to(
         }
         t0 += duration_s;
     }
+    let z = law.heading_state(&y);
     let beta = p.control_weight;
     let terminal = if beta > 0.0 {
-        (y[4] * vu / (2.0 * beta * p.turn_radius_m)).abs()
+        (z[4] * vu / (2.0 * beta * p.turn_radius_m)).abs()
     } else {
         // The switching function `mu_theta v_u / R_c`: zero where the straight leg starts (it
         // stays constant along the straight) and at the end of a CC path.
-        (y[4] * gain).abs()
+        (z[4] * gain).abs()
     };
     let res = Residuals {
-        miss_m: y[0].hypot(y[1]),
-        cost_error: (y[3] - claimed_cost).abs() / claimed_cost.abs().max(1e-300),
+        miss_m: z[0].hypot(z[1]),
+        cost_error: (z[3] - claimed_cost).abs() / claimed_cost.abs().max(1e-300),
         hamiltonian: h_max,
         terminal_control: terminal,
     };
     (res, out)
 }
 
-/// The state and control at `t_s` from a kept flight.
+/// The state `[x, y, theta, J, mu_theta]` and control at `t_s` from a kept flight.
 pub fn sample(p: &Params, law: &Law, flight: &[Segment], t_s: f64) -> Option<(State<5>, f64)> {
     let k = flight.iter().rposition(|g| g.start_s <= t_s).unwrap_or(0);
     let g = flight.get(k)?;
-    let f = rhs(p, law, g.leg, g.from_costate);
+    let rule = Rule::new(p, law, g.leg, g.from_costate);
     let tr = &g.trajectory;
-    let z = crate::dynamics::integrators::sample_at(&f, tr, t_s.clamp(tr.nodes[0].0, tr.last().0));
-    Some((z, law.control(p, &g.leg, g.from_costate, &z)))
+    let y = crate::dynamics::integrators::sample_at(
+        &rhs_of(p, rule),
+        tr,
+        t_s.clamp(tr.nodes[0].0, tr.last().0),
+    );
+    Some((
+        law.heading_state(&y),
+        rule.at_half(y[2], y[3], y[5]).control,
+    ))
 }
 
 /// The law of an extremal: its legs with their signs and durations, `mu_theta(0)`, and `theta_c`
@@ -646,5 +693,56 @@ mod tests {
             }
         }
         assert_eq!(checked, 7 * 2 * 201);
+    }
+
+    /// A leg ending at the far turning point `e = 2 pi - a` (a right S-turn's first leg, `a`
+    /// tiny) is flown through `D / 2 = pi`, where the half-angle vector passes (-1, 0) and
+    /// `atan2` jumps: the end test (the sign of `sin((D - e) / 2)` from the vector) has the
+    /// control on before `e` and held at zero past it on either side of the jump, and the
+    /// heading state round-trips within 2 ulp of `2 pi` away from it.
+    #[test]
+    fn a_leg_ending_near_a_full_turn_ends_where_the_half_angle_wraps() {
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 8.0,
+            turn_radius_m: 50.0,
+            control_weight: 1.5,
+            hard_bound: false,
+        };
+        let a = 1e-6;
+        let law = Law {
+            collision_heading_rad: 0.4,
+            costate_magnitude_spm: 0.07,
+            hamiltonian: 0.0,
+            initial_costate: 0.0,
+            control: Control::Extremal {
+                lambda: 2.0,
+                final_error_rad: a,
+                hard: false,
+            },
+            legs: vec![],
+        };
+        let leg = Leg {
+            sign: 1.0,
+            duration_s: 1.0,
+            end_error_rad: TAU - a,
+        };
+        let rule = Rule::new(&p, &law, leg, false);
+        let at = |d: f64| {
+            let (sh, ch) = (0.5 * d).sin_cos();
+            rule.at_half(ch, sh, 0.0).control
+        };
+        assert!(at(TAU - 2.0 * a) > 0.0 && at(PI) > 0.0);
+        for d in [TAU - 0.5 * a, TAU, TAU + 1e-3, -TAU + 1e-3] {
+            assert_eq!(at(d), 0.0, "{d}");
+        }
+        for d in [0.3, -2.0, PI, TAU - 1e-3, -(TAU - 1e-3)] {
+            let z = Vector5::new(1.0, 2.0, law.collision_heading_rad + d, 3.0, 4.0);
+            let back = law.heading_state(&law.half_state(&z));
+            assert!(
+                (back - z).amax() <= 2.0 * TAU * f64::EPSILON,
+                "{d}: {back:?}"
+            );
+        }
     }
 }

@@ -196,8 +196,10 @@ impl OptimalFeedback {
         if k + 1 == c.law.legs.len() && d.abs() <= ON_COURSE_HEADING_ERROR_RAD {
             return Some(self.fallback(t_s, s));
         }
-        let z = nalgebra::Vector5::new(s.x_m, s.y_m, s.heading_rad, 0.0, 0.0);
-        let control = c.law.control(p, &c.law.legs[k], false, &z);
+        let leg = &c.law.legs[k];
+        let heading = c.law.heading_in_range(leg, s.heading_rad);
+        let z = nalgebra::Vector5::new(s.x_m, s.y_m, heading, 0.0, 0.0);
+        let control = c.law.control(p, leg, false, &z);
         Some(Command::new(
             p,
             s,
@@ -206,19 +208,6 @@ impl OptimalFeedback {
             left,
             phase_of(d),
         ))
-    }
-
-    /// After the speeds drifted: the optimum of a search under them where it is cheaper than
-    /// the followed extremal by `SWITCH_MARGIN`, else the followed one.
-    fn cheaper_optimum(
-        &self,
-        s: &RelativeState,
-        followed: optimal::ExactSolution,
-    ) -> optimal::ExactSolution {
-        match optimal::solve(&self.params, s) {
-            Ok(best) if best.cost < (1.0 - SWITCH_MARGIN) * followed.cost => best,
-            _ => followed,
-        }
     }
 }
 
@@ -268,7 +257,15 @@ impl GuidanceLaw for OptimalFeedback {
         // carried extremal's for a follow.
         let (solved, searched_under) = match &self.carried {
             Some(c) => match optimal::follow_only(&p, s, &c.warm) {
-                Ok(followed) if c.drifted => (Ok(self.cheaper_optimum(s, followed)), p),
+                // After the speeds drifted: a search beside the follow; the drift stands for the
+                // next step where the search ran out of time.
+                Ok(followed) if c.drifted => match optimal::solve(&p, s) {
+                    Ok(best) if best.cost < (1.0 - SWITCH_MARGIN) * followed.cost => (Ok(best), p),
+                    Err(optimal::ExactFailure::DeadlineExceeded) => {
+                        (Ok(followed), c.searched_under)
+                    }
+                    _ => (Ok(followed), p),
+                },
                 Ok(sol) => (Ok(sol), c.searched_under),
                 Err(optimal::ExactFailure::DeadlineExceeded) => (
                     Err(optimal::ExactFailure::DeadlineExceeded),
@@ -422,5 +419,38 @@ mod tests {
             searches.push(law.next_step_searches());
         }
         assert_eq!(searches, [false, false, true, false, false]);
+    }
+
+    /// A held command from a heading wrapped a turn either way (the relative frame wraps it
+    /// into `(-pi, pi]`, the law's `theta_c` puts `D0` in `(0, 2 pi)`): the same control, the
+    /// extremal's own. Unreduced, a turn's shift flipped the sign of `sin(D/2)` and the leg's
+    /// end test held `c = 0` instead.
+    #[test]
+    fn a_held_command_does_not_depend_on_the_turn_the_heading_is_wrapped_to() {
+        let p = Params {
+            uav_speed_mps: 20.0,
+            carrier_speed_mps: 0.0,
+            turn_radius_m: 50.0,
+            control_weight: 1.0,
+            hard_bound: false,
+        };
+        let s = RelativeState {
+            x_m: 1000.0,
+            y_m: 0.0,
+            heading_rad: 3.0,
+        };
+        let mut law = OptimalFeedback::new(p, 1.0);
+        let first = law.command(0.0, &s);
+        let held = law.hold(0.01, &s).expect("within the hold");
+        assert!(first.control.abs() > 0.5, "{first:?}");
+        assert!((held.control - first.control).abs() <= 1e-9, "{held:?}");
+        for turns in [-1.0, 1.0] {
+            let wrapped = RelativeState {
+                heading_rad: s.heading_rad + turns * std::f64::consts::TAU,
+                ..s
+            };
+            let c = law.hold(0.01, &wrapped).expect("within the hold").control;
+            assert_eq!(c, held.control, "{turns}");
+        }
     }
 }

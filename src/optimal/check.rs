@@ -20,7 +20,8 @@
 //! only that vector's sines and cosines, so a right-hand side calls no trigonometric function
 //! (two library calls had been a third of the check's instructions). `D = 2 atan2(sin, cos)`
 //! is the heading error without wrapping for `|D| < 2 pi`, which holds between an extremal's
-//! turning points.
+//! turning points; a heading from elsewhere (wrapped, as telemetry's is) is brought into the
+//! law's range first (`Law::heading_in_range`).
 
 use super::family::{Branch, Endpoint, Shape, Unknowns};
 use super::minimum_time::MinimumTimePath;
@@ -28,7 +29,7 @@ use crate::dynamics::integrators::{dop853, Event, State, StopReason, Tolerances,
 use crate::frames::RelativeState;
 use crate::problem::Params;
 use nalgebra::{Vector5, Vector6};
-use std::f64::consts::TAU;
+use std::f64::consts::{PI, TAU};
 
 /// The check's acceptance: the flown end within this fraction of the initial range of the
 /// carrier, and the flown cost within this fraction of the claimed one. The flight integrates to
@@ -162,6 +163,21 @@ impl Law {
         (0, 0.0)
     }
 
+    /// `heading_rad` less whole turns, so that its error from `theta_c` lies in the law's range
+    /// (`(0, 2 pi]` for a right turn's legs, `(-2 pi, 0]` for a left turn's, the end errors'
+    /// sides): a heading wrapped into `(-pi, pi]` (the relative frame's) is off by a turn for
+    /// part of a long leg, which moves `sin(D/2)`'s sign and with it the leg's end test. It can
+    /// jump only at `D = 0`, the collision course, where the law's control vanishes anyway.
+    pub fn heading_in_range(&self, leg: &Leg, heading_rad: f64) -> f64 {
+        let mid = if leg.end_error_rad.is_sign_negative() {
+            -PI
+        } else {
+            PI
+        };
+        let theta_c = self.collision_heading_rad;
+        theta_c + mid + crate::frames::wrap_angle(heading_rad - theta_c - mid)
+    }
+
     /// The law can meet the hard bound.
     pub fn saturates(&self) -> bool {
         matches!(self.control, Control::Extremal { hard: true, .. })
@@ -225,8 +241,8 @@ fn turn_gap(sin_half_d: f64, sin_half_a: f64) -> f64 {
 }
 
 /// One segment's rule with what it needs of the law computed once (the flight evaluates it at
-/// every stage): the control, and the heading's sine and cosine, all from one `sin_cos` of half
-/// the heading error.
+/// every stage): the control, and the heading's sine and cosine, all from the cosine and sine
+/// of half the heading error.
 #[derive(Debug, Clone, Copy)]
 struct Rule<'a> {
     law: &'a Law,
@@ -612,7 +628,6 @@ pub fn minimum_time_law(p: &Params, s: &RelativeState, path: &MinimumTimePath) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::PI;
 
     /// The rule's values from half the heading error against the direct forms: the turn gap
     /// against `2 sin((D - a)/2) sin((D + a)/2)` (they differ by the rounding of the half
@@ -699,7 +714,8 @@ mod tests {
     /// tiny) is flown through `D / 2 = pi`, where the half-angle vector passes (-1, 0) and
     /// `atan2` jumps: the end test (the sign of `sin((D - e) / 2)` from the vector) has the
     /// control on before `e` and held at zero past it on either side of the jump, and the
-    /// heading state round-trips within 2 ulp of `2 pi` away from it.
+    /// heading state round-trips within 2 ulp of `2 pi` away from it; a heading a whole turn
+    /// off (wrapped) comes back into the range.
     #[test]
     fn a_leg_ending_near_a_full_turn_ends_where_the_half_angle_wraps() {
         let p = Params {
@@ -743,6 +759,16 @@ mod tests {
                 (back - z).amax() <= 2.0 * TAU * f64::EPSILON,
                 "{d}: {back:?}"
             );
+        }
+        for d in [1e-3, 1.0, PI, TAU - 1e-3] {
+            let theta = law.collision_heading_rad + d;
+            for turns in [-2.0, -1.0, 0.0, 1.0] {
+                let back = law.heading_in_range(&leg, theta + turns * TAU);
+                assert!(
+                    (back - theta).abs() <= 16.0 * f64::EPSILON,
+                    "{d} {turns}: {back}"
+                );
+            }
         }
     }
 }

@@ -94,8 +94,9 @@ impl GuidanceLaw for SptClosedLoop {
 
 /// Optimal feedback: the paper's "closed-loop direct optimal control" taken to its end. The
 /// first command searches every extremal; later ones follow the chosen one (`theta_c`, `D_f`, type
-/// and sense are constant along it), and search again only when it has ceased to exist. Where the
-/// exact solver cannot answer the closed-loop SPT command is sent, and said so.
+/// and sense are constant along it), and search again when it has ceased to exist or the speeds
+/// have drifted (below). Where the exact solver cannot answer the closed-loop SPT command is
+/// sent, and said so.
 ///
 /// A failed follow: by Bellman's principle the carried extremal is still optimal from a state a
 /// hair off it, so a follow that fails one guidance period after it succeeded is numerical, not
@@ -226,8 +227,8 @@ const HOLD_MAX_S: f64 = 1.0;
 const SWITCH_MARGIN: f64 = 0.01;
 
 impl GuidanceLaw for OptimalFeedback {
-    /// The extremal stays as the warm start: Newton absorbs a small change of speed, and a
-    /// larger one (`RESEARCH_SPEED_DRIFT`) has the step after the next search again.
+    /// The extremal stays as the warm start: Newton absorbs a small change of speed; a larger
+    /// one (`RESEARCH_SPEED_DRIFT`) is followed at this step and searched at the next.
     fn retune(&mut self, p: Params) -> bool {
         self.params = p;
         true
